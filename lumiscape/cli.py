@@ -1,0 +1,288 @@
+"""Command line (SPEC §9): ``lumiscape render | irradiance | sun | sky | info``.
+
+Exit status: 0 on success, 2 for bad input (one line on standard error), 1 for an internal
+failure (one line; set LUMISCAPE_DEBUG=1 for the traceback).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+PROG = "lumiscape"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2 (argparse prints usage over several lines)
+        raise InputError(f"{self.prog}: {message}")
+
+
+def _common(p, scene=True):
+    if scene:
+        p.add_argument("scene", help="scene file (TOML)")
+        p.add_argument("--method", choices=None, help="proposed or conventional (default: the scene's, else proposed)")
+        p.add_argument("--gl", help="GL backend: egl or osmesa (default: $LUMISCAPE_GL, else egl)")
+        p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                       help="override a scene-file value (repeatable)")
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def build_parser():
+    parser = _Parser(prog=PROG, description="Headless OpenGL renderer of outdoor scenes under a physical sun and clear sky.")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    r = sub.add_parser("render", help="render a scene to an image (PNG or EXR)")
+    _common(r)
+    r.add_argument("-o", "--output", required=True, help="OUT.png or OUT.exr")
+    r.add_argument("--width", type=int)
+    r.add_argument("--height", type=int)
+    r.add_argument("--stats", help="write Table 1 timings and counts to this JSON file")
+    i = sub.add_parser("irradiance", help="sky and sun irradiance at points from a CSV")
+    _common(i)
+    i.add_argument("--points", required=True, help="CSV with header x,y,z,nx,ny,nz (world metres)")
+    i.add_argument("-o", "--output", help="output CSV (default: standard output)")
+    i.add_argument("--stats", help="write timings and counts to this JSON file")
+    for name, helptext in (("sun", "sun position"), ("sky", "sky and sun energies with the seasonal correction")):
+        s = sub.add_parser(name, help=helptext)
+        s.add_argument("--lat", type=float, required=True)
+        s.add_argument("--lon", type=float, required=True)
+        s.add_argument("--time", required=True, help="ISO 8601 local time with UTC offset")
+        s.add_argument("--elevation", type=float, default=0.0)
+        s.add_argument("--json", action="store_true")
+        if name == "sky":
+            s.add_argument("--P", type=float, help="atmospheric transmittance (default: Linke climatology)")
+    info = sub.add_parser("info", help="GL backend, renderer and limits")
+    info.add_argument("--gl")
+    return parser
+
+
+def _load(args):
+    from .pipeline import options_from_config
+    from .scene import load_scene
+
+    scene = load_scene(args.scene, args.overrides)
+    box, options = options_from_config(scene.section("render"), args.method)
+    return scene, box, options
+
+
+def _check_writable(path, formats):
+    from .output import check_output_path
+
+    return None if path is None else check_output_path(path, formats)
+
+
+def _write_json(path, data):
+    from .output import atomic_path
+
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(json.dumps(data, indent=2, default=float) + "\n")
+
+
+def cmd_render(args):
+    from .camera import Camera
+    from .gl import create_context
+    from .output import write_render
+    from .pipeline import render
+
+    out = _check_writable(args.output, (".png", ".exr"))
+    _check_writable(args.stats, (".json",))
+    scene, box, options = _load(args)
+    camera = Camera.from_config(scene.section("camera"), args.width, args.height)
+    gl = create_context(args.gl)
+    result = render(gl, scene, camera, box, options, quiet=args.quiet)
+    t0 = time.perf_counter()
+    layers = {"E_sky": result.E_sky, "E_sun": result.E_sun, "sun_fraction": result.sun_fraction,
+              "illuminance_lux": result.illuminance_lux}
+    write_render(out, result.radiance, layers, result.white_radiance, options.exposure)
+    timings = result.stats["timings"]
+    timings["other"] += time.perf_counter() - t0
+    timings["total"] += time.perf_counter() - t0
+    if args.stats:
+        _write_json(args.stats, result.stats)
+    if not args.quiet:
+        print(f"wrote {out} ({camera.width}x{camera.height}, {scene.n_polygons} polygons, "
+              f"{options.method}, {timings['total']:.1f} s)", file=sys.stderr)
+    gl.release()
+    return 0
+
+
+def read_points_csv(path):
+    """(points (n, 3), normals (n, 3) unit) from a CSV with header x,y,z,nx,ny,nz."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+    except FileNotFoundError:
+        raise InputError(f"{path}: points file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read ({exc})") from None
+    if not rows:
+        raise InputError(f"{path}: empty (expected a header x,y,z,nx,ny,nz)")
+    header = [h.strip() for h in rows[0]]
+    need = ["x", "y", "z", "nx", "ny", "nz"]
+    missing = [h for h in need if h not in header]
+    if missing:
+        raise InputError(f"{path}: missing column(s) {', '.join(missing)} (header must have x,y,z,nx,ny,nz)")
+    cols = [header.index(h) for h in need]
+    data = []
+    for line, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        try:
+            values = [float(row[c]) for c in cols]
+        except (ValueError, IndexError):
+            raise InputError(f"{path}: line {line}: expected numbers in x,y,z,nx,ny,nz") from None
+        if not all(np.isfinite(values)):
+            raise InputError(f"{path}: line {line}: NaN or Inf")
+        n = np.linalg.norm(values[3:])
+        if n == 0:
+            raise InputError(f"{path}: line {line}: normal (nx, ny, nz) is zero")
+        data.append(values)
+    if not data:
+        raise InputError(f"{path}: no points")
+    arr = np.array(data)
+    return arr[:, :3], arr[:, 3:] / np.linalg.norm(arr[:, 3:], axis=1, keepdims=True)
+
+
+def cmd_irradiance(args):
+    from .gl import create_context
+    from .output import write_csv
+    from .pipeline import Timings, light_points, moment_illumination
+
+    _check_writable(args.output, (".csv",) if args.output else None)
+    _check_writable(args.stats, (".json",))
+    scene, box, options = _load(args)
+    points, normals = read_points_csv(args.points)
+    timings = Timings()
+    t0 = time.perf_counter()
+    with timings("sky_distribution"):
+        illum = moment_illumination(scene, box)
+    gl = create_context(args.gl)
+    candidates = _candidates(scene, illum, options, points, normals, timings)
+    lit = light_points(gl, scene, illum, points, normals, options, timings, quiet=args.quiet, candidates=candidates)
+    E_sky, E_sun = lit.E_sky.sum(1), lit.E_sun.sum(1)
+    header = ["x", "y", "z", "nx", "ny", "nz", "E_sky", "E_sun", "sun_fraction", "E_total", "lux"]
+    write_csv(args.output, header, [points, normals, E_sky, E_sun, lit.sun_fraction, E_sky + E_sun, lit.lux],
+              stream=sys.stdout)
+    timings["total"] = time.perf_counter() - t0
+    if args.stats:
+        _write_json(args.stats, {"timings": dict(timings), "counts": lit.counts, "method": options.method})
+    gl.release()
+    return 0
+
+
+def _candidates(scene, illum, options, points, normals, timings):
+    if options.method != "proposed" or scene.n_polygons == 0:
+        return None
+    from .culling import CandidateSelector
+
+    with timings("candidate_limitation"):
+        return CandidateSelector(scene, illum.box, options, points, normals, None)
+
+
+def cmd_sun(args):
+    from .sun import solar_position
+
+    sun = solar_position(args.lat, args.lon, args.time, args.elevation)
+    data = {"altitude_deg": sun.altitude_deg, "azimuth_deg": sun.azimuth_deg, "distance_au": sun.distance_au,
+            "angular_radius_deg": sun.angular_radius_deg, "direction": [float(x) for x in sun.direction]}
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        print(f"altitude {sun.altitude_deg:.3f} deg, azimuth {sun.azimuth_deg:.3f} deg (from north, clockwise), "
+              f"distance {sun.distance_au:.5f} au, disc radius {sun.angular_radius_deg:.4f} deg")
+    return 0
+
+
+def sky_report(latitude, longitude, time_text, elevation=0.0, P=None):
+    """The `lumiscape sky` numbers as a dict (SPEC §9)."""
+    from .lighting import build_illumination
+    from .parallelepiped import BoxSettings
+    from .seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
+    from .sun import parse_time, solar_position
+
+    moment = parse_time(time_text)
+    sun = solar_position(latitude, longitude, moment, elevation)
+    atmosphere = {"model": "single-scattering"}
+    if P is not None:
+        atmosphere["P"] = P
+    illum = build_illumination(sun, atmosphere, BoxSettings(), latitude, longitude, moment.month, elevation)
+    corr = illum.correction
+    model_dn = float(illum.model_direct_normal.sum()) if sun.above_horizon else 0.0
+    model_sky = float(illum.model_sky_horizontal.sum())
+    up = sun.above_horizon and corr is not None and corr.s_sun is not None
+    dn = float(illum.direct_normal.sum()) if up else 0.0
+    dh = dn * max(0.0, float(sun.direction[2]))
+    sky_h = float(illum.box.horizontal_sky_irradiance().sum())
+    return {
+        "altitude_deg": sun.altitude_deg, "azimuth_deg": sun.azimuth_deg,
+        "P": corr.P, "P_source": corr.P_source,
+        "model": {"direct_normal_Wm2": model_dn, "sky_horizontal_Wm2": model_sky},
+        "s_sun": corr.s_sun if up else None, "s_sky": corr.s_sky if up else None,
+        "low_sun_guard": bool(corr.guarded),
+        "corrected": {"direct_normal_Wm2": dn, "direct_horizontal_Wm2": dh, "sky_horizontal_Wm2": sky_h,
+                      "global_horizontal_lux": EFFICACY_BEAM_LM_PER_W * dh + EFFICACY_SKY_LM_PER_W * sky_h},
+    }
+
+
+def cmd_sky(args):
+    data = sky_report(args.lat, args.lon, args.time, args.elevation, args.P)
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        c = data["corrected"]
+        fmt = lambda v: "null" if v is None else f"{v:.4f}"  # noqa: E731
+        print(f"sun altitude {data['altitude_deg']:.3f} deg, azimuth {data['azimuth_deg']:.3f} deg\n"
+              f"P = {data['P']:.3f} ({data['P_source']})\n"
+              f"model: direct normal {data['model']['direct_normal_Wm2']:.2f} W/m2, "
+              f"horizontal sky {data['model']['sky_horizontal_Wm2']:.2f} W/m2\n"
+              f"s_sun = {fmt(data['s_sun'])}, s_sky = {fmt(data['s_sky'])}\n"
+              f"corrected: direct normal {c['direct_normal_Wm2']:.1f} W/m2, direct horizontal "
+              f"{c['direct_horizontal_Wm2']:.1f} W/m2, sky horizontal {c['sky_horizontal_Wm2']:.1f} W/m2, "
+              f"global horizontal {c['global_horizontal_lux']:.0f} lx")
+    return 0
+
+
+def cmd_info(args):
+    from .gl import create_context
+
+    gl = create_context(args.gl)
+    for k, v in gl.info().items():
+        print(f"{k}: {v}")
+    gl.release()
+    return 0
+
+
+COMMANDS = {"render": cmd_render, "irradiance": cmd_irradiance, "sun": cmd_sun, "sky": cmd_sky, "info": cmd_info}
+
+
+def main(argv=None) -> int:
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not args.command:
+            parser.print_help()
+            return 2
+        return COMMANDS[args.command](args)
+    except InputError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # internal failure: one line unless debugging
+        if os.environ.get("LUMISCAPE_DEBUG"):
+            raise
+        print(f"{PROG}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

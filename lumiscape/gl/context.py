@@ -1,0 +1,159 @@
+"""The one place an OpenGL context is made (SPEC §9: ``--gl egl|osmesa``, ``LUMISCAPE_GL``).
+
+- ``egl``: moderngl's standalone context through glcontext's EGL backend (Mesa's llvmpipe on a
+  machine without a GPU, the NVIDIA driver on one with it).
+- ``osmesa``: Mesa's off-screen renderer through ctypes: ``OSMesaCreateContextAttribs`` asks for
+  a 4.5 core profile, ``OSMesaMakeCurrent`` binds a tiny buffer (we render into framebuffer
+  objects only), and ``OSMesaGetProcAddress`` is moderngl's function loader.
+
+Both need OpenGL 4.3 core or newer (multi-draw indirect, gl_ClipDistance, integer targets).
+"""
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+from dataclasses import dataclass
+
+from ..errors import GLUnavailableError, InputError
+
+BACKENDS = ("egl", "osmesa")
+REQUIRED_GL = 430
+GL_CLIP_DISTANCE0 = 0x3000
+
+_INSTALL_HINT = {
+    "egl": "install Mesa's EGL: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri",
+    "osmesa": "install Mesa's OSMesa: apt-get install libosmesa6 libgl1-mesa-dri",
+}
+
+
+class _OSMesaLoader:
+    """moderngl function loader over an OSMesa context (the protocol moderngl expects)."""
+
+    OSMESA_FORMAT, OSMESA_RGBA = 0x22, 0x1908
+    OSMESA_PROFILE, OSMESA_CORE_PROFILE = 0x33, 0x34
+    OSMESA_MAJOR, OSMESA_MINOR = 0x36, 0x37
+
+    def __init__(self):
+        name = ctypes.util.find_library("OSMesa") or "libOSMesa.so.8"
+        try:
+            lib = ctypes.CDLL(name)
+        except OSError:
+            try:
+                lib = ctypes.CDLL("libOSMesa.so.6")
+            except OSError:
+                raise GLUnavailableError(f"gl backend 'osmesa': libOSMesa not found; {_INSTALL_HINT['osmesa']}") from None
+        lib.OSMesaCreateContextAttribs.restype = ctypes.c_void_p
+        lib.OSMesaCreateContextAttribs.argtypes = [ctypes.POINTER(ctypes.c_int), ctypes.c_void_p]
+        lib.OSMesaMakeCurrent.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_int]
+        lib.OSMesaGetProcAddress.restype = ctypes.c_void_p
+        lib.OSMesaGetProcAddress.argtypes = [ctypes.c_char_p]
+        lib.OSMesaDestroyContext.argtypes = [ctypes.c_void_p]
+        for major, minor in ((4, 6), (4, 5), (4, 3)):
+            attrs = (ctypes.c_int * 11)(self.OSMESA_FORMAT, self.OSMESA_RGBA, self.OSMESA_PROFILE,
+                                        self.OSMESA_CORE_PROFILE, self.OSMESA_MAJOR, major,
+                                        self.OSMESA_MINOR, minor, 0, 0, 0)
+            handle = lib.OSMesaCreateContextAttribs(attrs, None)
+            if handle:
+                break
+        else:
+            raise GLUnavailableError(f"gl backend 'osmesa': could not create a GL 4.3+ core context; {_INSTALL_HINT['osmesa']}")
+        self._buffer = (ctypes.c_ubyte * 64)()
+        if not lib.OSMesaMakeCurrent(handle, self._buffer, 0x1401, 4, 4):
+            raise GLUnavailableError("gl backend 'osmesa': OSMesaMakeCurrent failed")
+        self._lib, self._handle = lib, handle
+
+    def load_opengl_function(self, name):
+        return self._lib.OSMesaGetProcAddress(name.encode()) or 0
+
+    def release(self):
+        if self._handle:
+            self._lib.OSMesaDestroyContext(self._handle)
+            self._handle = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *args):
+        return None
+
+
+@dataclass
+class GLContext:
+    """A moderngl context with what lumiscape needs to know about it."""
+
+    backend: str
+    ctx: object
+    _proc: object
+
+    def enable_clip_distances(self, count: int):
+        """glEnable(GL_CLIP_DISTANCEi) for i < count (moderngl has no flag for these)."""
+        address = self._proc(b"glEnable")
+        if not address:
+            raise GLUnavailableError(f"gl backend {self.backend!r}: glEnable not found")
+        gl_enable = ctypes.CFUNCTYPE(None, ctypes.c_uint)(address)
+        for i in range(count):
+            gl_enable(GL_CLIP_DISTANCE0 + i)
+
+    def info(self) -> dict:
+        c = self.ctx
+        return {
+            "backend": self.backend,
+            "renderer": c.info["GL_RENDERER"],
+            "vendor": c.info["GL_VENDOR"],
+            "version": c.info["GL_VERSION"],
+            "version_code": c.version_code,
+            "max_texture_size": c.info["GL_MAX_TEXTURE_SIZE"],
+            "max_viewport_dims": list(c.info["GL_MAX_VIEWPORT_DIMS"]),
+            "max_clip_distances": c.info.get("GL_MAX_CLIP_DISTANCES"),
+            "multi_draw_indirect": "GL_ARB_multi_draw_indirect" in c.extensions or c.version_code >= 430,
+        }
+
+    def release(self):
+        try:
+            self.ctx.release()
+        except Exception:  # release is best-effort at shutdown
+            pass
+
+
+def _egl_proc():
+    name = ctypes.util.find_library("EGL") or "libEGL.so.1"
+    lib = ctypes.CDLL(name)
+    lib.eglGetProcAddress.restype = ctypes.c_void_p
+    lib.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    return lib.eglGetProcAddress
+
+
+def resolve_backend(name: str | None) -> str:
+    """The backend to use: `name`, else $LUMISCAPE_GL, else 'egl'."""
+    chosen = name or os.environ.get("LUMISCAPE_GL") or "egl"
+    chosen = chosen.strip().lower()
+    if chosen not in BACKENDS:
+        raise InputError(f"gl backend {chosen!r}: expected one of {', '.join(BACKENDS)} (--gl or LUMISCAPE_GL)")
+    return chosen
+
+
+def create_context(backend: str | None = None) -> GLContext:
+    """Create a standalone OpenGL 4.3+ core context on `backend` ('egl' or 'osmesa')."""
+    import moderngl
+
+    name = resolve_backend(backend)
+    try:
+        if name == "egl":
+            try:
+                proc = _egl_proc()
+            except OSError:
+                raise GLUnavailableError(f"gl backend 'egl': libEGL not found; {_INSTALL_HINT['egl']}") from None
+            ctx = moderngl.create_context(standalone=True, backend="egl", require=REQUIRED_GL)
+        else:
+            loader = _OSMesaLoader()
+            ctx = moderngl.create_context(standalone=True, require=REQUIRED_GL, context=loader)
+            lib = loader._lib
+            proc = lib.OSMesaGetProcAddress
+    except GLUnavailableError:
+        raise
+    except ValueError as exc:  # moderngl: "Requested OpenGL version 430, got version ..."
+        raise GLUnavailableError(f"gl backend {name!r}: {exc}; OpenGL 4.3 core is needed ({_INSTALL_HINT[name]})") from None
+    except Exception as exc:
+        raise GLUnavailableError(f"gl backend {name!r} cannot start ({type(exc).__name__}: {exc}); {_INSTALL_HINT[name]}") from None
+    return GLContext(name, ctx, proc)

@@ -1,0 +1,50 @@
+"""Illuminance at calculation points from the occlusion results (paper §2.1 eq. 1, §3 (1);
+SPEC §3, §4; Table 1 rows "illuminance").
+
+Units: irradiance W/m^2 per channel (r, g, b; the channels of the seasonally corrected model
+add up to broadband W/m^2); illuminance lux through the luminous efficacies of `seasonal.py`.
+Frames: normals and directions are world unit vectors.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
+
+
+def sky_irradiance(box, visible, normals, chunk=2048) -> np.ndarray:
+    """Sky irradiance of eq. 1 (paper §2.1): ``E = sum_i H_i C_i cos(phi_i)``, W/m^2 per channel.
+
+    visible: (p, n) H_i in [0, 1] (fractional with supersampled coverage); normals: (p, 3)
+    unit surface normals. ``C_i cos(phi_i)`` is ``max(0, n . G_i)`` with G_i the element's
+    cosine moment (`parallelepiped`): elements behind the surface give nothing.
+    """
+    visible = np.asarray(visible, dtype=np.float64)
+    normals = np.asarray(normals, dtype=np.float64)
+    out = np.empty((len(normals), 3))
+    for s in range(0, len(normals), chunk):
+        cosw = np.einsum("pk,eck->pec", normals[s:s + chunk], box.G)
+        np.maximum(cosw, 0.0, out=cosw)
+        out[s:s + chunk] = np.einsum("pe,pec->pc", visible[s:s + chunk], cosw)
+    return out
+
+
+def sun_visible_fraction(box, sun_visible) -> np.ndarray:
+    """Visible fraction of the sun disc per channel (p, 3) from layer 3 (paper §3 (1)).
+
+    sun_visible: (p, k) unoccluded share of each layer-3 element inside the disc; the
+    elements' weights (uniform, or limb-darkened per channel) sum to 1.
+    """
+    return np.asarray(sun_visible, dtype=np.float64) @ box.sun_weight
+
+
+def sun_irradiance(direct_normal, sun_direction, normals, fraction) -> np.ndarray:
+    """Direct irradiance (p, 3), W/m^2: the unoccluded parallel beam from the sun's centre,
+    ``I_DS max(0, n . s)``, times the disc's visible fraction (the penumbra, §3 (1))."""
+    cos_i = np.clip(np.asarray(normals, float) @ np.asarray(sun_direction, float), 0.0, None)
+    return fraction * cos_i[:, None] * np.asarray(direct_normal, float)[None, :]
+
+
+def illuminance_lux(E_sky, E_sun) -> np.ndarray:
+    """Illuminance (lux) from broadband sky and sun irradiance (W/m^2), Littlefair (1985) efficacies."""
+    return EFFICACY_SKY_LM_PER_W * np.asarray(E_sky) + EFFICACY_BEAM_LM_PER_W * np.asarray(E_sun)

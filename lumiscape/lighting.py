@@ -1,0 +1,104 @@
+"""Sun and sky for one moment, with the box and the seasonal correction applied
+(SPEC §2, §3; paper §2.1 (1), §5; Table 1 row "sky luminance distribution").
+
+`Illumination` holds everything later steps need: the sun, the sky model (tabulated once per
+sun position), the receiving parallelepiped with coefficients already scaled by ``s_sky``,
+and the corrected direct normal irradiance per channel (``s_sun I'_DS``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .atmosphere import SkyRadianceTable
+from .errors import InputError
+from .parallelepiped import BoxSettings, ReceivingBox, build_box
+from .seasonal import (LOW_SUN_GUARD_DEG, SeasonalCorrection, bouguer_direct_normal,
+                       nagata_sky_horizontal, resolve_transmittance, seasonal_factors)
+from .skymodels import make_sky_model
+from .sun import SunPosition
+
+
+@dataclass
+class Illumination:
+    """Sun and sky of one moment. Radiances W m^-2 sr^-1, irradiances W m^-2, per channel.
+
+    box: coefficients C and G already multiplied by ``sky_scale``; direct_normal: the sun's
+    corrected direct normal irradiance (3,) (zero with the sun down); model_direct_normal and
+    model_sky_horizontal: the model's own values before correction (eqs. 5, 6).
+    """
+
+    sun: SunPosition
+    model: object
+    radiance_table: object
+    box: ReceivingBox
+    direct_normal: np.ndarray
+    sky_scale: float
+    sun_scale: float
+    correction: SeasonalCorrection | None
+    model_direct_normal: np.ndarray
+    model_sky_horizontal: np.ndarray
+
+    def sky_radiance(self, directions) -> np.ndarray:
+        """Corrected sky radiance (n, 3) toward world directions (0 below the horizon)."""
+        return self.sky_scale * self.radiance_table.radiance(directions)
+
+    @property
+    def sun_up(self) -> bool:
+        return bool(self.direct_normal.sum() > 0.0)
+
+    def horizontal_global(self) -> float:
+        """Unoccluded horizontal global irradiance, broadband W/m^2 (corrected)."""
+        sky = float(self.box.horizontal_sky_irradiance().sum())
+        return sky + float(self.direct_normal.sum()) * max(0.0, float(self.sun.direction[2]))
+
+
+def _radiance_source(model, sun):
+    if getattr(model, "physical", False):
+        return SkyRadianceTable(model, sun.direction)
+    return model  # analytic standard skies are cheap to evaluate directly
+
+
+def _model_sums(sun, atmosphere, elevation, settings):
+    model = make_sky_model(atmosphere, sun, elevation)
+    table = _radiance_source(model, sun)
+    box = build_box(settings, sun, table.radiance)
+    return model, table, box, model.direct_normal(), box.horizontal_sky_irradiance()
+
+
+def build_illumination(sun: SunPosition, atmosphere: dict, box_settings: BoxSettings, latitude, longitude,
+                       month: int, elevation=0.0, correct: bool | None = None) -> Illumination:
+    """Sun, sky, box and correction for one moment.
+
+    atmosphere: the scene's ``[atmosphere]`` table. correct: apply the seasonal correction
+    (default: for physical skies only, unless ``seasonal_correction = false``).
+    """
+    model, table, box, direct, sky_h = _model_sums(sun, atmosphere, elevation, box_settings)
+    if correct is None:
+        correct = bool(atmosphere.get("seasonal_correction", True))
+        if not isinstance(atmosphere.get("seasonal_correction", True), bool):
+            raise InputError(f"atmosphere.seasonal_correction = {atmosphere['seasonal_correction']!r}: expected true or false")
+    correct = correct and getattr(model, "physical", False)
+    correction = None
+    s_sun = s_sky = 1.0
+    if correct:
+        P, source = resolve_transmittance(atmosphere, latitude, longitude, month)
+        guard = None
+        if 0.0 < sun.altitude_deg < LOW_SUN_GUARD_DEG:
+            low = SunPosition(LOW_SUN_GUARD_DEG, sun.azimuth_deg, sun.distance_au)
+            *_, g_direct, g_sky = _model_sums(low, atmosphere, elevation, box_settings)
+            guard = (float(g_direct.sum()), float(g_sky.sum()))
+        correction = seasonal_factors(P, source, sun.altitude_deg, sun.distance_au,
+                                      float(direct.sum()), float(sky_h.sum()), guard)
+        if correction.s_sun is not None:
+            s_sun, s_sky = correction.s_sun, correction.s_sky
+    if sun.altitude_deg <= 0.0:
+        s_sun = 0.0  # no sun terms below the horizon (SPEC §8); the twilight sky stays uncorrected
+    box.C = box.C * s_sky
+    box.G = box.G * s_sky
+    return Illumination(sun, model, table, box, s_sun * np.asarray(direct, float), s_sky, s_sun,
+                        correction, np.asarray(direct, float), np.asarray(sky_h, float))
+
+
+__all__ = ["Illumination", "build_illumination", "bouguer_direct_normal", "nagata_sky_horizontal"]

@@ -1,0 +1,277 @@
+"""GL occlusion passes: which box elements each calculation point sees (SPEC §4; paper
+§2.1 (2), §3, Table 1 rows "occlusion test").
+
+For every calculation point and every view volume of the receiving parallelepiped (the
+faces of layer 1, layer 2 and layer 3), the eye is the (lifted) point, the volume's window is
+a tile of one framebuffer, the candidate triangles are drawn and the coverage is read back:
+``H_i = 1 - coverage`` of element i. Many points' tiles fill one framebuffer ("batch"); each
+(point, volume) tile is one command of one ``glMultiDrawElementsIndirect`` whose
+``baseInstance`` selects the tile's eye, window and receiver plane, and whose index range is
+the tile's candidate list (every triangle for the conventional method). Python loops over
+batches only.
+
+Frames and units: positions are metres in the scene frame (world minus the scene origin,
+see `scene.Scene.origin`), float32 on the GPU; directions are world unit vectors.
+
+Receiver handling: the eye is the point lifted along its normal by a scale-aware offset
+(`lift_offset`); fragments behind the receiver's tangent plane are discarded in the fragment
+shader (they cannot hide a direction that lights the receiver); the near plane sits at a
+quarter of the lift so that occluders touching the receiver are still drawn.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .gl.shaders import program
+
+#: Triangle-tile pairs per indirect draw call: keeps calls short (progress, watchdogs).
+WORK_PER_CALL = 40_000_000
+
+
+def lift_offset(scene_radius_m: float) -> float:
+    """Offset (m) by which a calculation point is lifted off its surface.
+
+    Scale-aware: 2e-6 of the scene radius (about 16 float32 ulps of the largest scene-frame
+    coordinate, so the lifted eye is always resolvably off its own plane), never below 1 um.
+    """
+    return max(2e-6 * float(scene_radius_m), 1e-6)
+
+
+@dataclass
+class TileLayout:
+    """Where each active view volume of one point's block lies, in pixels.
+
+    volumes: indices into box.volumes that are drawn; offsets (n, 2) pixel origin of each
+    volume's tile inside the block; sizes (n, 2) tile size (width, height); block (w, h).
+    """
+
+    volumes: list
+    offsets: np.ndarray
+    sizes: np.ndarray
+    block: tuple
+    supersample: int
+
+
+def make_layout(box, active_volumes, supersample: int) -> TileLayout:
+    """Lay the active volumes of one point side by side in a row (one block per point)."""
+    k = supersample
+    sizes = np.array([[box.volumes[v].n_i * k, box.volumes[v].n_j * k] for v in active_volumes], dtype=np.int64)
+    offsets = np.zeros_like(sizes)
+    if len(sizes):
+        offsets[1:, 0] = np.cumsum(sizes[:-1, 0])
+    block = (int(sizes[:, 0].sum()) if len(sizes) else 1, int(sizes[:, 1].max()) if len(sizes) else 1)
+    return TileLayout(list(active_volumes), offsets, sizes, block, k)
+
+
+class OcclusionRenderer:
+    """Draws candidate triangles into view-volume tiles and reads back the coverage.
+
+    gl: a `GLContext`; box: a `ReceivingBox`; vertices (V, 3) scene-frame metres; triangles
+    (T, 3) vertex indices; volumes: indices into box.volumes drawn by this renderer (the sky's
+    volumes for the skylight pass, layer 3 for the direct-light pass). supersample: each
+    element drawn as k x k pixels (H fractional).
+    """
+
+    def __init__(self, gl, box, vertices, triangles, volumes, supersample=1, framebuffer_size=None,
+                 near=0.0):
+        self.gl, self.ctx, self.box = gl, gl.ctx, box
+        self.near = float(near)
+        self.k = int(supersample)
+        active = list(volumes)
+        self.layout = make_layout(box, active, self.k)
+        self.slot_of_volume = {v: s for s, v in enumerate(active)}
+        limit = min(int(self.ctx.info["GL_MAX_TEXTURE_SIZE"]), 4096)
+        self.fb_width = int(framebuffer_size or limit)
+        self.fb_width = max(self.fb_width, self.layout.block[0])
+        self.blocks_per_row = self.fb_width // self.layout.block[0]
+        self.max_rows = max(1, (framebuffer_size or limit) // self.layout.block[1])
+        self.points_per_batch = self.blocks_per_row * self.max_rows
+        self.n_triangles = int(len(triangles))
+
+        self.prog = program(self.ctx, "occlusion")
+        proj = np.zeros((8, 3, 3), dtype="f4")
+        for v in active:
+            # GLSL mat3 is column-major: upload the transpose so that M * q gives rows . q.
+            proj[self.slot_of_volume[v]] = box.volumes[v].projection().T
+        self.prog["projections"].write(proj.tobytes())
+        self.vbo = self.ctx.buffer(np.ascontiguousarray(vertices, dtype="f4").tobytes() or b"\0" * 12)
+        self.full_indices = np.ascontiguousarray(triangles, dtype="u4").ravel()
+        self.ibo = self.ctx.buffer(self.full_indices.tobytes() or b"\0" * 12, dynamic=True)
+        self.instance = self.ctx.buffer(reserve=16 * 12, dynamic=True)
+        self.indirect = self.ctx.buffer(reserve=20, dynamic=True)
+        self._make_vao()
+        self._element_offsets()
+        self._fbo = None
+        self._fb_height = 0
+
+    def _make_vao(self):
+        self.vao = self.ctx.vertex_array(
+            self.prog, [(self.vbo, "3f", "in_position"),
+                        (self.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
+            index_buffer=self.ibo, index_element_size=4)
+
+    def _element_offsets(self):
+        """Pixel offsets (relative to a block's origin, as dy * fb_width + dx) of every element."""
+        box, k, lay = self.box, self.k, self.layout
+        sub = np.arange(k)
+        dx, dy = np.meshgrid(sub, sub, indexing="ij")
+        dx, dy = dx.ravel(), dy.ravel()
+
+        def offsets(vol_idx, ci, cj):
+            slot = np.array([self.slot_of_volume.get(int(v), -1) for v in vol_idx])
+            ox = np.where(slot >= 0, lay.offsets[np.maximum(slot, 0), 0], 0)
+            px = ox[:, None] + ci[:, None] * k + dx[None, :]
+            py = cj[:, None] * k + dy[None, :]
+            flat = (py * self.fb_width + px).astype(np.int64)
+            flat[slot < 0] = 0  # not drawn by this renderer: read anywhere, then forced to 1
+            return flat, slot
+
+        self.sky_offsets, self.sky_slot = offsets(box.volume_index, box.cell_i, box.cell_j)
+        self.sun_offsets, sun_slot = offsets(np.full(len(box.sun_cell_i), box.sun_volume), box.sun_cell_i, box.sun_cell_j)
+        self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
+
+    def _framebuffer(self, height):
+        if self._fbo is None or self._fb_height < height:
+            if self._fbo is not None:
+                self._fbo.release()
+                self._tex.release()
+            self._tex = self.ctx.texture((self.fb_width, height), 1, dtype="f1")
+            self._fbo = self.ctx.framebuffer(color_attachments=[self._tex])
+            self._fb_height = height
+        return self._fbo
+
+    def render(self, eyes, normals, tile_mask, draw_lists=None):
+        """Occlusion of every point's view volumes, all batches; see `render_batches`.
+
+        Returns (H (P, n_sky) float32, sun_visible (P, n_sun) float32, stats dict).
+        """
+        P = len(eyes)
+        H = np.ones((P, len(self.box.C)), dtype=np.float32)
+        S = np.ones((P, len(self.box.sun_cell_i)), dtype=np.float32)
+        for part, h, s in self.render_batches(eyes, normals, tile_mask, draw_lists):
+            H[part], S[part] = h, s
+        return H, S, self.stats
+
+    def render_batches(self, eyes, normals, tile_mask, draw_lists=None):
+        """Yield (slice, H, sun_visible) per batch of points that fills one framebuffer.
+
+        eyes (P, 3) scene-frame metres (already lifted); normals (P, 3) world unit normals
+        (zeros: no receiver plane); tile_mask (P, n_slots) bool: which (point, volume slot)
+        tiles to draw (the others read as unoccluded).
+        draw_lists: None (every triangle in every tile: the conventional method) or a callable
+        ``(point_indices, volumes) -> (indices uint32, starts, counts)`` giving each tile's
+        candidate triangle vertex indices (3 per triangle) as ranges of one array.
+        H (b, n_sky): 1 - coverage of every sky element (1 for elements this renderer does not
+        draw); sun_visible (b, n_sun): the same for layer-3 elements inside the disc.
+        """
+        eyes = np.asarray(eyes, dtype=np.float64)
+        normals = np.asarray(normals, dtype=np.float64)
+        self.stats = {"tiles": 0, "triangle_tiles": 0, "batches": 0}
+        for start in range(0, len(eyes), self.points_per_batch):
+            stop = min(len(eyes), start + self.points_per_batch)
+            h, s, st = self._batch(eyes[start:stop], normals[start:stop], tile_mask[start:stop],
+                                   np.arange(start, stop), draw_lists)
+            for key in ("tiles", "triangle_tiles"):
+                self.stats[key] += st[key]
+            self.stats["batches"] += 1
+            yield slice(start, stop), h, s
+
+    def _batch(self, eyes, normals, tile_mask, point_ids, draw_lists):
+        lay, n = self.layout, len(eyes)
+        rows = -(-n // self.blocks_per_row)
+        height = rows * lay.block[1]
+        fbo = self._framebuffer(self.max_rows * lay.block[1])
+        pi, slot = np.nonzero(tile_mask)
+        block_x = (pi % self.blocks_per_row) * lay.block[0]
+        block_y = (pi // self.blocks_per_row) * lay.block[1]
+        tile_x = block_x + lay.offsets[slot, 0]
+        tile_y = block_y + lay.offsets[slot, 1]
+        W, Hf = float(self.fb_width), float(self._fb_height)
+        records = np.zeros((len(pi), 12), dtype="f4")
+        records[:, 0:3] = eyes[pi]
+        records[:, 3] = slot
+        records[:, 4] = (tile_x + lay.sizes[slot, 0] / 2.0) / W * 2.0 - 1.0
+        records[:, 5] = (tile_y + lay.sizes[slot, 1] / 2.0) / Hf * 2.0 - 1.0
+        records[:, 6] = lay.sizes[slot, 0] / W
+        records[:, 7] = lay.sizes[slot, 1] / Hf
+        records[:, 8:11] = normals[pi]
+        if draw_lists is None:
+            starts = np.zeros(len(pi), dtype=np.int64)
+            counts = np.full(len(pi), len(self.full_indices), dtype=np.int64)
+        else:
+            volumes = np.asarray(lay.volumes)[slot]
+            indices, starts, counts = draw_lists(point_ids[pi], volumes)
+            data = np.ascontiguousarray(indices, dtype="u4").tobytes()
+            if len(data) > self.ibo.size:
+                self.ibo.release()
+                self.ibo = self.ctx.buffer(reserve=int(len(data) * 1.25) + 12, dynamic=True)
+                self._rebuild_vao()
+            if data:
+                self.ibo.write(data)
+        keep = counts > 0
+        commands = np.zeros((int(keep.sum()), 5), dtype="u4")
+        commands[:, 0] = counts[keep]
+        commands[:, 1] = 1
+        commands[:, 2] = starts[keep]
+        commands[:, 4] = np.nonzero(keep)[0]
+        self._upload(records, commands)
+
+        fbo.use()
+        fbo.viewport = (0, 0, self.fb_width, self._fb_height)
+        fbo.clear(0.0, 0.0, 0.0, 0.0)
+        self.ctx.disable(self.ctx.DEPTH_TEST | self.ctx.CULL_FACE | self.ctx.BLEND)
+        self.gl.enable_clip_distances(5)
+        self.prog["near"].value = float(self.near)
+        work = commands[:, 0].astype(np.int64) // 3
+        bounds = _split_by_work(work, WORK_PER_CALL)
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            self.vao.render_indirect(self.indirect, mode=self.ctx.TRIANGLES, count=int(b - a), first=int(a))
+        raw = fbo.read(viewport=(0, 0, self.fb_width, height), components=1, dtype="f1")
+        image = np.frombuffer(raw, dtype=np.uint8)
+        local = np.arange(n)
+        base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
+                + (local % self.blocks_per_row) * lay.block[0])
+        cover = image[base[:, None, None] + self.sky_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
+        H = 1.0 - cover
+        drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
+        H[~drawn_sky] = 1.0
+        if self.sun_slot >= 0 and len(self.sun_offsets):
+            sun_cover = image[base[:, None, None] + self.sun_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
+            S = 1.0 - sun_cover
+            S[~tile_mask[:, self.sun_slot]] = 1.0
+        else:
+            S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
+        return H, S, {"tiles": int(len(commands)), "triangle_tiles": int(work.sum())}
+
+    def _rebuild_vao(self):
+        self.vao.release()
+        self._make_vao()
+
+    def _upload(self, records, commands):
+        for name, array in (("instance", records), ("indirect", commands)):
+            data = array.tobytes()
+            buf = getattr(self, name)
+            if len(data) > buf.size:
+                buf.release()
+                buf = self.ctx.buffer(reserve=int(len(data) * 1.25) + 64, dynamic=True)
+                setattr(self, name, buf)
+                if name == "instance":
+                    self._rebuild_vao()
+            if data:
+                buf.write(data)
+
+    def release(self):
+        for obj in (self.vao, self.vbo, self.ibo, self.instance, self.indirect, self._fbo):
+            if obj is not None:
+                obj.release()
+
+
+def _split_by_work(work, limit):
+    """Command boundaries so that each call draws about `limit` triangle-tiles at most."""
+    if len(work) == 0:
+        return np.array([0])
+    cum = np.cumsum(work)
+    cuts = np.searchsorted(cum, np.arange(limit, cum[-1], limit), side="left") + 1
+    return np.unique(np.concatenate([[0], cuts, [len(work)]]))

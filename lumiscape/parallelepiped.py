@@ -1,0 +1,320 @@
+"""The multi-layer receiving parallelepiped and its contribution coefficients (SPEC §3;
+paper §2.1, §3, Fig. 1).
+
+Frame of the box (world vectors): ``w = s`` toward the sun; ``v`` the upward direction in
+the sun's vertical plane, ``(-sin(alt) sin(az), -sin(alt) cos(az), cos(alt))``; ``u = v x w``.
+Built from the altitude and azimuth angles rather than by normalising a cross product, the
+frame has no singularity at the zenith, and it keeps the box symmetric about the sun's
+vertical plane, as the sky is.
+
+Box: centred at the calculation point, half extents ``(a, a, 1)`` along ``(u, v, w)``, ``a`` =
+`half_width` (a cube for a = 1). Volumes ("view volumes" of the paper):
+
+- five layer-1 faces other than the top (``+u, -u, +v, -v, bottom``), each a uniform grid
+  in its plane, with a density set once per sun position by `side_rule` (below);
+- the top, ``N1 x N1``, whose central ``Nc x Nc`` elements are replaced by
+- layer 2, ``N2 x N2`` finer elements over that core;
+- layer 3, ``N3 x N3`` elements whose inscribed circle has the sun's angular radius; only
+  elements with their centre inside it carry the sun (their count gives the visible fraction).
+
+Side-face density, `side_rule`:
+- ``"energy"`` (default): each face gets about as many elements as its share of sky energy
+  would give at the top's mean energy per element, ``T = E_face / e_top`` with
+  ``e_top = E_top / N1^2``, clamped so elements are at most 2x and at least 1/4 the top's mean
+  solid angle. Computed once per sun position from a coarse probe of the sky (16 x 16 cells a
+  face). Goal (§3): energy per element as even as possible, without starving the horizon,
+  where buildings stand.
+- ``"uniform"``: the top's mean solid angle per element everywhere.
+
+Coefficients (§2.1 (1)): ``C_i = sum over m x m sub-cells of L(d_sub) dOmega_sub``, the sky
+radiance toward each sub-cell's mean direction times its exact solid angle, with nothing but
+the ground present. Elements straddling the horizon are clipped exactly to the upper
+half-space (the ground occludes everything below it): only their part above the horizon
+counts, with its exact solid angle and cosine moment; elements wholly below carry 0.
+Alongside ``C_i`` each element carries its cosine moment per channel,
+``G_i = sum L(d_sub) M_sub`` (W/m^2, a vector; ``M`` = integral of d over the sub-cell), so
+that eq. 1's ``C_i cos(phi_i)`` is ``n . G_i``: exact for a uniform sky, and the radiance-weighted
+mean direction otherwise. Units: C in W m^-2 (per channel), solid angles in sr.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError, require_range
+from .spherical import clip_quads_above, polygon_moment, polygon_solid_angle, rectangle_solid_angle
+
+SIDE_RULES = ("energy", "uniform")
+UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class BoxSettings:
+    """Element grid of the receiving parallelepiped. See the module docstring."""
+
+    N1: int = 11
+    Nc: int = 3
+    N2: int = 9
+    N3: int = 9
+    half_width: float = 1.0
+    side_rule: str = "energy"
+    subcells: int = 4
+    limb_darkening: bool = False
+
+    def __post_init__(self):
+        require_range("render.N1", self.N1, 1, 101, integer=True, odd=True)
+        require_range("render.Nc", self.Nc, 1, 99, integer=True, odd=True)
+        require_range("render.N2", self.N2, 1, 101, integer=True, odd=True)
+        require_range("render.N3", self.N3, 1, 101, integer=True, odd=True)
+        if self.Nc >= self.N1:
+            raise InputError(f"render.Nc = {self.Nc}: must be smaller than render.N1 = {self.N1}")
+        require_range("render.box_half_width", self.half_width, 0.2, 5.0)
+        require_range("render.subcells", self.subcells, 1, 16, integer=True)
+        if self.side_rule not in SIDE_RULES:
+            raise InputError(f"render.side_rule = {self.side_rule!r}: expected one of {', '.join(SIDE_RULES)}")
+
+
+def box_frame(altitude_deg, azimuth_deg):
+    """(u, v, w) world unit vectors of the box for a sun at altitude and azimuth (degrees)."""
+    alt, az = np.radians(altitude_deg), np.radians(azimuth_deg)
+    w = np.array([np.cos(alt) * np.sin(az), np.cos(alt) * np.cos(az), np.sin(alt)])
+    v = np.array([-np.sin(alt) * np.sin(az), -np.sin(alt) * np.cos(az), np.cos(alt)])
+    u = np.cross(v, w)
+    return u, v, w
+
+
+@dataclass
+class Volume:
+    """One view volume: a rectangular window in a plane at `distance` along `axis` from the eye.
+
+    axis, e_i, e_j: world unit vectors (outward normal and in-plane axes); half_i, half_j:
+    half extents of the window in its plane (box units); n_i, n_j: element grid.
+    layer: 1 (faces), 2 (near the sun) or 3 (the sun).
+    """
+
+    name: str
+    axis: np.ndarray
+    e_i: np.ndarray
+    e_j: np.ndarray
+    half_i: float
+    half_j: float
+    distance: float
+    n_i: int
+    n_j: int
+    layer: int
+
+    def projection(self) -> np.ndarray:
+        """3x3 world -> homogeneous window coords: (x, y, w) with x/w, y/w in [-1, 1] inside."""
+        return np.stack([self.e_i * (self.distance / self.half_i),
+                         self.e_j * (self.distance / self.half_j), self.axis])
+
+    def cell_edges(self):
+        xs = np.linspace(-self.half_i, self.half_i, self.n_i + 1)
+        ys = np.linspace(-self.half_j, self.half_j, self.n_j + 1)
+        return xs, ys
+
+    def point(self, x, y):
+        """World vectors (from the eye) of window coordinates x, y (broadcast)."""
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        return (self.distance * self.axis + x[..., None] * self.e_i + y[..., None] * self.e_j)
+
+
+def _face_volumes(frame, a, counts):
+    u, v, w = frame
+    spec = {  # name: (axis, e_i, e_j, half_i, half_j, distance)
+        "top": (w, u, v, a, a, 1.0), "bottom": (-w, u, v, a, a, 1.0),
+        "+u": (u, v, w, a, 1.0, a), "-u": (-u, v, w, a, 1.0, a),
+        "+v": (v, u, w, a, 1.0, a), "-v": (-v, u, w, a, 1.0, a),
+    }
+    return [Volume(name, *spec[name], *counts[name], layer=1) for name in spec]
+
+
+def _grid_counts(target, half_i, half_j):
+    n_i = max(1, int(round(np.sqrt(target * half_i / half_j))))
+    n_j = max(1, int(round(target / n_i)))
+    return n_i, n_j
+
+
+@dataclass
+class ReceivingBox:
+    """The box for one sun position with every element's geometry and coefficients.
+
+    Element arrays (over sky elements of all layer-1 faces, the top's core excluded, and
+    layer 2), in world frame:
+      volume_index, cell_i, cell_j (int); direction (n, 3) unit centre direction;
+      solid_angle (n,) sr, unclipped; C (n, 3) W/m^2; G (n, 3 channels, 3 xyz) W/m^2.
+    Sun arrays (layer 3 elements inside the disc): sun_cell_i, sun_cell_j, sun_weight (k, 3),
+    each channel summing to 1.
+    """
+
+    settings: BoxSettings
+    frame: tuple
+    volumes: list
+    volume_index: np.ndarray
+    cell_i: np.ndarray
+    cell_j: np.ndarray
+    direction: np.ndarray
+    solid_angle: np.ndarray
+    C: np.ndarray
+    G: np.ndarray
+    sun_volume: int
+    sun_cell_i: np.ndarray
+    sun_cell_j: np.ndarray
+    sun_weight: np.ndarray
+    sun_radius_rad: float
+    info: dict = field(default_factory=dict)
+
+    @property
+    def sky_mask(self) -> np.ndarray:
+        """Elements that carry sky energy (drawn in the occlusion passes)."""
+        return self.C.sum(axis=1) > 0.0
+
+    def horizontal_sky_irradiance(self) -> np.ndarray:
+        """Eq. 6 per channel: sum_i C_i cos(phi_i) from the zenith, W/m^2 (unoccluded)."""
+        return np.clip(self.G[:, :, 2], 0.0, None).sum(axis=0)
+
+    @property
+    def sky_volumes(self) -> list:
+        """Indices of the volumes that hold at least one sky-carrying element."""
+        return sorted(set(self.volume_index[self.sky_mask].tolist()))
+
+    def volume_corners(self, index) -> np.ndarray:
+        """(4, 3) world vectors from the box centre to the corners of a volume's window."""
+        vol = self.volumes[index]
+        hi, hj = vol.half_i, vol.half_j
+        return vol.point(np.array([-hi, hi, hi, -hi]), np.array([-hj, -hj, hj, hj]))
+
+    def volumes_in_front(self, normals, volumes) -> np.ndarray:
+        """(p, len(volumes)) bool: some part of the volume's window lies in front of the plane
+        through the box centre with normal n (the window is convex, so its corners decide).
+        Zero normals mean "no receiver plane": everything is in front."""
+        normals = np.asarray(normals, dtype=float)
+        corners = np.stack([self.volume_corners(v) for v in volumes])  # (n, 4, 3)
+        front = np.einsum("pk,nck->pnc", normals, corners).max(axis=2) > 0.0
+        return front | (np.abs(normals).sum(axis=1) == 0)[:, None]
+
+
+def _element_coefficients(vol, xs, ys, radiance, m):
+    """C (n, 3), G (n, 3, 3) of the grid cells of `vol` spanned by edges xs, ys (subdivided m x m)."""
+    nx, ny = len(xs) - 1, len(ys) - 1
+    fx = np.linspace(0, 1, m + 1)
+    sx = xs[:-1, None] + (xs[1:] - xs[:-1])[:, None] * fx  # (nx, m+1)
+    sy = ys[:-1, None] + (ys[1:] - ys[:-1])[:, None] * fx
+    x0, x1 = sx[:, None, :-1, None], sx[:, None, 1:, None]
+    y0, y1 = sy[None, :, None, :-1], sy[None, :, None, 1:]
+    shape = (nx, ny, m, m)
+    x0, x1, y0, y1 = (np.broadcast_to(t, shape) for t in (x0, x1, y0, y1))
+    quads = np.stack([vol.point(x0, y0), vol.point(x1, y0), vol.point(x1, y1), vol.point(x0, y1)], axis=-2)
+    polys, kept = clip_quads_above(quads.reshape(-1, 4, 3), UP)
+    omega = np.where(kept, polygon_solid_angle(polys), 0.0)
+    moment = np.where(kept[:, None], polygon_moment(polys), 0.0)
+    norm = np.linalg.norm(moment, axis=1)
+    kept &= norm > 0.0  # slivers that only touch the horizon carry nothing
+    mean_dir = np.where(kept[:, None], moment / np.maximum(norm, 1e-300)[:, None], UP)
+    omega = np.where(kept, omega, 0.0)
+    rad = np.where(kept[:, None], radiance(mean_dir), 0.0)
+    C = (rad * omega[:, None]).reshape(nx, ny, m * m, 3).sum(2)
+    G = (rad[:, :, None] * moment[:, None, :]).reshape(nx, ny, m * m, 3, 3).sum(2)
+    return C.reshape(-1, 3), G.reshape(-1, 3, 3)
+
+
+def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
+    """Build the receiving parallelepiped for `sun` (a `SunPosition`) and a sky radiance function.
+
+    radiance(directions (n, 3)) -> (n, 3) W m^-2 sr^-1; 0 below the horizon.
+    """
+    st = settings
+    frame = box_frame(sun.altitude_deg, sun.azimuth_deg)
+    u, v, w = frame
+    a = st.half_width
+    n1 = st.N1
+    top = Volume("top", w, u, v, a, a, 1.0, n1, n1, 1)
+    xs_top, _ = top.cell_edges()
+    C_top, G_top = _element_coefficients(top, xs_top, xs_top, radiance, st.subcells)
+    ci = np.repeat(np.arange(n1), n1)
+    cj = np.tile(np.arange(n1), n1)
+    lo, hi = (n1 - st.Nc) // 2, (n1 + st.Nc) // 2
+    ring = ~((ci >= lo) & (ci < hi) & (cj >= lo) & (cj < hi))
+    a2 = a * st.Nc / n1
+    layer2 = Volume("layer2", w, u, v, a2, a2, 1.0, st.N2, st.N2, 2)
+    e2x, e2y = layer2.cell_edges()
+    C_l2, G_l2 = _element_coefficients(layer2, e2x, e2y, radiance, st.subcells)
+
+    omega_top = float(rectangle_solid_angle(-a, a, -a, a, 1.0))
+    mean_omega = omega_top / n1 ** 2
+    e_top = (C_top[ring].sum() + C_l2.sum()) / n1 ** 2
+    probe = _face_volumes(frame, a, {k: (16, 16) for k in ("top", "bottom", "+u", "-u", "+v", "-v")})
+    counts = {"top": (n1, n1)}
+    for vol in probe[1:]:
+        xs, ys = vol.cell_edges()
+        omega_face = float(rectangle_solid_angle(-vol.half_i, vol.half_i, -vol.half_j, vol.half_j, vol.distance))
+        if st.side_rule == "uniform" or e_top <= 0:
+            target = omega_face / mean_omega
+        else:
+            energy = _element_coefficients(vol, xs, ys, radiance, 1)[0].sum()
+            target = np.clip(energy / e_top, omega_face / (2.0 * mean_omega), 4.0 * omega_face / mean_omega)
+        counts[vol.name] = _grid_counts(target, vol.half_i, vol.half_j)
+    faces = _face_volumes(frame, a, counts)
+    volumes = faces + [layer2]
+
+    parts = {k: [] for k in ("vol", "ci", "cj", "C", "G", "omega", "dir")}
+
+    def add(index, vol, C, G, keep=None):
+        ii = np.repeat(np.arange(vol.n_i), vol.n_j)
+        jj = np.tile(np.arange(vol.n_j), vol.n_i)
+        xs, ys = vol.cell_edges()
+        omega = rectangle_solid_angle(xs[ii], xs[ii + 1], ys[jj], ys[jj + 1], vol.distance)
+        centre = vol.point(0.5 * (xs[ii] + xs[ii + 1]), 0.5 * (ys[jj] + ys[jj + 1]))
+        keep = np.ones(len(ii), bool) if keep is None else keep
+        for key, val in (("vol", np.full(keep.sum(), index)), ("ci", ii[keep]), ("cj", jj[keep]),
+                         ("C", C[keep]), ("G", G[keep]), ("omega", omega[keep]),
+                         ("dir", centre[keep] / np.linalg.norm(centre[keep], axis=1, keepdims=True))):
+            parts[key].append(val)
+
+    add(0, faces[0], C_top, G_top, ring)
+    for index, vol in enumerate(faces[1:], start=1):
+        xs, ys = vol.cell_edges()
+        C, G = _element_coefficients(vol, xs, ys, radiance, st.subcells)
+        add(index, vol, C, G)
+    add(len(faces), layer2, C_l2, G_l2)
+
+    # Layer 3: the sun. Inscribed circle of angular radius r_sun on the plane at distance 1.
+    r_sun = float(sun.angular_radius)
+    h3 = np.tan(r_sun)
+    layer3 = Volume("layer3", w, u, v, h3, h3, 1.0, st.N3, st.N3, 3)
+    volumes.append(layer3)
+    xs, ys = layer3.cell_edges()
+    cx, cy = 0.5 * (xs[1:] + xs[:-1]), 0.5 * (ys[1:] + ys[:-1])
+    X, Y = np.meshgrid(cx, cy, indexing="ij")
+    rho = np.hypot(X, Y) / h3
+    inside = rho <= 1.0 + 1e-12
+    si, sj = np.nonzero(inside)
+    weight = np.ones((len(si), 3))
+    if st.limb_darkening:
+        weight = limb_darkening(np.sqrt(np.clip(1.0 - rho[inside] ** 2, 0.0, 1.0)))
+    weight = weight / weight.sum(axis=0, keepdims=True)
+
+    box = ReceivingBox(
+        settings=st, frame=frame, volumes=volumes,
+        volume_index=np.concatenate(parts["vol"]).astype(np.int32),
+        cell_i=np.concatenate(parts["ci"]).astype(np.int32), cell_j=np.concatenate(parts["cj"]).astype(np.int32),
+        direction=np.concatenate(parts["dir"]), solid_angle=np.concatenate(parts["omega"]),
+        C=np.concatenate(parts["C"]), G=np.concatenate(parts["G"]),
+        sun_volume=len(volumes) - 1, sun_cell_i=si.astype(np.int32), sun_cell_j=sj.astype(np.int32),
+        sun_weight=weight, sun_radius_rad=r_sun,
+    )
+    box.info = {"counts": counts, "elements": int(len(box.C)), "sky_elements": int(box.sky_mask.sum()),
+                "sun_elements": int(len(si))}
+    return box
+
+
+#: Quadratic limb-darkening coefficients (u, v) per channel at 680, 550, 440 nm (PHYSICS.md).
+LIMB_DARKENING_UV = np.array([[0.775, -0.194], [0.914, -0.215], [0.975, -0.149]])
+
+
+def limb_darkening(mu):
+    """Relative disc radiance I(mu)/I(1) = 1 - u(1 - mu) - v(1 - mu^2), (k, 3) per channel."""
+    mu = np.asarray(mu, dtype=float)[:, None]
+    u, v = LIMB_DARKENING_UV[:, 0], LIMB_DARKENING_UV[:, 1]
+    return 1.0 - u * (1.0 - mu) - v * (1.0 - mu * mu)

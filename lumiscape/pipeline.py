@@ -1,0 +1,294 @@
+"""The render pipeline, one way through (SPEC §4-§7): scene -> sun and sky -> receiving
+parallelepiped -> candidate culling -> GL occlusion passes -> illuminance -> shading ->
+image and numbers. Times are kept in the rows of the paper's Table 1.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import Camera
+from .errors import InputError, require_range
+from .illuminance import illuminance_lux, sky_irradiance, sun_irradiance, sun_visible_fraction
+from .lighting import Illumination, build_illumination
+from .occlusion import OcclusionRenderer, lift_offset
+from .parallelepiped import BoxSettings
+from .shading import background_radiance, reflect, sky_specular, surface_radiance
+from .sun import solar_position
+from .visible import extract_visible_surfaces
+
+TIMING_ROWS = ("sky_distribution", "visible_surfaces", "candidate_limitation", "occlusion_sky",
+               "illuminance_sky", "occlusion_direct", "illuminance_direct", "other", "total")
+METHODS = ("conventional",)
+
+
+@dataclass
+class RenderOptions:
+    """How to compute, beyond the box's element grid (scene ``[render]`` table).
+
+    method: 'proposed' (§4 candidate culling) or 'conventional' (every polygon everywhere).
+    supersample: coverage pixels per element side (1 = the paper's 0/1 H_i).
+    behind_surface, small_node, cplanes: the three reductions of §4, each switchable.
+    cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
+    """
+
+    method: str = "conventional"
+    supersample: int = 1
+    framebuffer_size: int | None = None
+    exposure: float = 1.0
+    ground_albedo: float = 0.2
+    behind_surface: bool = True
+    small_node: bool = True
+    cplanes: bool = True
+    cplane_spacing: float = 0.0
+
+
+def _flag(cfg, key, default):
+    value = cfg.get(key, default)
+    if not isinstance(value, bool):
+        raise InputError(f"render.{key} = {value!r}: expected true or false")
+    return value
+
+
+def options_from_config(cfg: dict, method=None):
+    """(BoxSettings, RenderOptions) from a scene's ``[render]`` table (validated)."""
+    box = BoxSettings(
+        N1=cfg.get("N1", 11), Nc=cfg.get("Nc", 3), N2=cfg.get("N2", 9), N3=cfg.get("N3", 9),
+        half_width=cfg.get("box_half_width", 1.0), side_rule=cfg.get("side_rule", "energy"),
+        subcells=cfg.get("subcells", 4), limb_darkening=_flag(cfg, "limb_darkening", False))
+    m = method or cfg.get("method", "conventional")
+    if m not in METHODS:
+        raise InputError(f"method = {m!r}: expected one of {', '.join(METHODS)}")
+    fb = cfg.get("framebuffer_size")
+    opts = RenderOptions(
+        method=m,
+        supersample=require_range("render.supersample", cfg.get("supersample", 1), 1, 8, integer=True),
+        framebuffer_size=None if fb is None else require_range("render.framebuffer_size", fb, 64, 16384, integer=True),
+        exposure=require_range("render.exposure", cfg.get("exposure", 1.0), 1e-6, 1e6),
+        ground_albedo=require_range("render.ground_albedo", cfg.get("ground_albedo", 0.2), 0.0, 1.0),
+        behind_surface=_flag(cfg, "behind_surface", True), small_node=_flag(cfg, "small_node", True),
+        cplanes=_flag(cfg, "cplanes", True),
+        cplane_spacing=require_range("render.cplane_spacing", cfg.get("cplane_spacing", 0.0), 0.0, 1e6))
+    return box, opts
+
+
+class Timings(dict):
+    """Seconds per Table 1 row; use ``with timings('row'):``."""
+
+    def __init__(self):
+        super().__init__({k: 0.0 for k in TIMING_ROWS})
+
+    @contextmanager
+    def __call__(self, row):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self[row] += time.perf_counter() - t0
+
+
+class Progress:
+    """A one-line progress bar on stderr, silent when stderr is not a terminal or when quiet."""
+
+    def __init__(self, total, label, quiet=False):
+        self.total, self.label, self.done = max(int(total), 1), label, 0
+        self.enabled = not quiet and sys.stderr.isatty()
+        self._last = 0.0
+
+    def __call__(self, n):
+        self.done += n
+        now = time.monotonic()
+        if self.enabled and (now - self._last > 0.2 or self.done >= self.total):
+            frac = min(self.done / self.total, 1.0)
+            bar = "#" * int(30 * frac)
+            sys.stderr.write(f"\r{self.label:<18} [{bar:<30}] {100 * frac:5.1f}%")
+            if self.done >= self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+            self._last = now
+
+
+@dataclass
+class PointLighting:
+    """Per-point results. E_sky, E_sun: (p, 3) W/m^2 per channel; sun_fraction (p,) visible
+    share of the disc (0 where the surface faces away from the sun); sky_spec (p, 3) or None."""
+
+    E_sky: np.ndarray
+    E_sun: np.ndarray
+    sun_fraction: np.ndarray
+    sky_spec: np.ndarray | None = None
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def E_total(self):
+        return self.E_sky + self.E_sun
+
+    @property
+    def lux(self):
+        return illuminance_lux(self.E_sky.sum(1), self.E_sun.sum(1))
+
+
+def moment_illumination(scene, box_settings, when=None) -> Illumination:
+    """Sun, sky and box for the scene's site and time (or `when`)."""
+    moment = when or scene.time
+    sun = solar_position(scene.latitude, scene.longitude, moment, scene.elevation)
+    return build_illumination(sun, scene.section("atmosphere"), box_settings, scene.latitude,
+                              scene.longitude, moment.month, scene.elevation)
+
+
+def light_points(gl, scene, illum: Illumination, points, normals, options: RenderOptions, timings: Timings,
+                 mirror=None, shininess=None, quiet=True, candidates=None) -> PointLighting:
+    """Sky and sun irradiance at world points with unit normals (eq. 1, §3 (1)).
+
+    mirror, shininess: mirror directions and Phong exponents of the points that need sky
+    specular light (None: no specular work). candidates: a `culling.CandidateSelector`
+    (the proposed method) or None (every polygon is a candidate: the conventional method).
+    """
+    box = illum.box
+    P = len(points)
+    points = np.asarray(points, float)
+    normals = np.asarray(normals, float)
+    E_sky = np.zeros((P, 3))
+    E_sun = np.zeros((P, 3))
+    fraction = np.zeros(P)
+    spec = np.zeros((P, 3)) if mirror is not None else None
+    counts = {"points": P, "polygons": scene.n_polygons, "sky_tiles": 0, "sun_tiles": 0,
+              "sky_triangle_tiles": 0, "sun_triangle_tiles": 0}
+    lift = lift_offset(scene.radius)
+    eyes = points + lift * normals - scene.origin
+    verts = scene.vertices - scene.origin
+    sky_volumes = box.sky_volumes
+    need_spec = None if mirror is None else (np.ones(P, bool) if shininess is None else np.isfinite(shininess))
+
+    def eq1(part, H):
+        E_sky[part] = sky_irradiance(box, H, normals[part])
+        if spec is not None:
+            sel = need_spec[part]
+            if sel.any():
+                idx = np.arange(part.start, part.stop)[sel]
+                spec[idx] = sky_specular(box, H[sel], normals[idx], mirror[idx], shininess[idx])
+
+    if sky_volumes:
+        mask = box.volumes_in_front(normals, sky_volumes)
+        if scene.n_polygons == 0:
+            with timings("illuminance_sky"):
+                eq1(slice(0, P), np.ones((P, len(box.C)), np.float32))
+        else:
+            draw = candidates.sky_lists if candidates is not None else None
+            renderer = OcclusionRenderer(gl, box, verts, scene.triangles, sky_volumes, options.supersample,
+                                         options.framebuffer_size, near=lift / 4)
+            bar = Progress(P, "skylight", quiet)
+            batches = renderer.render_batches(eyes, normals, mask, draw)
+            while True:
+                with timings("occlusion_sky"):
+                    item = next(batches, None)
+                if item is None:
+                    break
+                part, H, _ = item
+                with timings("illuminance_sky"):
+                    eq1(part, H)
+                bar(part.stop - part.start)
+            counts["sky_tiles"] = renderer.stats["tiles"]
+            counts["sky_triangle_tiles"] = renderer.stats["triangle_tiles"]
+            renderer.release()
+    if illum.sun_up:
+        s = illum.sun.direction
+        facing = normals @ s > 0.0
+        idx = np.nonzero(facing)[0]
+        if len(idx):
+            if scene.n_polygons == 0:
+                fraction[idx] = 1.0
+            else:
+                draw = candidates.sun_lists(idx) if candidates is not None else None
+                renderer = OcclusionRenderer(gl, box, verts, scene.triangles, [box.sun_volume], options.supersample,
+                                             options.framebuffer_size, near=lift / 4)
+                bar = Progress(len(idx), "direct light", quiet)
+                batches = renderer.render_batches(eyes[idx], normals[idx], np.ones((len(idx), 1), bool), draw)
+                while True:
+                    with timings("occlusion_direct"):
+                        item = next(batches, None)
+                    if item is None:
+                        break
+                    part, _, S = item
+                    with timings("illuminance_direct"):
+                        fraction[idx[part]] = sun_visible_fraction(box, S).mean(axis=1)
+                    bar(part.stop - part.start)
+                counts["sun_tiles"] = renderer.stats["tiles"]
+                counts["sun_triangle_tiles"] = renderer.stats["triangle_tiles"]
+                renderer.release()
+        with timings("illuminance_direct"):
+            E_sun = sun_irradiance(illum.direct_normal, s, normals, fraction[:, None])
+    return PointLighting(E_sky, E_sun, fraction, spec, counts)
+
+
+@dataclass
+class RenderResult:
+    """Images (H, W, ...) rows top to bottom: radiance (3 channels, W m^-2 sr^-1), broadband
+    E_sky, E_sun (W/m^2), sun_fraction, illuminance_lux; stats: Table 1 timings and counts."""
+
+    radiance: np.ndarray
+    E_sky: np.ndarray
+    E_sun: np.ndarray
+    sun_fraction: np.ndarray
+    illuminance_lux: np.ndarray
+    white_radiance: float
+    stats: dict
+    illumination: Illumination
+
+
+def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: RenderOptions, quiet=True,
+           illumination=None, timings=None) -> RenderResult:
+    """Render one image of `scene` from `camera` (SPEC §6)."""
+    timings = timings or Timings()
+    t_start = time.perf_counter()
+    with timings("sky_distribution"):
+        illum = illumination or moment_illumination(scene, box_settings)
+    with timings("visible_surfaces"):
+        vis = extract_visible_surfaces(gl, scene, camera)
+    mats = scene.triangle_material[vis.primitive.ravel()[vis.pixels]] if len(vis.pixels) else np.zeros(0, int)
+    diffuse = np.array([m.diffuse for m in scene.materials])[mats] if len(mats) else np.zeros((0, 3))
+    ks = np.array([m.specular for m in scene.materials])[mats] if len(mats) else np.zeros(0)
+    shin = np.array([m.shininess for m in scene.materials])[mats] if len(mats) else np.zeros(0)
+    to_camera = -vis.rays
+    mirror = reflect(to_camera, vis.normals)
+    specular = ks > 0
+    candidates = None
+    if options.method == "proposed" and scene.n_polygons:
+        from .culling import CandidateSelector
+
+        with timings("candidate_limitation"):
+            candidates = CandidateSelector(scene, illum.box, options, vis.points, vis.normals, vis.primitive.ravel()[vis.pixels])
+    lit = light_points(gl, scene, illum, vis.points, vis.normals, options, timings,
+                       mirror=mirror if specular.any() else None,
+                       shininess=np.where(specular, shin, np.nan), quiet=quiet, candidates=candidates)
+    with timings("other"):
+        H, W = camera.height, camera.width
+        radiance = np.zeros((H * W, 3))
+        background = np.ones(H * W, bool)
+        background[vis.pixels] = False
+        radiance[background] = background_radiance(illum, camera.pixel_rays().reshape(-1, 3)[background],
+                                                   options.ground_albedo)
+        radiance[vis.pixels] = surface_radiance(diffuse, ks, shin, vis.normals, mirror, lit.E_sky, lit.E_sun,
+                                                illum.sun.direction, lit.sky_spec)
+        layers = {}
+        for name, values in (("E_sky", lit.E_sky.sum(1)), ("E_sun", lit.E_sun.sum(1)),
+                             ("sun_fraction", lit.sun_fraction), ("illuminance_lux", lit.lux)):
+            img = np.zeros(H * W)
+            img[vis.pixels] = values
+            layers[name] = img.reshape(H, W)
+    timings["total"] = time.perf_counter() - t_start
+    # "other" is everything not in another row (file output is added by the caller).
+    timings["other"] = max(timings["total"] - sum(timings[k] for k in TIMING_ROWS if k not in ("total", "other")), 0.0)
+    counts = dict(lit.counts)
+    counts.update({"pixels": H * W, "background_pixels": int(background.sum()),
+                   "box_elements": int(len(illum.box.C)), "sky_elements": int(illum.box.sky_mask.sum()),
+                   "sun_elements": int(len(illum.box.sun_cell_i)), "removed_degenerate": scene.removed_degenerate})
+    if candidates is not None:
+        counts.update(candidates.counts)
+    stats = {"timings": dict(timings), "counts": counts, "method": options.method, "gl": gl.info()}
+    return RenderResult(radiance.reshape(H, W, 3), layers["E_sky"], layers["E_sun"], layers["sun_fraction"],
+                        layers["illuminance_lux"], illum.horizontal_global() / np.pi, stats, illum)

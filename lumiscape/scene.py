@@ -1,0 +1,375 @@
+"""Scene files (SPEC §9): TOML with ``[site]``, ``[atmosphere]``, ``[camera]``, ``[render]``,
+``[[material]]``, ``[[object]]`` and lumiscape's ``[generate]`` (a procedural landscape).
+
+Geometry is read through trimesh (OBJ with MTL, glTF/GLB, PLY, STL, ...), or given inline
+(``vertices`` and ``triangles``), or as a primitive (``primitive = "box" | "plane"``), then
+placed by ``up_axis`` ("z" or "y": a y-up file is turned so that its +y becomes world +z),
+``scale``, ``rotate_deg`` (about x, then y, then z) and ``translate``, or a 4x4 ``matrix``.
+World frame: metres, x east, y north, z up. Mesh paths are relative to the scene file.
+
+Every unknown key and every bad value is an `InputError` that names the file and the key.
+"""
+from __future__ import annotations
+
+import copy
+import datetime as _dt
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError, require_range
+from .sun import parse_time, validate_site
+
+KNOWN_KEYS = {
+    "site": {"latitude", "longitude", "elevation", "time", "timezone", "name"},
+    "atmosphere": {"model", "P", "monthly_P", "type", "zenith_radiance", "horizontal_irradiance",
+                   "direct_normal_Wm2", "wavelengths_nm", "band_irradiance_Wm2", "aerosol_scattering",
+                   "aerosol_single_scattering_albedo", "aerosol_asymmetry", "rayleigh_scale_height_m",
+                   "aerosol_scale_height_m", "seasonal_correction"},
+    "camera": {"position", "look_at", "up", "fov_deg", "width", "height", "path"},
+    "render": {"N1", "Nc", "N2", "N3", "box_half_width", "side_rule", "subcells", "supersample",
+               "method", "limb_darkening", "exposure", "ground_albedo", "behind_surface", "small_node",
+               "cplanes", "cplane_spacing", "framebuffer_size", "effects", "quality"},
+    "generate": {"kind", "polygons", "seed", "extent"},
+    "material": {"name", "diffuse", "specular", "shininess"},
+    "object": {"name", "mesh", "primitive", "size", "vertices", "triangles", "group", "material",
+               "translate", "rotate_deg", "scale", "matrix", "up_axis", "moving"},
+}
+TABLES = {"site", "atmosphere", "camera", "render", "generate"}
+ARRAYS = {"material", "object"}
+
+
+@dataclass
+class Material:
+    """Diffuse reflectance (r, g, b in [0, 1]), specular reflectance ks in [0, 1] and Phong exponent."""
+
+    name: str
+    diffuse: np.ndarray
+    specular: float = 0.0
+    shininess: float = 50.0
+
+
+@dataclass
+class SceneObject:
+    name: str
+    group: tuple
+    material: int
+    first_triangle: int
+    n_triangles: int
+    moving: bool = False
+
+
+@dataclass
+class Scene:
+    """A loaded scene. Geometry in world metres (float64); see the module docstring.
+
+    vertices (V, 3), triangles (T, 3) int64, triangle_object (T,) int32, objects, materials.
+    origin: centre of the geometry's bounding box, subtracted before anything goes to float32.
+    """
+
+    path: Path
+    config: dict
+    vertices: np.ndarray
+    triangles: np.ndarray
+    triangle_object: np.ndarray
+    objects: list
+    materials: list
+    time: _dt.datetime
+    latitude: float
+    longitude: float
+    elevation: float
+    removed_degenerate: int = 0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def bounds(self):
+        if len(self.vertices) == 0:
+            return np.zeros(3), np.zeros(3)
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+    @property
+    def origin(self) -> np.ndarray:
+        lo, hi = self.bounds
+        return 0.5 * (lo + hi)
+
+    @property
+    def radius(self) -> float:
+        lo, hi = self.bounds
+        return max(float(0.5 * np.linalg.norm(hi - lo)), 1e-3)
+
+    @property
+    def triangle_material(self) -> np.ndarray:
+        mats = np.array([o.material for o in self.objects], dtype=np.int32)
+        return mats[self.triangle_object] if len(self.objects) else np.zeros(0, np.int32)
+
+    @property
+    def n_polygons(self) -> int:
+        return int(len(self.triangles))
+
+    def section(self, name) -> dict:
+        return self.config.get(name, {})
+
+
+def parse_override(text: str):
+    """Parse ``SECTION.KEY=VALUE`` (VALUE as a TOML value, else a string) into (section, key, value)."""
+    if "=" not in text:
+        raise InputError(f"--set {text!r}: expected SECTION.KEY=VALUE")
+    lhs, rhs = text.split("=", 1)
+    if "." not in lhs:
+        raise InputError(f"--set {text!r}: expected SECTION.KEY=VALUE (e.g. render.N1=7)")
+    section, key = lhs.strip().split(".", 1)
+    try:
+        value = tomllib.loads(f"v = {rhs.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = rhs.strip()
+    return section, key, value
+
+
+def apply_overrides(config: dict, overrides, source="--set"):
+    config = copy.deepcopy(config)
+    for text in overrides or ():
+        section, key, value = parse_override(text)
+        if section not in TABLES:
+            raise InputError(f"{source} {text!r}: unknown section {section!r} (one of {', '.join(sorted(TABLES))})")
+        config.setdefault(section, {})[key] = value
+    return config
+
+
+def read_config(path) -> dict:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputError(f"{path}: scene file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read scene file ({exc})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: malformed TOML: {exc}") from None
+
+
+def validate_keys(config: dict, path):
+    for name, value in config.items():
+        if name in TABLES:
+            if not isinstance(value, dict):
+                raise InputError(f"{path}: [{name}] must be a table")
+            entries = [value]
+        elif name in ARRAYS:
+            if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+                raise InputError(f"{path}: {name} must be an array of tables ([[{name}]])")
+            entries = value
+        else:
+            raise InputError(f"{path}: unknown table {name!r} (known: {', '.join(sorted(TABLES | ARRAYS))})")
+        for i, entry in enumerate(entries):
+            for key in entry:
+                if key not in KNOWN_KEYS[name]:
+                    where = f"{name}[{i}]" if name in ARRAYS else name
+                    raise InputError(f"{path}: unknown key {where}.{key} (known: {', '.join(sorted(KNOWN_KEYS[name]))})")
+
+
+def vector(value, name, n=3, low=None, high=None):
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise InputError(f"{name} = {value!r}: expected a list of {n} numbers")
+    return np.array([require_range(name, v, low, high) for v in value], dtype=float)
+
+
+def _euler(rx, ry, rz):
+    cx, sx, cy, sy, cz, sz = (f(np.radians(a)) for a in (rx, ry, rz) for f in (np.cos, np.sin))
+    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def object_transform(obj: dict, where: str) -> np.ndarray:
+    """4x4 world transform of an [[object]] entry (see module docstring)."""
+    if "matrix" in obj:
+        m = obj["matrix"]
+        if not (isinstance(m, list) and len(m) == 4 and all(isinstance(r, list) and len(r) == 4 for r in m)):
+            raise InputError(f"{where}.matrix: expected a 4x4 list of lists")
+        M = np.array([[require_range(f"{where}.matrix", x) for x in r] for r in m], dtype=float)
+        if any(k in obj for k in ("translate", "rotate_deg", "scale")):
+            raise InputError(f"{where}: give matrix or translate/rotate_deg/scale, not both")
+    else:
+        M = np.eye(4)
+        scale = obj.get("scale", 1.0)
+        s = vector(scale, f"{where}.scale") if isinstance(scale, list) else np.full(3, require_range(f"{where}.scale", scale))
+        if np.any(s == 0):
+            raise InputError(f"{where}.scale = {scale!r}: must be non-zero")
+        R = _euler(*vector(obj.get("rotate_deg", [0, 0, 0]), f"{where}.rotate_deg"))
+        M[:3, :3] = R @ np.diag(s)
+        M[:3, 3] = vector(obj.get("translate", [0, 0, 0]), f"{where}.translate")
+    up = obj.get("up_axis", "z")
+    if up not in ("z", "y"):
+        raise InputError(f"{where}.up_axis = {up!r}: expected 'z' or 'y'")
+    if up == "y":
+        Y2Z = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=float)
+        M = M @ Y2Z
+    return M
+
+
+def _primitive(obj, where):
+    kind = obj["primitive"]
+    size = vector(obj.get("size", [1, 1, 1] if kind == "box" else [1, 1]), f"{where}.size",
+                  3 if kind == "box" else 2, 0.0)
+    if kind == "box":
+        import trimesh
+
+        m = trimesh.creation.box(extents=size)
+        return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+    if kind == "plane":
+        hx, hy = size / 2
+        v = np.array([[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0]], float)
+        return v, np.array([[0, 1, 2], [0, 2, 3]], np.int64)
+    raise InputError(f"{where}.primitive = {kind!r}: expected 'box' or 'plane'")
+
+
+def load_mesh_file(path: Path, where: str):
+    """(vertices, faces) of a mesh file through trimesh; a clear error if it can't be read."""
+    import trimesh
+
+    if not path.is_file():
+        raise InputError(f"{where}.mesh: file not found: {path}")
+    try:
+        loaded = trimesh.load(str(path), force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise InputError(f"{where}.mesh: cannot read {path} ({type(exc).__name__}: {str(exc)[:120]})") from None
+    vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=float)
+    faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64)
+    return vertices, faces
+
+
+def _object_geometry(obj, where, base_dir):
+    sources = [k for k in ("mesh", "primitive", "vertices") if k in obj]
+    if len(sources) != 1:
+        raise InputError(f"{where}: give exactly one of mesh, primitive or vertices (+ triangles)")
+    if "mesh" in obj:
+        v, f = load_mesh_file((base_dir / str(obj["mesh"])).resolve(), where)
+    elif "primitive" in obj:
+        v, f = _primitive(obj, where)
+    else:
+        try:
+            v = np.array(obj["vertices"], dtype=float).reshape(-1, 3)
+            f = np.array(obj.get("triangles", []), dtype=np.int64).reshape(-1, 3)
+        except (TypeError, ValueError):
+            raise InputError(f"{where}.vertices/triangles: expected lists of 3-number lists") from None
+    if len(v) == 0 or len(f) == 0:
+        raise InputError(f"{where}: mesh is empty (no vertices or no triangles)")
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"{where}: mesh has NaN or Inf vertex coordinates")
+    if f.min() < 0 or f.max() >= len(v):
+        raise InputError(f"{where}: triangle indices out of range [0, {len(v) - 1}]")
+    return v, f
+
+
+def _materials(config, path):
+    out, names = [], {}
+    for i, m in enumerate(config.get("material", [])):
+        where = f"{path}: material[{i}]"
+        name = m.get("name", f"material{i}")
+        if not isinstance(name, str):
+            raise InputError(f"{where}.name = {name!r}: expected a string")
+        diffuse = m.get("diffuse", [0.5, 0.5, 0.5])
+        diffuse = vector(diffuse if isinstance(diffuse, list) else [diffuse] * 3, f"{where}.diffuse", 3, 0.0, 1.0)
+        ks = require_range(f"{where}.specular", m.get("specular", 0.0), 0.0, 1.0)
+        shininess = require_range(f"{where}.shininess", m.get("shininess", 50.0), 1.0, 1e5)
+        if name in names:
+            raise InputError(f"{where}.name = {name!r}: duplicate material name")
+        names[name] = len(out)
+        out.append(Material(name, diffuse, ks, shininess))
+    if not out:
+        out.append(Material("default", np.full(3, 0.5)))
+        names["default"] = 0
+    return out, names
+
+
+def load_scene(path, overrides=None) -> Scene:
+    """Read, validate and build a scene from a TOML file, with ``--set`` overrides applied."""
+    path = Path(path)
+    config = apply_overrides(read_config(path), overrides)
+    return build_scene(config, path)
+
+
+def build_scene(config: dict, path: Path) -> Scene:
+    """Validate `config` (a parsed scene file) and build its geometry."""
+    path = Path(path)
+    validate_keys(config, path)
+    site = config.get("site", {})
+    for key in ("latitude", "longitude", "time"):
+        if key not in site:
+            raise InputError(f"{path}: missing site.{key}")
+    lat, lon, elev = validate_site(site["latitude"], site["longitude"], site.get("elevation", 0.0))
+    time = parse_time(site["time"], site.get("timezone"))
+    materials, mat_names = _materials(config, path)
+
+    vertices, triangles, tri_obj, objects = [], [], [], []
+    n_vertices = 0
+
+    def add(name, group, material, v, f, moving=False):
+        nonlocal n_vertices
+        objects.append(SceneObject(name, tuple(group), material, sum(len(t) for t in triangles), len(f), moving))
+        vertices.append(v)
+        triangles.append(f + n_vertices)
+        tri_obj.append(np.full(len(f), len(objects) - 1, np.int32))
+        n_vertices += len(v)
+
+    if "generate" in config:
+        from .landscape import generate_landscape
+
+        gen = config["generate"]
+        kind = gen.get("kind", "landscape")
+        if kind != "landscape":
+            raise InputError(f"{path}: generate.kind = {kind!r}: expected 'landscape'")
+        polygons = require_range("generate.polygons", gen.get("polygons", 27403), 200, 5_000_000, integer=True)
+        seed = require_range("generate.seed", gen.get("seed", 1998), 0, 2 ** 32 - 1, integer=True)
+        extent = require_range("generate.extent", gen.get("extent", 0.0), 0.0, 1e6)
+        land = generate_landscape(polygons, seed, extent or None)
+        base = {}
+        for mat in land.materials:
+            if mat.name not in mat_names:
+                mat_names[mat.name] = len(materials)
+                materials.append(mat)
+            base[mat.name] = mat_names[mat.name]
+        for obj in land.objects:
+            add(obj.name, obj.group, base[obj.material], obj.vertices, obj.faces)
+
+    base_dir = path.parent
+    for i, obj in enumerate(config.get("object", [])):
+        where = f"{path}: object[{i}]"
+        v, f = _object_geometry(obj, where, base_dir)
+        M = object_transform(obj, where)
+        v = v @ M[:3, :3].T + M[:3, 3]
+        if np.linalg.det(M[:3, :3]) < 0:
+            f = f[:, ::-1]
+        mname = obj.get("material", materials[0].name)
+        if mname not in mat_names:
+            raise InputError(f"{where}.material = {mname!r}: no such material (known: {', '.join(mat_names)})")
+        group = obj.get("group", "")
+        if not isinstance(group, str):
+            raise InputError(f"{where}.group = {group!r}: expected a path like 'district/block'")
+        moving = obj.get("moving", False)
+        if not isinstance(moving, bool):
+            raise InputError(f"{where}.moving = {moving!r}: expected true or false")
+        add(obj.get("name", f"object{i}"), [g for g in group.split("/") if g], mat_names[mname], v, f, moving)
+
+    if vertices:
+        V = np.concatenate(vertices)
+        T = np.concatenate(triangles).astype(np.int64)
+        O = np.concatenate(tri_obj)
+    else:
+        V, T, O = np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros(0, np.int32)
+    # Degenerate triangles (zero area, repeated vertices) cover nothing and have no normal.
+    area2 = np.linalg.norm(np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]]), axis=1) if len(T) else np.zeros(0)
+    scale = max(float(np.abs(V).max()) if len(V) else 1.0, 1e-9)
+    good = area2 > (scale * 1e-12) ** 2
+    removed = int((~good).sum())
+    if removed:
+        T, O = T[good], O[good]
+        first = 0
+        for index, obj in enumerate(objects):
+            obj.first_triangle, obj.n_triangles = first, int((O == index).sum())
+            first += obj.n_triangles
+    return Scene(path, config, V, T, O, objects, materials, time, lat, lon, elev, removed)

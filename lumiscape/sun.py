@@ -1,0 +1,173 @@
+"""Sun position and disc (SPEC §1, §2; paper §2.2(c), §5).
+
+The solar position comes from NREL's Solar Position Algorithm (Reda & Andreas 2004) as
+implemented by pvlib (`pvlib.solarposition.get_solarposition`, method ``nrel_numpy``).
+We use the *true* (geometric, unrefracted) elevation: the sky model is a single-scattering
+model on a spherical Earth without refraction, so the geometric direction is the consistent one.
+
+Frames: world frame is right-handed, metres, x east, y north, z up. Azimuth is measured
+from north, clockwise (east = 90 deg). `direction` is a unit vector toward the sun.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
+import numpy as np
+
+from .errors import InputError, require_range
+
+#: Mean angular radius of the solar disc at 1 au, degrees (959.63 arcsec; PHYSICS.md).
+SUN_ANGULAR_RADIUS_1AU_DEG = 0.2666
+
+
+def parse_time(text, timezone: str | None = None) -> _dt.datetime:
+    """Parse an ISO 8601 local time into an aware datetime.
+
+    The time must carry a UTC offset (``2026-01-21T12:00:00+09:00``), or `timezone` must name
+    an IANA zone (``Asia/Tokyo``). A naive time with no zone is an error, never a guess.
+    """
+    if isinstance(text, _dt.datetime):
+        moment = text
+    else:
+        try:
+            moment = _dt.datetime.fromisoformat(str(text).strip())
+        except ValueError:
+            raise InputError(f"time {text!r}: not an ISO 8601 date-time (e.g. 2026-01-21T12:00:00+09:00)") from None
+    if timezone is not None:
+        try:
+            zone = ZoneInfo(str(timezone))
+        except (ZoneInfoNotFoundError, ValueError):
+            raise InputError(f"timezone {timezone!r}: not an IANA time zone name (e.g. Asia/Tokyo)") from None
+        if moment.tzinfo is None:
+            moment = moment.replace(tzinfo=zone)
+    if moment.tzinfo is None or moment.utcoffset() is None:
+        raise InputError(f"time {str(text)!r}: has no UTC offset; add one (+09:00) or give a timezone")
+    return moment
+
+
+@dataclass(frozen=True)
+class SunPosition:
+    """The sun seen from a site at one moment.
+
+    altitude_deg: geometric elevation above the horizon, degrees (negative below it).
+    azimuth_deg: from north, clockwise, degrees in [0, 360).
+    distance_au: Earth-Sun distance, astronomical units.
+    """
+
+    altitude_deg: float
+    azimuth_deg: float
+    distance_au: float = 1.0
+
+    @property
+    def angular_radius_deg(self) -> float:
+        """Angular radius of the disc, degrees: 0.2666 deg / r_AU (PHYSICS.md)."""
+        return SUN_ANGULAR_RADIUS_1AU_DEG / self.distance_au
+
+    @property
+    def angular_radius(self) -> float:
+        """Angular radius of the disc, radians."""
+        return np.radians(self.angular_radius_deg)
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit vector toward the sun in the world frame (x east, y north, z up)."""
+        return direction_from_angles(self.altitude_deg, self.azimuth_deg)
+
+    @property
+    def above_horizon(self) -> bool:
+        return self.altitude_deg > 0.0
+
+    @classmethod
+    def from_direction(cls, direction, distance_au: float = 1.0) -> "SunPosition":
+        """Build from a world-frame direction toward the sun (need not be normalised)."""
+        d = np.asarray(direction, dtype=float)
+        norm = np.linalg.norm(d)
+        if not np.isfinite(norm) or norm == 0:
+            raise InputError(f"sun direction {list(d)}: must be a finite non-zero vector")
+        d = d / norm
+        altitude = np.degrees(np.arcsin(np.clip(d[2], -1.0, 1.0)))
+        azimuth = np.degrees(np.arctan2(d[0], d[1])) % 360.0
+        return cls(float(altitude), float(azimuth), float(distance_au))
+
+
+def direction_from_angles(altitude_deg, azimuth_deg) -> np.ndarray:
+    """World-frame unit vector(s) for altitude and azimuth (from north, clockwise), degrees."""
+    alt = np.radians(np.asarray(altitude_deg, dtype=float))
+    az = np.radians(np.asarray(azimuth_deg, dtype=float))
+    return np.stack([np.cos(alt) * np.sin(az), np.cos(alt) * np.cos(az), np.sin(alt)], axis=-1)
+
+
+def validate_site(latitude, longitude, elevation=0.0):
+    """Check and convert site coordinates: degrees, degrees east, metres above sea level."""
+    lat = require_range("latitude", latitude, -90.0, 90.0)
+    lon = require_range("longitude", longitude, -180.0, 360.0)
+    elev = require_range("elevation", elevation, -500.0, 9000.0)
+    return lat, lon, elev
+
+
+def solar_position(latitude, longitude, time, elevation=0.0, timezone=None) -> SunPosition:
+    """Sun position by NREL SPA (pvlib) for a site and an aware local time.
+
+    latitude, longitude: degrees (north, east positive); elevation: metres.
+    time: ISO 8601 string with offset, or aware datetime; `timezone` names an IANA zone for
+    a naive time.
+    """
+    import pandas as pd
+    import pvlib
+
+    lat, lon, elev = validate_site(latitude, longitude, elevation)
+    moment = parse_time(time, timezone)
+    index = pd.DatetimeIndex([pd.Timestamp(moment)])
+    spa = pvlib.solarposition.get_solarposition(index, lat, lon, altitude=elev, method="nrel_numpy")
+    distance = float(pvlib.solarposition.nrel_earthsun_distance(index).iloc[0])
+    return SunPosition(float(spa["elevation"].iloc[0]), float(spa["azimuth"].iloc[0]) % 360.0, distance)
+
+
+def solar_positions(latitude, longitude, times, elevation=0.0):
+    """Vectorised `solar_position` over a sequence of aware datetimes; returns a list."""
+    import pandas as pd
+    import pvlib
+
+    lat, lon, elev = validate_site(latitude, longitude, elevation)
+    index = pd.DatetimeIndex([pd.Timestamp(t) for t in times])
+    spa = pvlib.solarposition.get_solarposition(index, lat, lon, altitude=elev, method="nrel_numpy")
+    dist = pvlib.solarposition.nrel_earthsun_distance(index).to_numpy()
+    return [SunPosition(float(e), float(a) % 360.0, float(r))
+            for e, a, r in zip(spa["elevation"].to_numpy(), spa["azimuth"].to_numpy(), dist)]
+
+
+def time_of_altitude(latitude, longitude, date, altitude_deg, timezone_offset, elevation=0.0,
+                     morning=True) -> _dt.datetime:
+    """Local time on `date` when the sun reaches `altitude_deg` (morning or afternoon branch).
+
+    Solved by bisection between sunrise-side and solar noon on SPA positions, to 0.1 s.
+    `timezone_offset` is a `datetime.tzinfo`. Raises InputError when the sun never reaches
+    that altitude on that day.
+    """
+    day = _dt.datetime(date.year, date.month, date.day, tzinfo=timezone_offset)
+    minutes = np.arange(0, 24 * 60, 5)
+    times = [day + _dt.timedelta(minutes=int(m)) for m in minutes]
+    alts = np.array([p.altitude_deg for p in solar_positions(latitude, longitude, times, elevation)])
+    noon = int(np.argmax(alts))
+    if alts[noon] < altitude_deg:
+        raise InputError(f"altitude {altitude_deg:.3f} deg: the sun never reaches it on {date.isoformat()} "
+                         f"(noon altitude {alts[noon]:.3f} deg)")
+    branch = range(noon, 0, -1) if morning else range(noon, len(alts) - 1)
+    step = -1 if morning else 1
+    for i in branch:
+        if alts[i + step] < altitude_deg <= alts[i]:
+            lo, hi = times[i + step], times[i]  # alt(lo) < target <= alt(hi)
+            break
+    else:
+        raise InputError(f"altitude {altitude_deg:.3f} deg: not crossed on the {'morning' if morning else 'afternoon'} of {date.isoformat()}")
+    for _ in range(40):
+        mid = lo + (hi - lo) / 2
+        if solar_position(latitude, longitude, mid, elevation).altitude_deg < altitude_deg:
+            lo = mid
+        else:
+            hi = mid
+        if abs((hi - lo).total_seconds()) < 0.1:
+            break
+    return lo + (hi - lo) / 2

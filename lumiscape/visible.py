@@ -1,0 +1,77 @@
+"""Visible-surface extraction (SPEC §6; Table 1 row "visible surface extraction").
+
+A z-buffer pass from the camera writes, per pixel, the index of the nearest triangle. The
+calculation point of each pixel is then found in float64 on the CPU, where the pixel's ray
+meets that triangle's plane, so points stay exact far from the origin. Normals are the
+triangles' geometric normals turned toward the camera (back faces and flipped windings are
+seen from the side the camera is on).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .gl.shaders import program
+
+
+@dataclass
+class VisibleSurfaces:
+    """primitive (H, W) int64 triangle index or -1; points (n, 3) world m; normals (n, 3);
+    pixels (n,) flat pixel index of each point; rays (n, 3) unit view directions."""
+
+    primitive: np.ndarray
+    pixels: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    rays: np.ndarray
+
+
+def triangle_normals(vertices, triangles) -> np.ndarray:
+    a, b, c = (vertices[triangles[:, i]] for i in range(3))
+    n = np.cross(b - a, c - a)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
+    ctx = gl.ctx
+    W, H = camera.width, camera.height
+    rel = scene.vertices - camera.position
+    lo, hi = rel.min(axis=0), rel.max(axis=0)
+    far = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)))) * 1.01 + 1.0
+    near = max(far * 1e-6, 1e-4)
+    prim = np.full((H, W), -1, dtype=np.int64)
+    if scene.n_polygons:
+        prog = program(ctx, "visible")
+        prog["view_projection"].write(camera.view_projection(near, far).astype("f4").tobytes())
+        prog["first_primitive"].value = 0
+        vbo = ctx.buffer(np.ascontiguousarray(rel, dtype="f4").tobytes())
+        ibo = ctx.buffer(np.ascontiguousarray(scene.triangles, dtype="u4").tobytes())
+        vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position")], index_buffer=ibo, index_element_size=4)
+        tex = ctx.texture((W, H), 1, dtype="i4")
+        depth = ctx.depth_renderbuffer((W, H))
+        fbo = ctx.framebuffer(color_attachments=[tex], depth_attachment=depth)
+        fbo.use()
+        fbo.viewport = (0, 0, W, H)
+        fbo.clear(depth=1.0)
+        tex.write(np.zeros((H, W), dtype="i4").tobytes())
+        ctx.enable(ctx.DEPTH_TEST)
+        ctx.disable(ctx.CULL_FACE)
+        vao.render(mode=ctx.TRIANGLES)
+        ctx.disable(ctx.DEPTH_TEST)
+        raw = np.frombuffer(fbo.read(components=1, dtype="i4"), dtype=np.int32).reshape(H, W)
+        prim = raw[::-1].astype(np.int64) - 1
+        for obj in (vao, vbo, ibo, fbo, tex, depth, prog):
+            obj.release()
+    rays = camera.pixel_rays().reshape(-1, 3)
+    pixels = np.nonzero(prim.ravel() >= 0)[0]
+    tri = prim.ravel()[pixels]
+    n = triangle_normals(scene.vertices, scene.triangles[tri]) if len(tri) else np.zeros((0, 3))
+    d = rays[pixels]
+    a = scene.vertices[scene.triangles[tri, 0]] if len(tri) else np.zeros((0, 3))
+    denom = np.einsum("ij,ij->i", n, d)
+    safe = np.where(np.abs(denom) > 1e-12, denom, np.copysign(1e-12, denom + 1e-300))
+    t = np.einsum("ij,ij->i", n, a - camera.position) / safe
+    points = camera.position + t[:, None] * d
+    n = np.where((denom > 0)[:, None], -n, n)
+    return VisibleSurfaces(prim, pixels, points, n, d)

@@ -1,0 +1,8 @@
+#version 430
+// Visible-surface pass (SPEC §6): z-buffer from the camera. Positions are relative to the
+// camera (metres) so that float32 keeps its precision far from the origin.
+in vec3 in_position;
+uniform mat4 view_projection;
+void main() {
+    gl_Position = view_projection * vec4(in_position, 1.0);
+}
