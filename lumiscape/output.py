@@ -103,7 +103,7 @@ def write_render(path, radiance, layers: dict, white_radiance, exposure=1.0):
 def write_csv(path, header, columns, stream=None):
     """CSV with a header row; to `path` atomically, or to `stream` when path is None."""
     rows = np.column_stack(columns)
-    lines = [",".join(header)] + [",".join(f"{v:.9g}" for v in row) for row in rows]
+    lines = [",".join(header)] + [",".join(f"{v:.10g}" for v in row) for row in rows]
     text = "\n".join(lines) + "\n"
     if path is None:
         stream.write(text)

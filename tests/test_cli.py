@@ -1,0 +1,113 @@
+"""Command line: outputs, stats, and one-line errors with exit status 2 (SPEC §9)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import write_scene
+from lumiscape.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT = ROOT / "scenes" / "default.toml"
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "lumiscape", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+
+
+def test_sun_json():
+    r = run("sun", "--lat", 35.68, "--lon", 139.77, "--time", "2026-01-21T12:00:00+09:00", "--json")
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert set(data) == {"altitude_deg", "azimuth_deg", "distance_au", "angular_radius_deg", "direction"}
+    assert data["altitude_deg"] == pytest.approx(34.37, abs=0.01)
+
+
+def test_sky_json_day_and_night():
+    r = run("sky", "--lat", 35.68, "--lon", 139.77, "--time", "2026-01-21T12:00:00+09:00", "--P", 0.8, "--json")
+    data = json.loads(r.stdout)
+    assert data["P_source"] == "given" and data["P"] == 0.8
+    c = data["corrected"]
+    assert c["direct_horizontal_Wm2"] / c["sky_horizontal_Wm2"] == pytest.approx(7.3, abs=0.05)
+    assert c["direct_normal_Wm2"] == pytest.approx(data["s_sun"] * data["model"]["direct_normal_Wm2"], rel=1e-9)
+    night = json.loads(run("sky", "--lat", 35.68, "--lon", 139.77, "--time", "2026-01-21T23:00:00+09:00", "--json").stdout)
+    assert night["s_sun"] is None and night["s_sky"] is None and night["corrected"]["direct_normal_Wm2"] == 0
+    assert night["P_source"] == "climatology"
+
+
+@pytest.mark.gl
+def test_render_default_scene_exr_and_stats(tmp_path, gl_backend):
+    import OpenImageIO as oiio
+
+    out, stats = tmp_path / "a.exr", tmp_path / "s.json"
+    r = run("render", DEFAULT, "-o", out, "--width", 40, "--height", 30, "--stats", stats, "--gl", gl_backend,
+            "--set", "generate.polygons=3000", "--quiet")
+    assert r.returncode == 0, r.stderr
+    img = oiio.ImageBuf(str(out))
+    names = list(img.spec().channelnames)
+    assert names[:3] == ["R", "G", "B"]  # EXR keeps other channels in alphabetical order
+    assert sorted(names[3:]) == sorted(["E_sky", "E_sun", "sun_fraction", "illuminance_lux"])
+    px = img.get_pixels(oiio.FLOAT)
+    assert np.all(np.isfinite(px)) and px[..., :3].min() >= 0
+    f = px[..., names.index("sun_fraction")]
+    assert 0 <= f.min() and f.max() <= 1
+    data = json.loads(stats.read_text())
+    assert set(data["timings"]) == {"sky_distribution", "visible_surfaces", "candidate_limitation", "occlusion_sky",
+                                    "illuminance_sky", "occlusion_direct", "illuminance_direct", "other", "total"}
+    assert data["counts"]["polygons"] == 3000
+    assert not list(tmp_path.glob(".*"))  # no temporary files left
+
+
+@pytest.mark.gl
+def test_irradiance_csv(tmp_path, gl_backend):
+    scene = write_scene(tmp_path, objects='[[object]]\nprimitive = "box"\nsize = [4, 4, 10]\ntranslate = [0, 0, 5]\n')
+    pts = tmp_path / "p.csv"
+    pts.write_text("x,y,z,nx,ny,nz\n100,100,0,0,0,1\n0,0,10,0,0,1\n")
+    r = run("irradiance", scene, "--points", pts, "--gl", gl_backend)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert lines[0] == "x,y,z,nx,ny,nz,E_sky,E_sun,sun_fraction,E_total,lux"
+    open_e = float(lines[1].split(",")[6])
+    assert open_e == pytest.approx(np.pi, rel=1e-9 + 1e-9)  # CSV keeps 10 digits
+
+
+BAD = [
+    ("render", "{missing}", "-o", "{out}.png"),
+    ("render", "{scene}", "-o", "{out}.tiff"),
+    ("render", "{scene}", "-o", "{tmp}/no/such/dir/x.png"),
+    ("render", "{scene}", "-o", "{out}.png", "--gl", "vulkan"),
+    ("render", "{scene}", "-o", "{out}.png", "--set", "render.N1=10"),
+    ("render", "{scene}", "-o", "{out}.png", "--set", "render.Nc=11"),
+    ("render", "{scene}", "-o", "{out}.png", "--set", "site.latitude=95"),
+    ("render", "{scene}", "-o", "{out}.png", "--set", "site.time='2026-01-01T00:00:00'"),
+    ("render", "{scene}", "-o", "{out}.png", "--set", "render.colour=1"),
+    ("render", "{scene}", "-o", "{out}.png", "--method", "magic"),
+    ("sun", "--lat", "100", "--lon", "0", "--time", "2026-01-01T00:00:00+00:00"),
+    ("sun", "--lat", "10", "--lon", "0", "--time", "2026-01-01T00:00:00"),
+    ("sky", "--lat", "10", "--lon", "0", "--time", "2026-01-01T12:00:00+00:00", "--P", "1.5"),
+    ("irradiance", "{scene}", "--points", "{tmp}/nope.csv"),
+    ("frobnicate",),
+]
+
+
+@pytest.mark.parametrize("argv", BAD)
+def test_bad_input_is_one_line_exit_2(tmp_path, argv, capsys):
+    scene = write_scene(tmp_path, camera="[camera]\nposition=[10,10,10]\nlook_at=[0,0,0]\nwidth=8\nheight=6\n")
+    subs = {"scene": scene, "missing": tmp_path / "missing.toml", "out": tmp_path / "out", "tmp": tmp_path}
+    args = [a.format(**subs) for a in argv]
+    code = main(args)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("lumiscape: error:") and "Traceback" not in err
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith("out") or p.name.startswith(".")]
+
+
+def test_existing_output_untouched_on_error(tmp_path, capsys):
+    scene = write_scene(tmp_path, camera="[camera]\nposition=[10,10,10]\nlook_at=[0,0,0]\n")
+    out = tmp_path / "keep.png"
+    out.write_bytes(b"precious")
+    assert main(["render", str(scene), "-o", str(out), "--set", "render.N2=2"]) == 2
+    assert out.read_bytes() == b"precious"
