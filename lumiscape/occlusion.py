@@ -17,6 +17,11 @@ Receiver handling: the eye is the point lifted along its normal by a scale-aware
 (`lift_offset`); fragments behind the receiver's tangent plane are discarded in the fragment
 shader (they cannot hide a direction that lights the receiver); the near plane sits at a
 quarter of the lift so that occluders touching the receiver are still drawn.
+
+Horizon: in the skylight passes, fragments below the eye's horizontal plane are discarded as
+well (the ground hides those directions; elements there carry no sky). An element that
+straddles the horizon is judged by its coverage samples above it only; one whose samples all
+lie below it (its sky part is a sliver) counts as unoccluded.
 """
 from __future__ import annotations
 
@@ -75,7 +80,7 @@ class OcclusionRenderer:
     """
 
     def __init__(self, gl, box, vertices, triangles, volumes, supersample=1, framebuffer_size=None,
-                 near=0.0):
+                 near=0.0, proxy_vertices=None, max_points=None, horizon=True, index_pool=None):
         self.gl, self.ctx, self.box = gl, gl.ctx, box
         self.near = float(near)
         self.k = int(supersample)
@@ -88,17 +93,31 @@ class OcclusionRenderer:
         self.blocks_per_row = self.fb_width // self.layout.block[0]
         self.max_rows = max(1, (framebuffer_size or limit) // self.layout.block[1])
         self.points_per_batch = self.blocks_per_row * self.max_rows
+        if max_points:
+            self.points_per_batch = max(1, min(self.points_per_batch, int(max_points)))
         self.n_triangles = int(len(triangles))
 
+        self.horizon = bool(horizon)
         self.prog = program(self.ctx, "occlusion")
+        self.prog["horizon"].value = self.horizon
         proj = np.zeros((8, 3, 3), dtype="f4")
         for v in active:
             # GLSL mat3 is column-major: upload the transpose so that M * q gives rows . q.
             proj[self.slot_of_volume[v]] = box.volumes[v].projection().T
         self.prog["projections"].write(proj.tobytes())
-        self.vbo = self.ctx.buffer(np.ascontiguousarray(vertices, dtype="f4").tobytes() or b"\0" * 12)
+        # Vertex records (x, y, z, proxy): proxy = 1 marks the bounding boxes that stand in for
+        # small nodes (eq. 2); their coverage goes to a second channel so that the stats can
+        # count the elements whose occlusion rests on a box alone.
+        parts = [np.column_stack([np.asarray(vertices, float), np.zeros(len(vertices))])]
+        if proxy_vertices is not None and len(proxy_vertices):
+            parts.append(np.column_stack([np.asarray(proxy_vertices, float), np.ones(len(proxy_vertices))]))
+        self.channels = 2 if len(parts) > 1 else 1
+        self.vbo = self.ctx.buffer(np.ascontiguousarray(np.concatenate(parts), dtype="f4").tobytes() or b"\0" * 16)
+        # One static index buffer: every triangle (conventional), or the candidate selector's
+        # leaf-ordered pool that the per-tile draw ranges point into (proposed).
         self.full_indices = np.ascontiguousarray(triangles, dtype="u4").ravel()
-        self.ibo = self.ctx.buffer(self.full_indices.tobytes() or b"\0" * 12, dynamic=True)
+        pool = self.full_indices if index_pool is None else np.ascontiguousarray(index_pool, dtype="u4")
+        self.ibo = self.ctx.buffer(pool.tobytes() or b"\0" * 12)
         self.instance = self.ctx.buffer(reserve=16 * 12, dynamic=True)
         self.indirect = self.ctx.buffer(reserve=20, dynamic=True)
         self._make_vao()
@@ -108,7 +127,7 @@ class OcclusionRenderer:
 
     def _make_vao(self):
         self.vao = self.ctx.vertex_array(
-            self.prog, [(self.vbo, "3f", "in_position"),
+            self.prog, [(self.vbo, "4f", "in_position"),
                         (self.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
             index_buffer=self.ibo, index_element_size=4)
 
@@ -129,6 +148,17 @@ class OcclusionRenderer:
             return flat, slot
 
         self.sky_offsets, self.sky_slot = offsets(box.volume_index, box.cell_i, box.cell_j)
+        # coverage samples of each sky element that lie above the horizon (see module docstring)
+        above = np.zeros(self.sky_offsets.shape, bool)
+        for v in set(box.volume_index.tolist()):
+            sel = np.nonzero(box.volume_index == v)[0]
+            vol = box.volumes[v]
+            xs, ys = vol.cell_edges()
+            step_x, step_y = (xs[1] - xs[0]) / k, (ys[1] - ys[0]) / k
+            x = xs[box.cell_i[sel]][:, None] + (dx[None, :] + 0.5) * step_x
+            y = ys[box.cell_j[sel]][:, None] + (dy[None, :] + 0.5) * step_y
+            above[sel] = vol.point(x, y)[..., 2] >= 0.0
+        self.sky_samples = np.maximum(above.sum(axis=1), 1).astype(np.float32) if self.horizon else np.full(len(above), k * k, np.float32)
         self.sun_offsets, sun_slot = offsets(np.full(len(box.sun_cell_i), box.sun_volume), box.sun_cell_i, box.sun_cell_j)
         self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
 
@@ -137,7 +167,7 @@ class OcclusionRenderer:
             if self._fbo is not None:
                 self._fbo.release()
                 self._tex.release()
-            self._tex = self.ctx.texture((self.fb_width, height), 1, dtype="f1")
+            self._tex = self.ctx.texture((self.fb_width, height), self.channels, dtype="f1")
             self._fbo = self.ctx.framebuffer(color_attachments=[self._tex])
             self._fb_height = height
         return self._fbo
@@ -161,19 +191,20 @@ class OcclusionRenderer:
         (zeros: no receiver plane); tile_mask (P, n_slots) bool: which (point, volume slot)
         tiles to draw (the others read as unoccluded).
         draw_lists: None (every triangle in every tile: the conventional method) or a callable
-        ``(point_indices, volumes) -> (indices uint32, starts, counts)`` giving each tile's
-        candidate triangle vertex indices (3 per triangle) as ranges of one array.
+        ``(point_indices, volumes) -> (tile, first, count)``: draw commands as ranges of the
+        index pool given at construction, each for tile ``tile`` (an index into the arguments);
+        a tile may have several ranges or none.
         H (b, n_sky): 1 - coverage of every sky element (1 for elements this renderer does not
         draw); sun_visible (b, n_sun): the same for layer-3 elements inside the disc.
         """
         eyes = np.asarray(eyes, dtype=np.float64)
         normals = np.asarray(normals, dtype=np.float64)
-        self.stats = {"tiles": 0, "triangle_tiles": 0, "batches": 0}
+        self.stats = {"tiles": 0, "commands": 0, "triangle_tiles": 0, "batches": 0, "proxy_only_elements": 0}
         for start in range(0, len(eyes), self.points_per_batch):
             stop = min(len(eyes), start + self.points_per_batch)
             h, s, st = self._batch(eyes[start:stop], normals[start:stop], tile_mask[start:stop],
                                    np.arange(start, stop), draw_lists)
-            for key in ("tiles", "triangle_tiles"):
+            for key in ("tiles", "commands", "triangle_tiles", "proxy_only_elements"):
                 self.stats[key] += st[key]
             self.stats["batches"] += 1
             yield slice(start, stop), h, s
@@ -198,24 +229,17 @@ class OcclusionRenderer:
         records[:, 7] = lay.sizes[slot, 1] / Hf
         records[:, 8:11] = normals[pi]
         if draw_lists is None:
-            starts = np.zeros(len(pi), dtype=np.int64)
-            counts = np.full(len(pi), len(self.full_indices), dtype=np.int64)
+            tile = np.arange(len(pi))
+            first = np.zeros(len(pi), dtype=np.int64)
+            count = np.full(len(pi), len(self.full_indices), dtype=np.int64)
         else:
-            volumes = np.asarray(lay.volumes)[slot]
-            indices, starts, counts = draw_lists(point_ids[pi], volumes)
-            data = np.ascontiguousarray(indices, dtype="u4").tobytes()
-            if len(data) > self.ibo.size:
-                self.ibo.release()
-                self.ibo = self.ctx.buffer(reserve=int(len(data) * 1.25) + 12, dynamic=True)
-                self._rebuild_vao()
-            if data:
-                self.ibo.write(data)
-        keep = counts > 0
+            tile, first, count = draw_lists(point_ids[pi], np.asarray(lay.volumes)[slot])
+        keep = count > 0
         commands = np.zeros((int(keep.sum()), 5), dtype="u4")
-        commands[:, 0] = counts[keep]
+        commands[:, 0] = count[keep]
         commands[:, 1] = 1
-        commands[:, 2] = starts[keep]
-        commands[:, 4] = np.nonzero(keep)[0]
+        commands[:, 2] = first[keep]
+        commands[:, 4] = tile[keep]
         self._upload(records, commands)
 
         fbo.use()
@@ -228,22 +252,31 @@ class OcclusionRenderer:
         bounds = _split_by_work(work, WORK_PER_CALL)
         for a, b in zip(bounds[:-1], bounds[1:]):
             self.vao.render_indirect(self.indirect, mode=self.ctx.TRIANGLES, count=int(b - a), first=int(a))
-        raw = fbo.read(viewport=(0, 0, self.fb_width, height), components=1, dtype="f1")
-        image = np.frombuffer(raw, dtype=np.uint8)
+        raw = fbo.read(viewport=(0, 0, self.fb_width, height), components=self.channels, dtype="f1")
+        image = np.frombuffer(raw, dtype=np.uint8).reshape(-1, self.channels)
+        proxy_only = 0
+        if self.channels == 2:
+            only = (image[:, 1] > 0) & (image[:, 0] == 0)
+            image = image.max(axis=1)
+        else:
+            image = image[:, 0]
         local = np.arange(n)
         base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
                 + (local % self.blocks_per_row) * lay.block[0])
-        cover = image[base[:, None, None] + self.sky_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
+        cover = image[base[:, None, None] + self.sky_offsets[None]].sum(axis=2, dtype=np.float32) / (255.0 * self.sky_samples)
         H = 1.0 - cover
         drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
         H[~drawn_sky] = 1.0
+        if self.channels == 2:
+            proxy_only = int((only[base[:, None, None] + self.sky_offsets[None]].any(axis=2) & drawn_sky).sum())
         if self.sun_slot >= 0 and len(self.sun_offsets):
             sun_cover = image[base[:, None, None] + self.sun_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
             S = 1.0 - sun_cover
             S[~tile_mask[:, self.sun_slot]] = 1.0
         else:
             S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
-        return H, S, {"tiles": int(len(commands)), "triangle_tiles": int(work.sum())}
+        return H, S, {"tiles": int(len(pi)), "commands": int(len(commands)), "triangle_tiles": int(work.sum()),
+                      "proxy_only_elements": proxy_only}
 
     def _rebuild_vao(self):
         self.vao.release()

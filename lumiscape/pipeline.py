@@ -23,7 +23,9 @@ from .visible import extract_visible_surfaces
 
 TIMING_ROWS = ("sky_distribution", "visible_surfaces", "candidate_limitation", "occlusion_sky",
                "illuminance_sky", "occlusion_direct", "illuminance_direct", "other", "total")
-METHODS = ("conventional",)
+METHODS = ("proposed", "conventional")
+#: Points per batch with candidate lists: bounds the per-batch index buffer (a few 100 MB at most).
+PROPOSED_BATCH_POINTS = 4096
 
 
 @dataclass
@@ -36,7 +38,7 @@ class RenderOptions:
     cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
     """
 
-    method: str = "conventional"
+    method: str = "proposed"
     supersample: int = 1
     framebuffer_size: int | None = None
     exposure: float = 1.0
@@ -60,7 +62,7 @@ def options_from_config(cfg: dict, method=None):
         N1=cfg.get("N1", 11), Nc=cfg.get("Nc", 3), N2=cfg.get("N2", 9), N3=cfg.get("N3", 9),
         half_width=cfg.get("box_half_width", 1.0), side_rule=cfg.get("side_rule", "energy"),
         subcells=cfg.get("subcells", 4), limb_darkening=_flag(cfg, "limb_darkening", False))
-    m = method or cfg.get("method", "conventional")
+    m = method or cfg.get("method", "proposed")
     if m not in METHODS:
         raise InputError(f"method = {m!r}: expected one of {', '.join(METHODS)}")
     fb = cfg.get("framebuffer_size")
@@ -162,6 +164,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
     eyes = points + lift * normals - scene.origin
     verts = scene.vertices - scene.origin
     sky_volumes = box.sky_volumes
+    proxies = candidates.proxy_vertices if candidates is not None and options.small_node else None
     need_spec = None if mirror is None else (np.ones(P, bool) if shininess is None else np.isfinite(shininess))
 
     def eq1(part, H):
@@ -180,7 +183,9 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
         else:
             draw = candidates.sky_lists if candidates is not None else None
             renderer = OcclusionRenderer(gl, box, verts, scene.triangles, sky_volumes, options.supersample,
-                                         options.framebuffer_size, near=lift / 4)
+                                         options.framebuffer_size, near=lift / 4, proxy_vertices=proxies,
+                                         max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
+                                         index_pool=None if candidates is None else candidates.index_pool)
             bar = Progress(P, "skylight", quiet)
             batches = renderer.render_batches(eyes, normals, mask, draw)
             while True:
@@ -194,7 +199,10 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
                 bar(part.stop - part.start)
             counts["sky_tiles"] = renderer.stats["tiles"]
             counts["sky_triangle_tiles"] = renderer.stats["triangle_tiles"]
+            counts["sky_commands"] = renderer.stats["commands"]
+            counts["small_node_elements"] = renderer.stats["proxy_only_elements"]
             renderer.release()
+            _move_candidate_time(timings, candidates, "occlusion_sky")
     if illum.sun_up:
         s = illum.sun.direction
         facing = normals @ s > 0.0
@@ -205,7 +213,9 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
             else:
                 draw = candidates.sun_lists(idx) if candidates is not None else None
                 renderer = OcclusionRenderer(gl, box, verts, scene.triangles, [box.sun_volume], options.supersample,
-                                             options.framebuffer_size, near=lift / 4)
+                                             options.framebuffer_size, near=lift / 4, proxy_vertices=proxies, horizon=False,
+                                         max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
+                                         index_pool=None if candidates is None else candidates.index_pool)
                 bar = Progress(len(idx), "direct light", quiet)
                 batches = renderer.render_batches(eyes[idx], normals[idx], np.ones((len(idx), 1), bool), draw)
                 while True:
@@ -220,9 +230,20 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
                 counts["sun_tiles"] = renderer.stats["tiles"]
                 counts["sun_triangle_tiles"] = renderer.stats["triangle_tiles"]
                 renderer.release()
+                _move_candidate_time(timings, candidates, "occlusion_direct")
         with timings("illuminance_direct"):
             E_sun = sun_irradiance(illum.direct_normal, s, normals, fraction[:, None])
     return PointLighting(E_sky, E_sun, fraction, spec, counts)
+
+
+def _move_candidate_time(timings, candidates, row):
+    """List building runs inside the occlusion batches; book it as candidate limitation."""
+    if candidates is None:
+        return
+    spent = candidates.seconds - candidates.booked
+    candidates.booked = candidates.seconds
+    timings[row] -= spent
+    timings["candidate_limitation"] += spent
 
 
 @dataclass
@@ -261,7 +282,9 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
         from .culling import CandidateSelector
 
         with timings("candidate_limitation"):
-            candidates = CandidateSelector(scene, illum.box, options, vis.points, vis.normals, vis.primitive.ravel()[vis.pixels])
+            candidates = CandidateSelector(scene, illum.box, options, vis.points, vis.normals,
+                                           vis.primitive.ravel()[vis.pixels])
+        candidates.booked = candidates.seconds
     lit = light_points(gl, scene, illum, vis.points, vis.normals, options, timings,
                        mirror=mirror if specular.any() else None,
                        shininess=np.where(specular, shin, np.nan), quiet=quiet, candidates=candidates)

@@ -1,11 +1,18 @@
 #version 430
 // Coverage only: no depth test. Fragments behind the receiver's tangent plane cannot hide
 // any direction that lights the receiver, so they are discarded (exact; SPEC §4).
+// Channel r: real polygons; channel g: bounding boxes standing in for small nodes.
 in vec3 v_relative;
 flat in vec3 v_normal;
-out float f_coverage;
+flat in float v_proxy;
+out vec2 f_coverage;
+
+// With `horizon` set (skylight passes), fragments below the eye's horizontal plane are
+// discarded too: the ground occludes those directions and no sky element's energy lies there.
+uniform bool horizon;
 
 void main() {
     if (dot(v_relative, v_normal) < 0.0) discard;
-    f_coverage = 1.0;
+    if (horizon && v_relative.z < 0.0) discard;
+    f_coverage = v_proxy > 0.5 ? vec2(0.0, 1.0) : vec2(1.0, 0.0);
 }

@@ -150,7 +150,7 @@ def _element_h(gl_or_backend, out=None):
     eyes = np.array([[0.0, 0.0, 0.0], [1.0, -2.0, 0.5], [2.0, 2.0, 3.0]])
     zeros = np.zeros_like(eyes)
     vols = sorted(set(range(len(box.volumes) - 1)))  # every element, above and below the horizon
-    r = OcclusionRenderer(gl, box, scene.vertices - scene.origin, scene.triangles, vols, 1, near=1e-6)
+    r = OcclusionRenderer(gl, box, scene.vertices - scene.origin, scene.triangles, vols, 1, near=1e-6, horizon=False)
     H, S, _ = r.render(eyes - scene.origin, zeros, np.ones((3, len(vols)), bool))
     r.release()
     return H, box, scene, eyes

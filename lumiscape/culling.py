@@ -1,0 +1,401 @@
+"""Fewer occlusion candidates: the proposed method of the paper's §4 (SPEC §5; Table 1 row
+"candidate limitation").
+
+Three reductions, each exact or conservative, each switchable (`RenderOptions`):
+
+1. Behind-the-surface test (§4.1): a node of the scene tree whose bounding-box corners all lie
+   behind the plane of the visible surface (a polygon's own vertices at the leaves) is not a
+   candidate, with everything below it. Exact: the occlusion shader discards such fragments.
+   The same test against the eye's horizontal plane (the site's ground hides what lies wholly
+   below it, and the skylight passes discard those fragments) prunes the terrain around and
+   below the point; for the sun it is made only while the whole disc is above the horizon.
+2. Small-node replacement (eq. 2, Fig. 3): a node for which ``dS_je > l_R^2 / l_OR^2`` (dS_je the
+   solid angle of the corner element of view volume j, the volume's smallest; l_R the node's
+   bounding-box diagonal; l_OR the distance from the point to the box centre) is drawn as its
+   bounding box's 12 triangles instead of its contents. l_R^2 / l_OR^2 never underestimates the
+   box's solid angle where the test fires, so an element the node could cover is never missed;
+   the box can only cover more (darker, §6: at most a few 8-bit levels).
+3. c-planes (§4.2, Figs. 3-4): the 16 oriented planes through the box centre that bound the view
+   volumes (6 diagonal planes x 2 sides + 4 of layer 2). For each, the scene is cut by parallel
+   planes ``cplane_spacing`` apart; a vertex's index is ``floor(n . x / spacing)``, a polygon's
+   (or box's) the largest of its vertices'. A polygon can touch point p's view volume only if its
+   index is at least p's for every c-plane of that volume. Indices depend only on the sun: they
+   are computed once per sun position. Exact (a conservative superset of what the volume sees).
+
+Scene tree (§4.1, Fig. 2): root, then the scene file's group path (district/block/...), or, when
+the file gives none, automatic spatial groups (objects binned on a grid of about sqrt(n) cells
+per level, two levels), then objects, then polygons. Objects of more than `LEAF_TRIANGLES`
+polygons get spatial patch nodes (median splits) between the object and its polygons, so that a
+terrain of thousands of triangles is pruned piecewise; this is the only addition to the paper.
+
+Sharing: the tiles of points with the same view volume, the same c-plane cell and the same
+visible surface have the same candidates, so they share one index range (one list, many
+indirect commands). The small-node test is made once per such group with the distance from the
+node's centre to the group's nearest point, so it fires only where it would fire for every
+member: as conservative as the per-point test of the paper, or more.
+
+Frames and units: scene frame (world minus origin), metres; planes' normals world unit vectors.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .occlusion import lift_offset
+
+LEAF_TRIANGLES = 32
+#: Subtrees of at most this many polygons are drawn whole once they pass the node tests: one
+#: draw range instead of many (a command costs about as much as a few dozen triangles).
+EMIT_TRIANGLES = 128
+BOX_FACES = np.array([[0, 2, 3], [0, 3, 1], [4, 5, 7], [4, 7, 6], [0, 1, 5], [0, 5, 4],
+                      [2, 6, 7], [2, 7, 3], [0, 4, 6], [0, 6, 2], [1, 3, 7], [1, 7, 5]])
+
+
+def box_corners(lo, hi):
+    """(n, 8, 3) corners of boxes; corner k has x from bit 0, y from bit 1, z from bit 2."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    bits = np.array([[(k >> a) & 1 for a in range(3)] for k in range(8)], dtype=bool)
+    return np.where(bits[None], hi[:, None, :], lo[:, None, :])
+
+
+def small_node_bound(diagonal, distance):
+    """Eq. 2's right-hand side: l_R^2 / l_OR^2, the stand-in for the node's solid angle (sr)."""
+    return np.asarray(diagonal, float) ** 2 / np.maximum(np.asarray(distance, float), 1e-300) ** 2
+
+
+class SceneTree:
+    """The scene tree of §4.1 as flat arrays (node 0 is the root).
+
+    parent (N,), level (N,), bb_lo/bb_hi (N, 3) scene-frame metres, children in CSR form
+    (child_start, child_count over child_ids), and for leaf nodes the range of their polygons in
+    `tri_order` (leaf_start, leaf_count; -1 for inner nodes).
+    """
+
+    def __init__(self, scene, origin, auto_levels=2):
+        tri_v = scene.vertices[scene.triangles] - origin  # (T, 3, 3)
+        self.tri_vertices = tri_v
+        T = len(tri_v)
+        centroid = tri_v.mean(axis=1)
+        nodes_parent, nodes_level = [-1], [0]
+        leaf_ranges = {}
+        order = []
+        children = {0: []}
+
+        def new_node(parent):
+            nodes_parent.append(parent)
+            nodes_level.append(nodes_level[parent] + 1)
+            idx = len(nodes_parent) - 1
+            children.setdefault(parent, []).append(idx)
+            children[idx] = []
+            return idx
+
+        def add_polygons(parent, tris):
+            if len(tris) <= LEAF_TRIANGLES:
+                leaf_ranges[parent] = tris
+                return
+            c = centroid[tris]
+            axis = int(np.argmax(c.max(0) - c.min(0)))
+            split = np.argsort(c[:, axis], kind="stable")
+            half = len(tris) // 2
+            for part in (tris[split[:half]], tris[split[half:]]):
+                add_polygons(new_node(parent), part)
+
+        # groups from the scene file, else automatic spatial groups
+        objects = scene.objects
+        paths = [o.group for o in objects]
+        if objects and all(len(p) == 0 for p in paths) and len(objects) > 16:
+            paths = self._auto_groups(objects, centroid, auto_levels)
+        group_nodes = {(): 0}
+        for obj, path in zip(objects, paths):
+            parent = 0
+            for depth in range(1, len(path) + 1):
+                key = tuple(path[:depth])
+                if key not in group_nodes:
+                    group_nodes[key] = new_node(parent)
+                parent = group_nodes[key]
+            node = new_node(parent)
+            add_polygons(node, np.arange(obj.first_triangle, obj.first_triangle + obj.n_triangles))
+        N = len(nodes_parent)
+        self.parent = np.array(nodes_parent, dtype=np.int64)
+        self.level = np.array(nodes_level, dtype=np.int64)
+        # Polygons in depth-first order, so that every subtree's polygons are one contiguous
+        # range (range_start, range_count) of `tri_order`.
+        self.leaf_start = np.full(N, -1, np.int64)
+        self.leaf_count = np.zeros(N, np.int64)
+        self.range_start = np.zeros(N, np.int64)
+        self.range_count = np.zeros(N, np.int64)
+        stack = [(0, False)]
+        while stack:
+            node, done = stack.pop()
+            if done:
+                self.range_count[node] = len(order) - self.range_start[node]
+                continue
+            self.range_start[node] = len(order)
+            stack.append((node, True))
+            if node in leaf_ranges:
+                self.leaf_start[node], self.leaf_count[node] = len(order), len(leaf_ranges[node])
+                order.extend(leaf_ranges[node].tolist())
+            for child in reversed(children.get(node, [])):
+                stack.append((child, False))
+        self.tri_order = np.array(order, dtype=np.int64)
+        counts = np.array([len(children.get(n, [])) for n in range(N)], dtype=np.int64)
+        self.child_count = counts
+        self.child_start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self.child_ids = np.array([c for n in range(N) for c in children.get(n, [])], dtype=np.int64)
+        # bounding boxes bottom-up: leaves from their polygons, inner nodes from their children
+        lo = np.full((N, 3), np.inf)
+        hi = np.full((N, 3), -np.inf)
+        leaves = np.nonzero(self.leaf_start >= 0)[0]
+        if T:
+            tri_lo, tri_hi = tri_v.min(axis=1), tri_v.max(axis=1)
+            owner = np.repeat(leaves, self.leaf_count[leaves])
+            tris = np.concatenate([self.tri_order[self.leaf_start[n]:self.leaf_start[n] + self.leaf_count[n]] for n in leaves])
+            np.minimum.at(lo, owner, tri_lo[tris])
+            np.maximum.at(hi, owner, tri_hi[tris])
+        for lev in range(int(self.level.max()), 0, -1):
+            sel = np.nonzero(self.level == lev)[0]
+            np.minimum.at(lo, self.parent[sel], lo[sel])
+            np.maximum.at(hi, self.parent[sel], hi[sel])
+        empty = ~np.isfinite(lo).all(1)
+        lo[empty], hi[empty] = 0.0, 0.0
+        self.bb_lo, self.bb_hi = lo, hi
+        self.n_nodes = N
+        self.depth = int(self.level.max())
+
+    def subtree_triangles(self) -> np.ndarray:
+        """(N,) number of polygons below each node."""
+        count = self.leaf_count.astype(np.int64).copy()
+        for lev in range(self.depth, 0, -1):
+            sel = np.nonzero(self.level == lev)[0]
+            np.add.at(count, self.parent[sel], count[sel])
+        return count
+
+    @staticmethod
+    def _auto_groups(objects, centroid, levels):
+        """Spatial groups for files that give none: a grid of about sqrt(n) cells, `levels` deep."""
+        centre = np.array([centroid[o.first_triangle:o.first_triangle + o.n_triangles].mean(0)
+                           if o.n_triangles else np.zeros(3) for o in objects])
+        paths = [[] for _ in objects]
+        lo, hi = centre.min(0), centre.max(0)
+        span = np.maximum(hi - lo, 1e-9)
+        for lev in range(1, levels + 1):
+            cells = max(2, int(round(len(objects) ** (lev / (2.0 * levels)) ** 0.5 * 2)))
+            ij = np.clip(((centre[:, :2] - lo[:2]) / span[:2] * cells).astype(int), 0, cells - 1)
+            for k, (i, j) in enumerate(ij):
+                paths[k].append(f"auto{lev}_{i}_{j}")
+        return [tuple(p) for p in paths]
+
+
+class CPlanes:
+    """The 16 c-planes of §4.2 and the integer indices of vertices, polygons and boxes.
+
+    normals (16, 3) world unit vectors; volume_planes (n_volumes, 4) the c-planes bounding each
+    layer-1 face and layer 2 (layer 3 uses layer 2's); spacing (m).
+    """
+
+    def __init__(self, box, tree: SceneTree, spacing):
+        self.spacing = float(spacing)
+        normals, volume_planes = [], []
+        for index in range(len(box.volumes) - 1):  # every face and layer 2, not layer 3
+            corners = box.volume_corners(index)
+            centre = corners.mean(axis=0)
+            planes = []
+            for k in range(4):
+                n = np.cross(corners[k], corners[(k + 1) % 4])
+                n /= np.linalg.norm(n)
+                if n @ centre < 0:
+                    n = -n
+                match = [i for i, m in enumerate(normals) if np.allclose(m, n, atol=1e-9)]
+                if match:
+                    planes.append(match[0])
+                else:
+                    normals.append(n)
+                    planes.append(len(normals) - 1)
+            volume_planes.append(planes)
+        self.normals = np.array(normals)
+        self.volume_planes = np.array(volume_planes, dtype=np.int64)
+        proj = np.einsum("tvk,ck->tvc", tree.tri_vertices, self.normals)
+        self.triangle_index = self._index(proj.max(axis=1))
+        corner_proj = np.einsum("nck,pk->ncp", box_corners(tree.bb_lo, tree.bb_hi), self.normals)
+        self.node_index = self._index(corner_proj.max(axis=1))
+
+    def _index(self, projection):
+        return np.floor(projection / self.spacing).astype(np.int64)
+
+    def point_index(self, points):
+        """(p, 16) indices of points (scene frame)."""
+        return self._index(np.asarray(points, float) @ self.normals.T)
+
+
+def default_cplane_spacing(scene_radius):
+    """Scene-scale default spacing: 1/48 of the scene radius (see benchmarks/accuracy.py)."""
+    return max(float(scene_radius) / 48.0, 1e-6)
+
+
+class CandidateSelector:
+    """Per-tile candidate lists for the occlusion passes (the proposed method).
+
+    Built once per sun position and set of points: scene tree, c-plane indices and the proxy
+    boxes. `sky_lists` and `sun_lists` produce the index ranges that `OcclusionRenderer` draws.
+    points, normals: world frame; surface_ids: the visible triangle of each point (points on the
+    same triangle share its plane), or None (each point its own surface).
+    """
+
+    def __init__(self, scene, box, options, points, normals, surface_ids=None):
+        t0 = time.perf_counter()
+        self.box, self.options = box, options
+        self.origin = scene.origin
+        self.n_scene_vertices = len(scene.vertices)
+        self.tree = SceneTree(scene, self.origin)
+        spacing = options.cplane_spacing or default_cplane_spacing(scene.radius)
+        self.cplanes = CPlanes(box, self.tree, spacing) if options.cplanes else None
+        lift = lift_offset(scene.radius)
+        self.eyes = np.asarray(points, float) + lift * np.asarray(normals, float) - self.origin
+        self.normals = np.asarray(normals, float)
+        self.surface = (np.arange(len(points)) if surface_ids is None else np.asarray(surface_ids, np.int64))
+        self.plane_offset = np.einsum("ij,ij->i", self.normals, self.eyes)
+        self.point_cells = self.cplanes.point_index(self.eyes) if self.cplanes else None
+        if self.cplanes is not None:  # (volumes, nodes, 4): each volume's own four c-plane indices
+            self.node_index_by_volume = np.stack([self.cplanes.node_index[:, planes]
+                                                  for planes in self.cplanes.volume_planes])
+        # Proxy geometry: every node's bounding box, 8 vertices after the scene's.
+        corners = box_corners(self.tree.bb_lo, self.tree.bb_hi)
+        self.proxy_vertices = corners.reshape(-1, 3)
+        self.diagonal = np.linalg.norm(self.tree.bb_hi - self.tree.bb_lo, axis=1)
+        self.subtree_triangles = self.tree.subtree_triangles()
+        # Static pool of vertex indices that every list is gathered from: the scene's triangles
+        # in leaf order, then the 12 triangles of each node's proxy box.
+        leaf_sorted = np.asarray(scene.triangles, np.int64)[self.tree.tri_order].ravel()
+        proxy = (len(scene.vertices) + 8 * np.arange(self.tree.n_nodes)[:, None, None] + BOX_FACES[None]).ravel()
+        self.proxy_base = len(leaf_sorted)
+        self.index_pool = np.concatenate([leaf_sorted, proxy]).astype(np.uint32)
+        self.node_centre = 0.5 * (self.tree.bb_lo + self.tree.bb_hi)
+        # dS_je: the solid angle of each volume's corner element (its smallest), eq. 2
+        from .spherical import rectangle_solid_angle
+
+        dS = []
+        for vol in box.volumes[:-1]:
+            xs, ys = vol.cell_edges()
+            dS.append(float(rectangle_solid_angle(xs[0], xs[1], ys[0], ys[1], vol.distance)))
+        self.corner_element_solid_angle = np.array(dS)
+        self.counts = {"tree_nodes": int(self.tree.n_nodes), "tree_depth": self.tree.depth,
+                       "cplanes": 0 if self.cplanes is None else int(len(self.cplanes.normals)),
+                       "cplane_spacing_m": 0.0 if self.cplanes is None else self.cplanes.spacing,
+                       "candidate_groups": 0, "candidate_triangles": 0, "proxy_boxes": 0}
+        self.seconds = time.perf_counter() - t0
+        self.booked = 0.0  # seconds already booked to the Table 1 row by the caller
+        self.sun_clear_of_horizon = bool(np.arcsin(np.clip(box.frame[2][2], -1, 1)) > box.sun_radius_rad)
+
+    @property
+    def layer2(self):
+        return len(self.box.volumes) - 2
+
+    def sky_lists(self, point_ids, volumes):
+        """Candidate ranges for tiles (point_ids[i], volumes[i]) of the skylight pass."""
+        return self._lists(np.asarray(point_ids), np.asarray(volumes), horizon=True)
+
+    def sun_lists(self, subset):
+        """A draw-list callable for the direct-light pass over points `subset`: layer 3 draws
+        layer 2's candidates (§3 (2))."""
+        subset = np.asarray(subset)
+
+        def lists(local_ids, volumes):
+            return self._lists(subset[np.asarray(local_ids)], np.full(len(local_ids), self.layer2),
+                               horizon=self.sun_clear_of_horizon)
+
+        return lists
+
+    def _lists(self, pids, vols, horizon):
+        t0 = time.perf_counter()
+        key_cols = [vols[:, None], self.surface[pids][:, None]]
+        if self.cplanes is not None:
+            planes = self.cplanes.volume_planes[vols]  # (n, 4)
+            key_cols.append(np.take_along_axis(self.point_cells[pids], planes, axis=1))
+        keys = np.concatenate(key_cols, axis=1)
+        uniq, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        G = len(uniq)
+        g_vol = uniq[:, 0]
+        g_point = pids[first]
+        g_normal = self.normals[g_point]
+        g_offset = self.plane_offset[g_point]
+        g_cells = uniq[:, 2:] if self.cplanes is not None else None
+        g_planes = self.cplanes.volume_planes[g_vol] if self.cplanes is not None else None
+        # the group's points' bounding box, for the conservative small-node distance
+        g_lo = np.full((G, 3), np.inf)
+        g_hi = np.full((G, 3), -np.inf)
+        np.minimum.at(g_lo, inverse, self.eyes[pids])
+        np.maximum.at(g_hi, inverse, self.eyes[pids])
+        g_horizon = g_lo[:, 2] if horizon else np.full(G, -np.inf)
+        leaf_g, leaf_n, proxy_g, proxy_n = self._traverse(G, g_vol, g_normal, g_offset, g_cells, g_planes,
+                                                          g_lo, g_hi, g_horizon)
+        # Each group's list is a set of ranges of the static index pool: its passing leaves
+        # (consecutive leaves merge into one range) and the 36 indices of each proxy box.
+        tree = self.tree
+        seg_g = np.concatenate([leaf_g, proxy_g])
+        seg_start = np.concatenate([3 * tree.range_start[leaf_n], self.proxy_base + 36 * proxy_n])
+        seg_len = np.concatenate([3 * tree.range_count[leaf_n], np.full(len(proxy_n), 36, np.int64)])
+        order = np.lexsort((seg_start, seg_g))
+        seg_g, seg_start, seg_len = seg_g[order], seg_start[order], seg_len[order]
+        if len(seg_g):
+            joins = np.concatenate([[False], (seg_g[1:] == seg_g[:-1]) & (seg_start[1:] == seg_start[:-1] + seg_len[:-1])])
+            run = np.cumsum(~joins) - 1
+            run_g = seg_g[~joins]
+            run_start = seg_start[~joins]
+            run_len = np.bincount(run, weights=seg_len).astype(np.int64)
+        else:
+            run_g = run_start = run_len = np.zeros(0, np.int64)
+        # expand group runs to tiles: tile t gets the runs of group inverse[t]
+        runs_per_group = np.bincount(run_g, minlength=G)
+        group_first_run = np.concatenate([[0], np.cumsum(runs_per_group)[:-1]])
+        n_runs = runs_per_group[inverse]
+        tile = np.repeat(np.arange(len(pids)), n_runs)
+        offs = np.arange(int(n_runs.sum())) - np.repeat(np.cumsum(n_runs) - n_runs, n_runs)
+        r = np.repeat(group_first_run[inverse], n_runs) + offs
+        self.counts["candidate_groups"] += int(G)
+        self.counts["candidate_triangles"] += int(run_len.sum() // 3)
+        self.counts["proxy_boxes"] += int(len(proxy_n))
+        self.seconds += time.perf_counter() - t0
+        return tile, run_start[r], run_len[r]
+
+    def _node_passes(self, g, nodes, g_vol, g_normal, g_offset, g_cells, g_horizon):
+        ok = np.ones(len(nodes), bool)
+        if self.options.behind_surface:
+            ok &= self.tree.bb_hi[nodes, 2] > g_horizon[g]
+            n = g_normal[g]
+            far = np.where(n > 0, self.tree.bb_hi[nodes], self.tree.bb_lo[nodes])  # corner furthest in front
+            ok &= (np.einsum("ij,ij->i", n, far) - g_offset[g] > 0.0) | ~n.any(axis=1)
+        if g_cells is not None:
+            ok &= (self.node_index_by_volume[g_vol[g], nodes] >= g_cells[g]).all(axis=1)
+        return ok
+
+    def _traverse(self, G, g_vol, g_normal, g_offset, g_cells, g_planes, g_lo, g_hi, g_horizon):
+        tree = self.tree
+        root_children = tree.child_ids[tree.child_start[0]:tree.child_start[0] + tree.child_count[0]]
+        g = np.repeat(np.arange(G), len(root_children))
+        nodes = np.tile(root_children, G)
+        out_tg, out_tt, out_pg, out_pn = [], [], [], []
+        while len(nodes):
+            ok = self._node_passes(g, nodes, g_vol, g_normal, g_offset, g_cells, g_horizon)
+            g, nodes = g[ok], nodes[ok]
+            if self.options.small_node and len(nodes):
+                centre = self.node_centre[nodes]
+                nearest = np.clip(centre, g_lo[g], g_hi[g])
+                l_or = np.linalg.norm(centre - nearest, axis=1)
+                replace = ((self.corner_element_solid_angle[g_vol[g]] > small_node_bound(self.diagonal[nodes], l_or))
+                           & (self.subtree_triangles[nodes] > 12))  # a box only where it draws less
+                out_pg.append(g[replace])
+                out_pn.append(nodes[replace])
+                g, nodes = g[~replace], nodes[~replace]
+            # a leaf, or a subtree small enough to draw whole (one range, one command)
+            leaf = (tree.leaf_start[nodes] >= 0) | (tree.range_count[nodes] <= EMIT_TRIANGLES)
+            out_tg.append(g[leaf])
+            out_tt.append(nodes[leaf])
+            ig, inodes = g[~leaf], nodes[~leaf]
+            cnt = tree.child_count[inodes]
+            g = np.repeat(ig, cnt)
+            offs = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            nodes = tree.child_ids[np.repeat(tree.child_start[inodes], cnt) + offs]
+        cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0, np.int64)  # noqa: E731
+        return cat(out_tg), cat(out_tt), cat(out_pg), cat(out_pn)
