@@ -61,7 +61,8 @@ def box_corners(lo, hi):
 
 def small_node_bound(diagonal, distance):
     """Eq. 2's right-hand side: l_R^2 / l_OR^2, the stand-in for the node's solid angle (sr)."""
-    return np.asarray(diagonal, float) ** 2 / np.maximum(np.asarray(distance, float), 1e-300) ** 2
+    with np.errstate(divide="ignore", over="ignore"):
+        return (np.asarray(diagonal, float) / np.asarray(distance, float)) ** 2  # inf at distance 0
 
 
 class SceneTree:

@@ -214,20 +214,7 @@ class OcclusionRenderer:
         rows = -(-n // self.blocks_per_row)
         height = rows * lay.block[1]
         fbo = self._framebuffer(self.max_rows * lay.block[1])
-        pi, slot = np.nonzero(tile_mask)
-        block_x = (pi % self.blocks_per_row) * lay.block[0]
-        block_y = (pi // self.blocks_per_row) * lay.block[1]
-        tile_x = block_x + lay.offsets[slot, 0]
-        tile_y = block_y + lay.offsets[slot, 1]
-        W, Hf = float(self.fb_width), float(self._fb_height)
-        records = np.zeros((len(pi), 12), dtype="f4")
-        records[:, 0:3] = eyes[pi]
-        records[:, 3] = slot
-        records[:, 4] = (tile_x + lay.sizes[slot, 0] / 2.0) / W * 2.0 - 1.0
-        records[:, 5] = (tile_y + lay.sizes[slot, 1] / 2.0) / Hf * 2.0 - 1.0
-        records[:, 6] = lay.sizes[slot, 0] / W
-        records[:, 7] = lay.sizes[slot, 1] / Hf
-        records[:, 8:11] = normals[pi]
+        pi, slot, records = self.instance_records(eyes, normals, tile_mask)
         if draw_lists is None:
             tile = np.arange(len(pi))
             first = np.zeros(len(pi), dtype=np.int64)
@@ -277,6 +264,28 @@ class OcclusionRenderer:
             S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
         return H, S, {"tiles": int(len(pi)), "commands": int(len(commands)), "triangle_tiles": int(work.sum()),
                       "proxy_only_elements": proxy_only}
+
+    def instance_records(self, eyes, normals, tile_mask):
+        """(point index, volume slot, records (n, 12) float32) of the tiles of one batch.
+
+        A record holds the eye (scene frame) and the volume slot, the tile's centre and half
+        size in the framebuffer's NDC, and the receiver normal.
+        """
+        lay = self.layout
+        self._framebuffer(self.max_rows * lay.block[1])
+        pi, slot = np.nonzero(tile_mask)
+        tile_x = (pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0]
+        tile_y = (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1]
+        W, Hf = float(self.fb_width), float(self._fb_height)
+        records = np.zeros((len(pi), 12), dtype="f4")
+        records[:, 0:3] = eyes[pi]
+        records[:, 3] = slot
+        records[:, 4] = (tile_x + lay.sizes[slot, 0] / 2.0) / W * 2.0 - 1.0
+        records[:, 5] = (tile_y + lay.sizes[slot, 1] / 2.0) / Hf * 2.0 - 1.0
+        records[:, 6] = lay.sizes[slot, 0] / W
+        records[:, 7] = lay.sizes[slot, 1] / Hf
+        records[:, 8:11] = normals[pi]
+        return pi, slot, records
 
     def _rebuild_vao(self):
         self.vao.release()

@@ -1,0 +1,156 @@
+"""The proposed method's reductions (paper §4): exactness, conservativeness, the eq. 2 bound."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lumiscape.camera import Camera
+from lumiscape.culling import CandidateSelector, SceneTree, box_corners, small_node_bound
+from lumiscape.lighting import build_illumination
+from lumiscape.output import display_image
+from lumiscape.parallelepiped import BoxSettings
+from lumiscape.pipeline import RenderOptions, Timings, light_points, render
+from lumiscape.scene import build_scene
+from lumiscape.spherical import polygon_solid_angle
+from lumiscape.sun import SunPosition
+from lumiscape.visible import extract_visible_surfaces
+
+SITE = {"latitude": 35.68, "longitude": 139.77, "time": "2026-01-21T12:00:00+09:00"}
+CAMERA = {"position": [-70.0, -90.0, 35.0], "look_at": [5.0, 5.0, 0.0], "fov_deg": 50.0}
+
+
+@pytest.fixture(scope="module")
+def town():
+    cfg = {"site": SITE, "atmosphere": {"P": 0.8}, "generate": {"polygons": 2500, "seed": 3}}
+    return build_scene(cfg, Path("/tmp/town.toml"))
+
+
+def test_scene_tree_levels_and_boxes(town):
+    tree = SceneTree(town, town.origin)
+    assert tree.depth >= 4  # root > district > block > object (> patches)
+    tri_v = town.vertices[town.triangles] - town.origin
+    # every node's box holds all polygons below it (ranges are contiguous in depth-first order)
+    for n in range(tree.n_nodes):
+        tris = tree.tri_order[tree.range_start[n]:tree.range_start[n] + tree.range_count[n]]
+        if len(tris):
+            pts = tri_v[tris].reshape(-1, 3)
+            assert np.all(pts >= tree.bb_lo[n] - 1e-9) and np.all(pts <= tree.bb_hi[n] + 1e-9)
+    assert tree.range_count[0] == town.n_polygons
+    assert sorted(tree.tri_order.tolist()) == list(range(town.n_polygons))
+
+
+def _lighting(gl, scene, options, width=24, height=18):
+    box = BoxSettings()
+    sun = SunPosition(34.37, 182.2, 0.984)
+    illum = build_illumination(sun, {"P": 0.8}, box, 35.68, 139.77, 1)
+    cam = Camera.from_config({**CAMERA, "width": width, "height": height})
+    vis = extract_visible_surfaces(gl, scene, cam)
+    cand = None
+    if options.method == "proposed":
+        cand = CandidateSelector(scene, illum.box, options, vis.points, vis.normals, vis.primitive.ravel()[vis.pixels])
+    lit = light_points(gl, scene, illum, vis.points, vis.normals, options, Timings(), candidates=cand)
+    return lit
+
+
+@pytest.mark.gl
+def test_exact_without_small_node(gl, town):
+    conventional = _lighting(gl, town, RenderOptions(method="conventional"))
+    proposed = _lighting(gl, town, RenderOptions(method="proposed", small_node=False))
+    assert np.array_equal(conventional.E_sky, proposed.E_sky)
+    assert np.array_equal(conventional.sun_fraction, proposed.sun_fraction)
+    assert proposed.counts["sky_triangle_tiles"] < 0.5 * conventional.counts["sky_triangle_tiles"]
+
+
+@pytest.mark.gl
+def test_small_node_changes_png_by_at_most_3_levels(gl, town):
+    cam = Camera.from_config({**CAMERA, "width": 48, "height": 36})
+    results = {}
+    for method in ("conventional", "proposed"):
+        results[method] = render(gl, town, cam, BoxSettings(), RenderOptions(method=method))
+    a, b = (display_image(r.radiance, results["conventional"].white_radiance) for r in results.values())
+    assert np.abs(a.astype(int) - b.astype(int)).max() <= 3
+    assert "small_node_elements" in results["proposed"].stats["counts"]
+
+
+def _clip_nonempty(tri, planes, apex):
+    """Does any part of the triangle lie in the intersection of half-spaces n . (x - apex) >= 0?"""
+    poly = list(tri)
+    for n in planes:
+        out = []
+        for i in range(len(poly)):
+            a, b = poly[i], poly[(i + 1) % len(poly)]
+            da, db = n @ (a - apex), n @ (b - apex)
+            if da >= 0:
+                out.append(a)
+            if (da >= 0) != (db >= 0):
+                out.append(a + (b - a) * (da / (da - db)))
+        poly = out
+        if not poly:
+            return False
+    return True
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_cplanes_never_drop_a_polygon_in_the_volume(seed):
+    rng = np.random.default_rng(seed)
+    tris = rng.uniform(-4, 4, (300, 3, 3)) + rng.uniform(-60, 60, (300, 1, 3))
+    cfg = {"site": SITE, "atmosphere": {"model": "uniform", "zenith_radiance": 1.0},
+           "object": [{"vertices": tris.reshape(-1, 3).tolist(), "triangles": np.arange(900).reshape(300, 3).tolist()}]}
+    scene = build_scene(cfg, Path("/tmp/rand.toml"))
+    sun = SunPosition(rng.uniform(5, 85), rng.uniform(0, 360))
+    illum = build_illumination(sun, cfg["atmosphere"], BoxSettings(), 35.0, 135.0, 1)
+    box = illum.box
+    pts = rng.uniform(-20, 20, (12, 3))
+    normals = np.zeros_like(pts)  # no receiver plane: the c-plane test alone decides
+    options = RenderOptions(behind_surface=False, small_node=False, cplane_spacing=float(rng.uniform(0.5, 8)))
+    sel = CandidateSelector(scene, box, options, pts, normals)
+    vols = list(range(len(box.volumes) - 1))
+    pid = np.repeat(np.arange(len(pts)), len(vols))
+    vid = np.tile(vols, len(pts))
+    tile, first, count = sel.sky_lists(pid, vid)
+    kept = [set() for _ in range(len(pid))]
+    for t, f, c in zip(tile, first, count):
+        idx = sel.index_pool[f:f + c].reshape(-1, 3)
+        for tri in idx:
+            kept[t].add(tuple(sorted(tri.tolist())))
+    dropped_checked = 0
+    for k, (p, v) in enumerate(zip(pid, vid)):
+        eye = sel.eyes[p]
+        planes = sel.cplanes.normals[sel.cplanes.volume_planes[v]]
+        for t in range(scene.n_polygons):
+            verts = scene.vertices[scene.triangles[t]] - scene.origin
+            if _clip_nonempty(verts, planes, eye):
+                assert tuple(sorted(scene.triangles[t].tolist())) in kept[k]
+                dropped_checked += 1
+    assert dropped_checked > 0
+    assert sum(len(s) for s in kept) < len(pid) * scene.n_polygons  # it does reduce
+
+
+def box_solid_angle(lo, hi, p):
+    """Exact solid angle (sr) of an axis-aligned box seen from an outside point p."""
+    c = box_corners(lo[None], hi[None])[0] - p
+    faces = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4], [1, 3, 7, 5]]
+    normals = [[0, 0, -1], [0, 0, 1], [0, -1, 0], [0, 1, 0], [-1, 0, 0], [1, 0, 0]]
+    total = 0.0
+    for f, n in zip(faces, normals):
+        if np.dot(n, c[f[0]]) < 0:  # face turned toward p
+            total += float(polygon_solid_angle(c[f][None])[0])
+    return total
+
+
+def test_eq2_bound_never_underestimates_where_it_fires():
+    rng = np.random.default_rng(4)
+    fired = 0
+    for _ in range(4000):
+        lo = rng.uniform(-1, 1, 3)
+        hi = lo + rng.uniform(0.01, 2.0, 3)
+        direction = rng.normal(size=3)
+        p = 0.5 * (lo + hi) + direction / np.linalg.norm(direction) * rng.uniform(0.5, 60)
+        if np.all((p > lo) & (p < hi)):
+            continue
+        dS = rng.uniform(0.002, 0.05)  # element solid angles of the box's faces
+        bound = small_node_bound(np.linalg.norm(hi - lo), np.linalg.norm(p - 0.5 * (lo + hi)))
+        if dS > bound:
+            fired += 1
+            assert box_solid_angle(lo, hi, p) <= bound
+    assert fired > 500
