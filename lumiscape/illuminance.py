@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .parallelepiped import SEEN_COSINE
 from .seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
 
 
@@ -17,15 +18,20 @@ def sky_irradiance(box, visible, normals, chunk=2048) -> np.ndarray:
 
     visible: (p, n) H_i in [0, 1] (fractional with supersampled coverage); normals: (p, 3)
     unit surface normals. ``C_i cos(phi_i)`` is ``max(0, n . G_i)`` with G_i the element's
-    cosine moment (`parallelepiped`): elements behind the surface give nothing.
+    cosine moment (`parallelepiped`): elements behind the surface give nothing, and neither does
+    an element cut by the surface's plane whose sample direction lies behind it (its coverage
+    cannot be seen: the passes discard what lies behind the receiver), so a closed crack is
+    exactly dark.
     """
     visible = np.asarray(visible, dtype=np.float64)
     normals = np.asarray(normals, dtype=np.float64)
     out = np.empty((len(normals), 3))
     for s in range(0, len(normals), chunk):
-        cosw = np.einsum("pk,eck->pec", normals[s:s + chunk], box.G)
+        n = normals[s:s + chunk]
+        cosw = np.einsum("pk,eck->pec", n, box.G)
         np.maximum(cosw, 0.0, out=cosw)
-        out[s:s + chunk] = np.einsum("pe,pec->pc", visible[s:s + chunk], cosw)
+        seen = (n @ box.sample_direction.T) > SEEN_COSINE
+        out[s:s + chunk] = np.einsum("pe,pec->pc", visible[s:s + chunk] * seen, cosw)
     return out
 
 

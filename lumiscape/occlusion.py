@@ -21,7 +21,7 @@ quarter of the lift so that occluders touching the receiver are still drawn.
 Horizon: in the skylight passes, fragments below the eye's horizontal plane are discarded as
 well (the ground hides those directions; elements there carry no sky). An element that
 straddles the horizon is judged by its coverage samples above it only; one whose samples all
-lie below it (its sky part is a sliver) counts as unoccluded.
+lie below it (its sky part is a sliver) takes the H of the nearest element with samples above.
 """
 from __future__ import annotations
 
@@ -39,9 +39,10 @@ def lift_offset(scene_radius_m: float) -> float:
     """Offset (m) by which a calculation point is lifted off its surface.
 
     Scale-aware: 2e-6 of the scene radius (about 16 float32 ulps of the largest scene-frame
-    coordinate, so the lifted eye is always resolvably off its own plane), never below 1 um.
+    coordinate, so the lifted eye is always resolvably off its own plane). Purely relative, so
+    a scene scaled by any factor gives the same numbers.
     """
-    return max(2e-6 * float(scene_radius_m), 1e-6)
+    return 2e-6 * float(scene_radius_m)
 
 
 @dataclass
@@ -158,7 +159,18 @@ class OcclusionRenderer:
             x = xs[box.cell_i[sel]][:, None] + (dx[None, :] + 0.5) * step_x
             y = ys[box.cell_j[sel]][:, None] + (dy[None, :] + 0.5) * step_y
             above[sel] = vol.point(x, y)[..., 2] >= 0.0
-        self.sky_samples = np.maximum(above.sum(axis=1), 1).astype(np.float32) if self.horizon else np.full(len(above), k * k, np.float32)
+        n_above = above.sum(axis=1)
+        self.sky_samples = np.maximum(n_above, 1).astype(np.float32) if self.horizon else np.full(len(above), k * k, np.float32)
+        # An element whose samples all lie below the horizon (a sliver of sky) takes the H of the
+        # nearest element, by direction, that has samples above it.
+        mine = self.sky_slot >= 0
+        sliver = np.nonzero(mine & (n_above == 0) & (box.C.sum(axis=1) > 0))[0] if self.horizon else np.zeros(0, int)
+        donors = np.nonzero(mine & (n_above > 0))[0]
+        self.sliver, self.sliver_donor = sliver, np.zeros(0, int)
+        if len(sliver) and len(donors):
+            self.sliver_donor = donors[np.argmax(box.direction[sliver] @ box.direction[donors].T, axis=1)]
+        else:
+            self.sliver = np.zeros(0, int)
         self.sun_offsets, sun_slot = offsets(np.full(len(box.sun_cell_i), box.sun_volume), box.sun_cell_i, box.sun_cell_j)
         self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
 
@@ -254,6 +266,8 @@ class OcclusionRenderer:
         H = 1.0 - cover
         drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
         H[~drawn_sky] = 1.0
+        if len(self.sliver):
+            H[:, self.sliver] = H[:, self.sliver_donor]
         if self.channels == 2:
             proxy_only = int((only[base[:, None, None] + self.sky_offsets[None]].any(axis=2) & drawn_sky).sum())
         if self.sun_slot >= 0 and len(self.sun_offsets):

@@ -46,6 +46,9 @@ from .errors import InputError, require_range
 from .spherical import clip_quads_above, polygon_moment, polygon_solid_angle, rectangle_solid_angle
 
 SIDE_RULES = ("energy", "uniform")
+#: Samples closer than this cosine to a receiver's plane are not counted by eq. 1 (the shader
+#: draws from half of it on, so that float32 rounding never hides a counted sample).
+SEEN_COSINE = 1e-6
 UP = np.array([0.0, 0.0, 1.0])
 
 
@@ -164,6 +167,7 @@ class ReceivingBox:
     sun_weight: np.ndarray
     sun_radius_rad: float
     info: dict = field(default_factory=dict)
+    sample_direction: np.ndarray | None = None
 
     @property
     def sky_mask(self) -> np.ndarray:
@@ -304,6 +308,15 @@ def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
         sun_volume=len(volumes) - 1, sun_cell_i=si.astype(np.int32), sun_cell_j=sj.astype(np.int32),
         sun_weight=weight, sun_radius_rad=r_sun,
     )
+    # The direction that stands for each element where a receiver plane cuts it (eq. 1): its
+    # centre, or, for an element whose centre lies below the horizon (a sliver of sky), the
+    # centre of the nearest element whose centre is above it.
+    centre_up = box.direction[:, 2] > SEEN_COSINE
+    box.sample_direction = box.direction.copy()
+    low = np.nonzero(~centre_up & box.sky_mask)[0]
+    high = np.nonzero(centre_up)[0]
+    if len(low) and len(high):
+        box.sample_direction[low] = box.direction[high[np.argmax(box.direction[low] @ box.direction[high].T, axis=1)]]
     box.info = {"counts": counts, "elements": int(len(box.C)), "sky_elements": int(box.sky_mask.sum()),
                 "sun_elements": int(len(si))}
     return box

@@ -13,7 +13,7 @@ import numpy as np
 
 from .camera import Camera
 from .errors import InputError, require_range
-from .illuminance import illuminance_lux, sky_irradiance, sun_irradiance, sun_visible_fraction
+from .illuminance import SEEN_COSINE, illuminance_lux, sky_irradiance, sun_irradiance, sun_visible_fraction
 from .lighting import Illumination, build_illumination
 from .occlusion import OcclusionRenderer, lift_offset
 from .parallelepiped import BoxSettings
@@ -205,7 +205,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
             _move_candidate_time(timings, candidates, "occlusion_sky")
     if illum.sun_up:
         s = illum.sun.direction
-        facing = normals @ s > 0.0
+        facing = normals @ s > SEEN_COSINE  # as for sky samples: what the passes can see
         idx = np.nonzero(facing)[0]
         if len(idx):
             if scene.n_polygons == 0:
@@ -232,7 +232,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
                 renderer.release()
                 _move_candidate_time(timings, candidates, "occlusion_direct")
         with timings("illuminance_direct"):
-            E_sun = sun_irradiance(illum.direct_normal, s, normals, fraction[:, None])
+            E_sun = sun_irradiance(illum.direct_normal, s, normals, fraction[:, None]) * facing[:, None]
     return PointLighting(E_sky, E_sun, fraction, spec, counts)
 
 

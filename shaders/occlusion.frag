@@ -12,7 +12,10 @@ out vec2 f_coverage;
 uniform bool horizon;
 
 void main() {
-    if (dot(v_relative, v_normal) < 0.0) discard;
+    // A little in front of the plane (cos > 5e-7): eq. 1 counts only samples with cos > 1e-6,
+    // so every sample it counts is drawn despite float32 rounding.
+    // A zero normal means no receiver plane (diagnostic passes).
+    if (dot(v_normal, v_normal) > 0.0 && dot(v_relative, v_normal) < 5e-7 * length(v_relative)) discard;
     if (horizon && v_relative.z < 0.0) discard;
     f_coverage = v_proxy > 0.5 ? vec2(0.0, 1.0) : vec2(1.0, 0.0);
 }

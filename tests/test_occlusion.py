@@ -189,4 +189,4 @@ def test_egl_and_osmesa_identical(gl, gl_backend, tmp_path):
 def test_lift_offset_scales():
     assert lift_offset(1.0) == pytest.approx(2e-6)
     assert lift_offset(1e4) == pytest.approx(2e-2)
-    assert lift_offset(1e-3) == 1e-6
+    assert lift_offset(1e-3) == pytest.approx(2e-9)

@@ -1,0 +1,137 @@
+"""Reproduce the paper's Table 1: the default 27,403-polygon scene, both methods, same image.
+
+Prints the paper's rows with our two columns, our proposed/conventional ratio and the paper's
+columns beside them, and writes Markdown and JSON to benchmarks/results/. A peer column casts
+the same element-centre rays with Embree (embreex) for the same points, and checks its H_i
+against the GL coverage except where an element is cut by an edge.
+
+    python benchmarks/table1.py [--width 64 --height 48] [--small] [--gl egl|osmesa]
+"""
+import argparse
+import time
+
+import numpy as np
+
+from _common import ROOT, markdown, save
+from lumiscape.atmosphere import optical_depth_table
+from lumiscape.camera import Camera
+from lumiscape.gl import create_context
+from lumiscape.occlusion import OcclusionRenderer, lift_offset
+from lumiscape.pipeline import TIMING_ROWS, options_from_config, render
+from lumiscape.scene import load_scene
+from lumiscape.visible import extract_visible_surfaces
+
+PAPER = {  # Table 1, seconds: (conventional, proposed)
+    "sky_distribution": (3.9, 3.5), "visible_surfaces": (3.4, 4.8), "candidate_limitation": (None, 69.6),
+    "occlusion_sky": (12821.6, 1172.4), "illuminance_sky": (14.1, 14.8), "occlusion_direct": (33726.2, 1019.5),
+    "illuminance_direct": (224.4, 148.2), "other": (10.6, 6.6), "total": (46804.2, 2439.4)}
+
+
+def embree_peer(scene, illum, points, normals, gl, sample=300):
+    """Time of an Embree cast of every point's sky and sun element-centre rays, and agreement of
+    its H_i with the GL coverage on `sample` points (elements whose corners agree only)."""
+    from embreex import rtcore_scene as rtcs
+    from embreex.mesh_construction import TriangleMesh
+
+    box = illum.box
+    origin = scene.origin
+    tris = (scene.vertices[scene.triangles] - origin).astype(np.float32)
+    es = rtcs.EmbreeScene()
+    TriangleMesh(es, tris)
+    lift = lift_offset(scene.radius)
+    eyes = points + lift * normals - origin
+    sky = box.sky_mask
+    sun_vol = box.volumes[box.sun_volume]
+    xs, ys = sun_vol.cell_edges()
+    sun_dirs = sun_vol.point(0.5 * (xs[box.sun_cell_i] + xs[box.sun_cell_i + 1]), 0.5 * (ys[box.sun_cell_j] + ys[box.sun_cell_j + 1]))
+    dirs = np.concatenate([box.direction[sky], sun_dirs / np.linalg.norm(sun_dirs, axis=1, keepdims=True)]).astype(np.float32)
+    t0 = time.perf_counter()
+    for s in range(0, len(eyes), 2000):
+        e = eyes[s:s + 2000]
+        o = np.repeat(e, len(dirs), axis=0).astype(np.float32)
+        d = np.tile(dirs, (len(e), 1))
+        es.run(o, d, query="OCCLUDED")
+    seconds = time.perf_counter() - t0
+    # agreement on a sample of points, every sky element
+    rng = np.random.default_rng(0)
+    pick = rng.choice(len(eyes), size=min(sample, len(eyes)), replace=False)
+    r = OcclusionRenderer(gl, box, scene.vertices - origin, scene.triangles, box.sky_volumes, near=lift / 4, horizon=False)
+    H, _, _ = r.render(eyes[pick], np.zeros((len(pick), 3)), np.ones((len(pick), len(box.sky_volumes)), bool))
+    r.release()
+    centre = box.direction[sky].astype(np.float32)
+    agree = total = 0
+    for k, p in enumerate(pick):
+        o = np.repeat(eyes[p][None], len(centre), 0).astype(np.float32)
+        hit = es.run(o, centre, query="OCCLUDED") != -1
+        same = np.ones(len(centre), bool)
+        for a in (0, 1):
+            for b in (0, 1):
+                cd = []
+                for e in np.nonzero(sky)[0]:
+                    vol = box.volumes[box.volume_index[e]]
+                    ex, ey = vol.cell_edges()
+                    cd.append(vol.point(ex[box.cell_i[e] + a], ey[box.cell_j[e] + b]))
+                cd = np.array(cd, np.float32)
+                same &= (es.run(o, cd, query="OCCLUDED") != -1) == hit
+        gl_hit = H[k][sky] < 0.5
+        agree += int((gl_hit[same] == hit[same]).sum())
+        total += int(same.sum())
+        if k >= 40:  # corner rays are slow to set up in Python; 40 points are plenty
+            break
+    return seconds, agree, total
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--width", type=int, default=None)
+    ap.add_argument("--height", type=int, default=None)
+    ap.add_argument("--small", action="store_true", help="64 x 48: the conventional column finishes in about a minute")
+    ap.add_argument("--gl", default=None)
+    ap.add_argument("--no-embree", action="store_true")
+    args = ap.parse_args()
+    w, h = (64, 48) if args.small or args.width is None else (args.width, args.height or args.width * 3 // 4)
+    scene = load_scene(ROOT / "scenes" / "default.toml")
+    camera = Camera.from_config(scene.section("camera"), w, h)
+    gl = create_context(args.gl)
+    stats = {}
+    for method in ("conventional", "proposed"):
+        optical_depth_table.cache_clear()  # each method builds its own tables: a fair first row
+        box, options = options_from_config(scene.section("render"), method)
+        result = render(gl, scene, camera, box, options)
+        stats[method] = result.stats
+    c, p = stats["conventional"]["timings"], stats["proposed"]["timings"]
+    rows = []
+    for k in TIMING_ROWS:
+        pc, pp = PAPER[k]
+        ratio = p[k] / c[k] if c[k] > 0 else float("nan")
+        rows.append([k, f"{c[k]:.3f}", f"{p[k]:.3f}", "-" if c[k] == 0 else f"{100 * ratio:.1f}%",
+                     "-" if pc is None else f"{pc:,.1f}", f"{pp:,.1f}", "-" if pc is None else f"{100 * pp / pc:.1f}%"])
+    counts = stats["proposed"]["counts"]
+    data = {"image": [w, h], "conventional": stats["conventional"], "proposed": stats["proposed"], "paper": PAPER}
+    md = (f"Default scene, {scene.n_polygons} polygons, {w}x{h}, {counts['points']} points, "
+          f"{gl.info()['renderer']}\n\n"
+          + markdown(["row", "ours conventional (s)", "ours proposed (s)", "ours ratio",
+                      "paper conventional (s)", "paper proposed (s)", "paper ratio"], rows))
+    md += ("\n\nTriangle-tile pairs drawn, skylight: conventional {:,} / proposed {:,} ({:.1f}%); direct: {:,} / {:,} ({:.1f}%)."
+           .format(stats["conventional"]["counts"]["sky_triangle_tiles"], counts["sky_triangle_tiles"],
+                   100 * counts["sky_triangle_tiles"] / stats["conventional"]["counts"]["sky_triangle_tiles"],
+                   stats["conventional"]["counts"]["sun_triangle_tiles"], counts["sun_triangle_tiles"],
+                   100 * counts["sun_triangle_tiles"] / max(stats["conventional"]["counts"]["sun_triangle_tiles"], 1)))
+    if not args.no_embree:
+        vis = extract_visible_surfaces(gl, scene, camera)
+        from lumiscape.pipeline import moment_illumination
+
+        box, _ = options_from_config(scene.section("render"), "proposed")
+        illum = moment_illumination(scene, box)
+        seconds, agree, total = embree_peer(scene, illum, vis.points, vis.normals, gl)
+        occl = p["occlusion_sky"] + p["occlusion_direct"] + p["candidate_limitation"]
+        md += (f"\n\nEmbree peer (embreex, element-centre rays of every sky and sun element, same points): "
+               f"{seconds:.3f} s; proposed occlusion + candidate limitation {occl:.3f} s = {occl / seconds:.2f} x Embree. "
+               f"H_i agreement with GL coverage on elements not cut by an edge: {agree}/{total} ({100 * agree / max(total, 1):.2f}%).")
+        data["embree"] = {"seconds": seconds, "agree": agree, "checked": total}
+    print(md)
+    save("table1", md, data)
+
+
+if __name__ == "__main__":
+    main()
