@@ -37,11 +37,11 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
     ctx = gl.ctx
     W, H = camera.width, camera.height
     rel = scene.vertices - camera.position
-    lo, hi = rel.min(axis=0), rel.max(axis=0)
-    far = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)))) * 1.01 + 1.0
-    near = max(far * 1e-6, 1e-4)
     prim = np.full((H, W), -1, dtype=np.int64)
     if scene.n_polygons:
+        lo, hi = rel.min(axis=0), rel.max(axis=0)
+        far = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)))) * 1.01 + 1.0
+        near = max(far * 1e-6, 1e-4)
         prog = program(ctx, "visible")
         prog["view_projection"].write(camera.view_projection(near, far).astype("f4").tobytes())
         prog["first_primitive"].value = 0

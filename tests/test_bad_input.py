@@ -1,0 +1,161 @@
+"""Bad input: a one-line message naming the problem, exit status 2, nothing written (issue:
+hard cases and bad input). Property-based tests over scene files and parameters."""
+import ctypes
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from lumiscape.cli import main
+from lumiscape.errors import GLUnavailableError, InputError
+from lumiscape.pipeline import options_from_config
+from lumiscape.scene import build_scene, load_scene
+
+HEAD = """
+[site]
+latitude = 35.0
+longitude = 135.0
+time = "2026-06-21T12:00:00+09:00"
+[camera]
+position = [10, 10, 10]
+look_at = [0, 0, 0]
+width = 8
+height = 6
+"""
+
+CASES = {
+    "malformed": ("[site\nlatitude = 1", "malformed TOML"),
+    "unknown_table": (HEAD + "[sky]\nx = 1\n", "unknown table 'sky'"),
+    "unknown_key": (HEAD + "[render]\nN7 = 3\n", "render.N7"),
+    "wrong_type": (HEAD + "[render]\nN1 = 'eleven'\n", "render.N1"),
+    "latitude": (HEAD.replace("35.0", "135.0", 1), "latitude"),
+    "N1_even": (HEAD + "[render]\nN1 = 10\n", "render.N1"),
+    "Nc_ge_N1": (HEAD + "[render]\nN1 = 5\nNc = 5\n", "render.Nc"),
+    "negative_reflectance": (HEAD + "[[material]]\nname='m'\ndiffuse=[-0.1, 0.5, 0.5]\n", "diffuse"),
+    "reflectance_above_1": (HEAD + "[[material]]\nname='m'\ndiffuse=[0.5, 1.5, 0.5]\n", "diffuse"),
+    "no_offset": (HEAD.replace("+09:00", ""), "no UTC offset"),
+    "missing_mesh": (HEAD + "[[object]]\nmesh = 'nope.obj'\n", "file not found"),
+    "unreadable_mesh": (HEAD + "[[object]]\nmesh = 'junk.obj'\n", "object[0]"),
+    "nan_vertices": (HEAD + "[[object]]\nvertices = [[0,0,0],[1,0,0],[0,nan,0]]\ntriangles=[[0,1,2]]\n", "NaN or Inf"),
+    "inf_vertices": (HEAD + "[[object]]\nvertices = [[0,0,0],[1,0,inf],[0,1,0]]\ntriangles=[[0,1,2]]\n", "NaN or Inf"),
+    "empty_mesh": (HEAD + "[[object]]\nmesh = 'empty.obj'\n", "object[0]"),
+    "bad_index": (HEAD + "[[object]]\nvertices = [[0,0,0],[1,0,0],[0,1,0]]\ntriangles=[[0,1,3]]\n", "out of range"),
+    "bad_P": (HEAD + "[atmosphere]\nP = 1.5\n", "atmosphere.P"),
+    "bad_model": (HEAD + "[atmosphere]\nmodel = 'foggy'\n", "atmosphere.model"),
+    "bad_material_ref": (HEAD + "[[object]]\nprimitive='box'\nmaterial='gold'\n", "no such material"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_scene_files(tmp_path, capsys, case):
+    text, needle = CASES[case]
+    (tmp_path / "junk.obj").write_bytes(b"\x00\xff garbage \x00 v 1 2\nf 9 9 9\n")
+    (tmp_path / "empty.obj").write_text("# nothing here\n")
+    scene = tmp_path / "s.toml"
+    scene.write_text(text)
+    out = tmp_path / "out.png"
+    assert main(["render", str(scene), "-o", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("lumiscape: error:"), err
+    assert needle in err, err
+    assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_unwritable_output_paths(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    scene.write_text(HEAD)
+    blocker = tmp_path / "file"
+    blocker.write_text("a file, not a folder")
+    assert main(["render", str(scene), "-o", str(blocker / "x.png")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    folder = tmp_path / "dir.png"
+    folder.mkdir()
+    assert main(["render", str(scene), "-o", str(folder)]) == 2
+    assert "cannot be replaced" in capsys.readouterr().err
+
+
+def test_empty_scene_renders_the_sky(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text(HEAD)
+    assert main(["render", str(scene), "-o", str(tmp_path / "sky.png"), "--quiet"]) == 0
+    assert (tmp_path / "sky.png").stat().st_size > 0
+
+
+def test_missing_gl_library_names_the_package(monkeypatch):
+    from lumiscape.gl import context
+
+    def no_library(name, *a, **k):
+        raise OSError(f"{name}: cannot open shared object file")
+
+    monkeypatch.setattr(context.ctypes.util, "find_library", lambda name: None)
+    monkeypatch.setattr(context.ctypes, "CDLL", no_library)
+    for backend, package in (("osmesa", "libosmesa6"), ("egl", "libegl1")):
+        with pytest.raises(GLUnavailableError, match=package):
+            context.create_context(backend)
+
+
+def test_unknown_backend():
+    from lumiscape.gl import create_context
+
+    with pytest.raises(InputError, match="expected one of egl, osmesa"):
+        create_context("directx")
+
+
+# --- property-based: random parameter combinations give a clean error or finite output ------
+
+def num(lo, hi):
+    """Floats in [lo, hi], plus the non-finite values."""
+    return st.one_of(st.floats(lo, hi), st.sampled_from([float("nan"), float("inf"), -float("inf")]))
+
+
+render_values = st.fixed_dictionaries({}, optional={
+    "N1": st.integers(-3, 40), "Nc": st.integers(-1, 15), "N2": st.integers(-1, 25), "N3": st.integers(-1, 25),
+    "box_half_width": num(-1, 6), "supersample": st.integers(-1, 10),
+    "side_rule": st.sampled_from(["energy", "uniform", "other"]), "method": st.sampled_from(["proposed", "conventional", "x"]),
+    "exposure": num(-1, 10)})
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(render_values)
+def test_render_options_clean_error_or_valid(cfg):
+    try:
+        box, opts = options_from_config(cfg)
+    except InputError as exc:
+        assert "\n" not in str(exc)
+        return
+    assert box.N1 % 2 == 1 and box.Nc < box.N1 and opts.supersample >= 1
+
+
+site_values = st.fixed_dictionaries({
+    "latitude": st.one_of(num(-120, 120), st.text(max_size=3)),
+    "longitude": st.floats(-400, 400, allow_nan=False),
+    "time": st.sampled_from(["2026-06-21T12:00:00+09:00", "2026-06-21T12:00:00", "2026-02-30T00:00:00Z", "noon",
+                             "2026-12-21T03:00:00-05:00"]),
+})
+atmos_values = st.fixed_dictionaries({}, optional={
+    "model": st.sampled_from(["single-scattering", "uniform", "cie-overcast", "cie-general", "x"]),
+    "P": num(-0.5, 1.5), "type": st.integers(-2, 18),
+    "zenith_radiance": st.floats(-1, 100), "aerosol_scattering": st.floats(-1e-4, 2e-3)})
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(site_values, atmos_values, st.lists(st.lists(num(-50, 50),
+                                                    min_size=3, max_size=3), min_size=0, max_size=6))
+def test_scene_and_sky_clean_error_or_finite(site, atmosphere, vertices):
+    from lumiscape.pipeline import moment_illumination
+
+    cfg = {"site": site, "atmosphere": atmosphere}
+    if vertices:
+        tris = [[i, (i + 1) % len(vertices), (i + 2) % len(vertices)] for i in range(max(len(vertices) - 2, 1))]
+        cfg["object"] = [{"vertices": vertices, "triangles": tris}]
+    try:
+        scene = build_scene(cfg, Path("/tmp/h.toml"))
+        box, _ = options_from_config({})
+        illum = moment_illumination(scene, box)
+    except InputError as exc:
+        assert "\n" not in str(exc)
+        return
+    assert np.all(np.isfinite(illum.box.C)) and np.all(np.isfinite(illum.direct_normal))
+    assert np.all(np.isfinite(scene.vertices))
