@@ -227,8 +227,22 @@ def _primitive(obj, where):
     raise InputError(f"{where}.primitive = {kind!r}: expected 'box' or 'plane'")
 
 
+def mesh_colour(loaded):
+    """The file's own diffuse colour (r, g, b in [0, 1]) when it has one (an MTL's Kd, a glTF
+    base colour, vertex or face colours), else None."""
+    visual = getattr(loaded, "visual", None)
+    if visual is None or getattr(visual, "kind", None) is None:
+        return None
+    material = getattr(visual, "material", None)
+    colour = getattr(material, "main_color", None) if material is not None else getattr(visual, "main_color", None)
+    if colour is None:
+        return None
+    return np.clip(np.asarray(colour, float)[:3] / 255.0, 0.0, 1.0)
+
+
 def load_mesh_file(path: Path, where: str):
-    """(vertices, faces) of a mesh file through trimesh; a clear error if it can't be read."""
+    """(vertices, faces, colour or None) of a mesh file through trimesh; a clear error if it
+    can't be read."""
     import trimesh
 
     if not path.is_file():
@@ -239,15 +253,16 @@ def load_mesh_file(path: Path, where: str):
         raise InputError(f"{where}.mesh: cannot read {path} ({type(exc).__name__}: {str(exc)[:120]})") from None
     vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=float)
     faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64)
-    return vertices, faces
+    return vertices, faces, mesh_colour(loaded)
 
 
 def _object_geometry(obj, where, base_dir):
     sources = [k for k in ("mesh", "primitive", "vertices") if k in obj]
     if len(sources) != 1:
         raise InputError(f"{where}: give exactly one of mesh, primitive or vertices (+ triangles)")
+    colour = None
     if "mesh" in obj:
-        v, f = load_mesh_file((base_dir / str(obj["mesh"])).resolve(), where)
+        v, f, colour = load_mesh_file((base_dir / str(obj["mesh"])).resolve(), where)
     elif "primitive" in obj:
         v, f = _primitive(obj, where)
     else:
@@ -262,7 +277,7 @@ def _object_geometry(obj, where, base_dir):
         raise InputError(f"{where}: mesh has NaN or Inf vertex coordinates")
     if f.min() < 0 or f.max() >= len(v):
         raise InputError(f"{where}: triangle indices out of range [0, {len(v) - 1}]")
-    return v, f
+    return v, f, colour
 
 
 def _materials(config, path):
@@ -339,12 +354,17 @@ def build_scene(config: dict, path: Path) -> Scene:
     base_dir = path.parent
     for i, obj in enumerate(config.get("object", [])):
         where = f"{path}: object[{i}]"
-        v, f = _object_geometry(obj, where, base_dir)
+        v, f, colour = _object_geometry(obj, where, base_dir)
         M = object_transform(obj, where)
         v = v @ M[:3, :3].T + M[:3, 3]
         if np.linalg.det(M[:3, :3]) < 0:
             f = f[:, ::-1]
-        mname = obj.get("material", materials[0].name)
+        if "material" not in obj and colour is not None:
+            # no material named: the mesh file's own colour (an MTL's Kd, say), diffuse only
+            mname = f"{obj.get('name', f'object{i}')}:file"
+            mat_names[mname] = len(materials)
+            materials.append(Material(mname, colour))
+        mname = obj.get("material", mname if "material" not in obj and colour is not None else materials[0].name)
         if mname not in mat_names:
             raise InputError(f"{where}.material = {mname!r}: no such material (known: {', '.join(mat_names)})")
         group = obj.get("group", "")

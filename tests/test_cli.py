@@ -43,8 +43,7 @@ def test_render_default_scene_exr_and_stats(tmp_path, gl_backend):
     import OpenImageIO as oiio
 
     out, stats = tmp_path / "a.exr", tmp_path / "s.json"
-    r = run("render", DEFAULT, "-o", out, "--width", 40, "--height", 30, "--stats", stats, "--gl", gl_backend,
-            "--set", "generate.polygons=3000", "--quiet")
+    r = run("render", DEFAULT, "-o", out, "--width", 40, "--height", 30, "--stats", stats, "--gl", gl_backend, "--quiet")
     assert r.returncode == 0, r.stderr
     img = oiio.ImageBuf(str(out))
     names = list(img.spec().channelnames)
@@ -57,7 +56,7 @@ def test_render_default_scene_exr_and_stats(tmp_path, gl_backend):
     data = json.loads(stats.read_text())
     assert set(data["timings"]) == {"sky_distribution", "visible_surfaces", "candidate_limitation", "occlusion_sky",
                                     "illuminance_sky", "occlusion_direct", "illuminance_direct", "other", "total"}
-    assert data["counts"]["polygons"] == 3000
+    assert data["counts"]["polygons"] == 27403 and data["method"] == "proposed"
     assert not list(tmp_path.glob(".*"))  # no temporary files left
 
 
