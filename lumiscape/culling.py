@@ -26,7 +26,10 @@ Scene tree (§4.1, Fig. 2): root, then the scene file's group path (district/blo
 the file gives none, automatic spatial groups (objects binned on a grid of about sqrt(n) cells
 per level, two levels), then objects, then polygons. Objects of more than `LEAF_TRIANGLES`
 polygons get spatial patch nodes (median splits) between the object and its polygons, so that a
-terrain of thousands of triangles is pruned piecewise; this is the only addition to the paper.
+terrain of thousands of triangles is pruned piecewise. Polygons are tested through the boxes of
+these leaves (at most `LEAF_TRIANGLES`) or of small subtrees (at most `EMIT_TRIANGLES`), which
+are then drawn whole: one draw range instead of many, since an indirect command costs about
+as much as a few dozen triangles. Both are conservative (a box's index bounds its polygons').
 
 Sharing: the tiles of points with the same view volume, the same c-plane cell and the same
 visible surface have the same candidates, so they share one index range (one list, many
@@ -48,6 +51,8 @@ LEAF_TRIANGLES = 32
 #: Subtrees of at most this many polygons are drawn whole once they pass the node tests: one
 #: draw range instead of many (a command costs about as much as a few dozen triangles).
 EMIT_TRIANGLES = 128
+#: Groups traversed at once: bounds the (group, node) frontier arrays to some tens of MB.
+TRAVERSAL_GROUPS = 512
 BOX_FACES = np.array([[0, 2, 3], [0, 3, 1], [4, 5, 7], [4, 7, 6], [0, 1, 5], [0, 5, 4],
                       [2, 6, 7], [2, 7, 3], [0, 4, 6], [0, 6, 2], [1, 3, 7], [1, 7, 5]])
 
@@ -189,7 +194,7 @@ class SceneTree:
 
 
 class CPlanes:
-    """The 16 c-planes of §4.2 and the integer indices of vertices, polygons and boxes.
+    """The 16 c-planes of §4.2 and the integer indices of the scene tree's bounding boxes.
 
     normals (16, 3) world unit vectors; volume_planes (n_volumes, 4) the c-planes bounding each
     layer-1 face and layer 2 (layer 3 uses layer 2's); spacing (m).
@@ -216,8 +221,6 @@ class CPlanes:
             volume_planes.append(planes)
         self.normals = np.array(normals)
         self.volume_planes = np.array(volume_planes, dtype=np.int64)
-        proj = np.einsum("tvk,ck->tvc", tree.tri_vertices, self.normals)
-        self.triangle_index = self._index(proj.max(axis=1))
         corner_proj = np.einsum("nck,pk->ncp", box_corners(tree.bb_lo, tree.bb_hi), self.normals)
         self.node_index = self._index(corner_proj.max(axis=1))
 
@@ -322,15 +325,21 @@ class CandidateSelector:
         g_normal = self.normals[g_point]
         g_offset = self.plane_offset[g_point]
         g_cells = uniq[:, 2:] if self.cplanes is not None else None
-        g_planes = self.cplanes.volume_planes[g_vol] if self.cplanes is not None else None
         # the group's points' bounding box, for the conservative small-node distance
         g_lo = np.full((G, 3), np.inf)
         g_hi = np.full((G, 3), -np.inf)
         np.minimum.at(g_lo, inverse, self.eyes[pids])
         np.maximum.at(g_hi, inverse, self.eyes[pids])
         g_horizon = g_lo[:, 2] if horizon else np.full(G, -np.inf)
-        leaf_g, leaf_n, proxy_g, proxy_n = self._traverse(G, g_vol, g_normal, g_offset, g_cells, g_planes,
-                                                          g_lo, g_hi, g_horizon)
+        # Traverse in chunks of groups: the (group, node) frontier is what costs memory.
+        parts = []
+        for a in range(0, G, TRAVERSAL_GROUPS):
+            sl = slice(a, min(G, a + TRAVERSAL_GROUPS))
+            lg, ln, pg, pn = self._traverse(sl.stop - sl.start, g_vol[sl], g_normal[sl], g_offset[sl],
+                                            None if g_cells is None else g_cells[sl],
+                                            g_lo[sl], g_hi[sl], g_horizon[sl])
+            parts.append((lg + a, ln, pg + a, pn))
+        leaf_g, leaf_n, proxy_g, proxy_n = (np.concatenate([p[i] for p in parts]) for i in range(4))
         # Each group's list is a set of ranges of the static index pool: its passing leaves
         # (consecutive leaves merge into one range) and the 36 indices of each proxy box.
         tree = self.tree
@@ -371,7 +380,7 @@ class CandidateSelector:
             ok &= (self.node_index_by_volume[g_vol[g], nodes] >= g_cells[g]).all(axis=1)
         return ok
 
-    def _traverse(self, G, g_vol, g_normal, g_offset, g_cells, g_planes, g_lo, g_hi, g_horizon):
+    def _traverse(self, G, g_vol, g_normal, g_offset, g_cells, g_lo, g_hi, g_horizon):
         tree = self.tree
         root_children = tree.child_ids[tree.child_start[0]:tree.child_start[0] + tree.child_count[0]]
         g = np.repeat(np.arange(G), len(root_children))

@@ -25,6 +25,7 @@ lie below it (its sky part is a sliver) takes the H of the nearest element with 
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,15 @@ from .gl.shaders import program
 
 #: Triangle-tile pairs per indirect draw call: keeps calls short (progress, watchdogs).
 WORK_PER_CALL = 40_000_000
+
+
+def memory_budget_bytes() -> int:
+    """Memory one batch may use: a quarter of the available memory, at most 1 GiB."""
+    try:
+        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        available = 4 << 30
+    return int(min(available // 4, 1 << 30))
 
 
 def lift_offset(scene_radius_m: float) -> float:
@@ -94,6 +104,10 @@ class OcclusionRenderer:
         self.blocks_per_row = self.fb_width // self.layout.block[0]
         self.max_rows = max(1, (framebuffer_size or limit) // self.layout.block[1])
         self.points_per_batch = self.blocks_per_row * self.max_rows
+        # ... and by memory: the per-batch gathers hold about 12 bytes per coverage sample.
+        samples = (len(box.C) + len(box.sun_cell_i)) * self.k * self.k
+        by_memory = int(memory_budget_bytes() // max(12 * samples, 1))
+        self.points_per_batch = max(1, min(self.points_per_batch, by_memory))
         if max_points:
             self.points_per_batch = max(1, min(self.points_per_batch, int(max_points)))
         self.n_triangles = int(len(triangles))

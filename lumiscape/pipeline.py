@@ -175,62 +175,52 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
                 idx = np.arange(part.start, part.stop)[sel]
                 spec[idx] = sky_specular(box, H[sel], normals[idx], mirror[idx], shininess[idx])
 
+    def run_pass(name, volumes, point_ids, mask, draw, consume, horizon):
+        """One family of occlusion passes (skylight or direct light), batch by batch."""
+        renderer = OcclusionRenderer(gl, box, verts, scene.triangles, volumes, options.supersample,
+                                     options.framebuffer_size, near=lift / 4, proxy_vertices=proxies,
+                                     horizon=horizon, index_pool=None if candidates is None else candidates.index_pool,
+                                     max_points=PROPOSED_BATCH_POINTS if candidates is not None else None)
+        row = "sky" if name == "skylight" else "direct"
+        bar = Progress(len(point_ids), name, quiet)
+        batches = renderer.render_batches(eyes[point_ids], normals[point_ids], mask, draw)
+        while True:
+            with timings(f"occlusion_{row}"):
+                item = next(batches, None)
+            if item is None:
+                break
+            part, H, S = item
+            with timings(f"illuminance_{row}"):
+                consume(part, H, S)
+            bar(part.stop - part.start)
+        prefix = "sky" if row == "sky" else "sun"
+        for key in ("tiles", "triangle_tiles", "commands"):
+            counts[f"{prefix}_{key}"] = renderer.stats[key]
+        if row == "sky":
+            counts["small_node_elements"] = renderer.stats["proxy_only_elements"]
+        renderer.release()
+        _move_candidate_time(timings, candidates, f"occlusion_{row}")
+
     if sky_volumes:
-        mask = box.volumes_in_front(normals, sky_volumes)
         if scene.n_polygons == 0:
             with timings("illuminance_sky"):
                 eq1(slice(0, P), np.ones((P, len(box.C)), np.float32))
         else:
-            draw = candidates.sky_lists if candidates is not None else None
-            renderer = OcclusionRenderer(gl, box, verts, scene.triangles, sky_volumes, options.supersample,
-                                         options.framebuffer_size, near=lift / 4, proxy_vertices=proxies,
-                                         max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
-                                         index_pool=None if candidates is None else candidates.index_pool)
-            bar = Progress(P, "skylight", quiet)
-            batches = renderer.render_batches(eyes, normals, mask, draw)
-            while True:
-                with timings("occlusion_sky"):
-                    item = next(batches, None)
-                if item is None:
-                    break
-                part, H, _ = item
-                with timings("illuminance_sky"):
-                    eq1(part, H)
-                bar(part.stop - part.start)
-            counts["sky_tiles"] = renderer.stats["tiles"]
-            counts["sky_triangle_tiles"] = renderer.stats["triangle_tiles"]
-            counts["sky_commands"] = renderer.stats["commands"]
-            counts["small_node_elements"] = renderer.stats["proxy_only_elements"]
-            renderer.release()
-            _move_candidate_time(timings, candidates, "occlusion_sky")
+            run_pass("skylight", sky_volumes, np.arange(P), box.volumes_in_front(normals, sky_volumes),
+                     candidates.sky_lists if candidates is not None else None,
+                     lambda part, H, S: eq1(part, H), horizon=True)
     if illum.sun_up:
         s = illum.sun.direction
         facing = normals @ s > SEEN_COSINE  # as for sky samples: what the passes can see
         idx = np.nonzero(facing)[0]
-        if len(idx):
-            if scene.n_polygons == 0:
-                fraction[idx] = 1.0
-            else:
-                draw = candidates.sun_lists(idx) if candidates is not None else None
-                renderer = OcclusionRenderer(gl, box, verts, scene.triangles, [box.sun_volume], options.supersample,
-                                             options.framebuffer_size, near=lift / 4, proxy_vertices=proxies, horizon=False,
-                                         max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
-                                         index_pool=None if candidates is None else candidates.index_pool)
-                bar = Progress(len(idx), "direct light", quiet)
-                batches = renderer.render_batches(eyes[idx], normals[idx], np.ones((len(idx), 1), bool), draw)
-                while True:
-                    with timings("occlusion_direct"):
-                        item = next(batches, None)
-                    if item is None:
-                        break
-                    part, _, S = item
-                    with timings("illuminance_direct"):
-                        fraction[idx[part]] = sun_visible_fraction(box, S).mean(axis=1)
-                    bar(part.stop - part.start)
-                counts["sun_tiles"] = renderer.stats["tiles"]
-                counts["sun_triangle_tiles"] = renderer.stats["triangle_tiles"]
-                renderer.release()
-                _move_candidate_time(timings, candidates, "occlusion_direct")
+        if len(idx) and scene.n_polygons == 0:
+            fraction[idx] = 1.0
+        elif len(idx):
+            def visible_share(part, H, S):
+                fraction[idx[part]] = sun_visible_fraction(box, S).mean(axis=1)
+
+            run_pass("direct light", [box.sun_volume], idx, np.ones((len(idx), 1), bool),
+                     candidates.sun_lists(idx) if candidates is not None else None, visible_share, horizon=False)
         with timings("illuminance_direct"):
             E_sun = sun_irradiance(illum.direct_normal, s, normals, fraction[:, None]) * facing[:, None]
     return PointLighting(E_sky, E_sun, fraction, spec, counts)
