@@ -51,6 +51,10 @@ LEAF_TRIANGLES = 32
 #: Subtrees of at most this many polygons are drawn whole once they pass the node tests: one
 #: draw range instead of many (a command costs about as much as a few dozen triangles).
 EMIT_TRIANGLES = 128
+#: Two ranges of one list closer than this many polygons are drawn as one command. Measured on
+#: the default scene (llvmpipe): 16 and 48 halve the commands but add more triangles than they
+#: save, so only touching ranges merge.
+MERGE_GAP_TRIANGLES = 0
 #: Groups traversed at once: bounds the (group, node) frontier arrays to some tens of MB.
 TRAVERSAL_GROUPS = 512
 BOX_FACES = np.array([[0, 2, 3], [0, 3, 1], [4, 5, 7], [4, 7, 6], [0, 1, 5], [0, 5, 4],
@@ -349,11 +353,14 @@ class CandidateSelector:
         order = np.lexsort((seg_start, seg_g))
         seg_g, seg_start, seg_len = seg_g[order], seg_start[order], seg_len[order]
         if len(seg_g):
-            joins = np.concatenate([[False], (seg_g[1:] == seg_g[:-1]) & (seg_start[1:] == seg_start[:-1] + seg_len[:-1])])
-            run = np.cumsum(~joins) - 1
-            run_g = seg_g[~joins]
-            run_start = seg_start[~joins]
-            run_len = np.bincount(run, weights=seg_len).astype(np.int64)
+            # ranges of a group that touch (or nearly: MERGE_GAP_TRIANGLES) merge into one command
+            # (a group's ranges are disjoint and sorted, so each ends after the one before)
+            seg_end = seg_start + seg_len
+            joins = np.r_[False, (seg_g[1:] == seg_g[:-1]) & (seg_start[1:] <= seg_end[:-1] + 3 * MERGE_GAP_TRIANGLES)]
+            heads = np.nonzero(~joins)[0]
+            run_g = seg_g[heads]
+            run_start = seg_start[heads]
+            run_len = np.maximum.reduceat(seg_end, heads) - run_start
         else:
             run_g = run_start = run_len = np.zeros(0, np.int64)
         # expand group runs to tiles: tile t gets the runs of group inverse[t]

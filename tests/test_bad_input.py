@@ -159,3 +159,34 @@ def test_scene_and_sky_clean_error_or_finite(site, atmosphere, vertices):
         return
     assert np.all(np.isfinite(illum.box.C)) and np.all(np.isfinite(illum.direct_normal))
     assert np.all(np.isfinite(scene.vertices))
+
+
+@pytest.mark.gl
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(st.lists(st.lists(st.floats(-20, 20), min_size=3, max_size=3), min_size=3, max_size=12),
+       st.lists(st.lists(st.floats(-10, 10), min_size=3, max_size=3), min_size=1, max_size=4),
+       st.floats(-10, 90), st.sampled_from(["proposed", "conventional"]),
+       st.sampled_from([dict(), dict(N1=3, Nc=1, N2=1, N3=1), dict(N1=15, Nc=5, N2=11, N3=5)]))
+def test_random_geometry_gives_finite_light(gl, vertices, normals, altitude, method, grid):
+    from lumiscape.culling import CandidateSelector
+    from lumiscape.lighting import build_illumination
+    from lumiscape.parallelepiped import BoxSettings
+    from lumiscape.pipeline import RenderOptions, Timings, light_points
+    from lumiscape.sun import SunPosition
+
+    tris = [[i, i + 1, i + 2] for i in range(len(vertices) - 2)]
+    cfg = {"site": {"latitude": 10.0, "longitude": 0.0, "time": "2026-03-21T12:00:00+00:00"},
+           "object": [{"vertices": vertices, "triangles": tris}]}
+    scene = build_scene(cfg, Path("/tmp/p.toml"))
+    n = np.asarray(normals, float)
+    keep = np.linalg.norm(n, axis=1) > 1e-3
+    if not keep.any():
+        return
+    n = n[keep] / np.linalg.norm(n[keep], axis=1, keepdims=True)
+    pts = np.zeros_like(n)
+    illum = build_illumination(SunPosition(altitude, 123.0), {"P": 0.7}, BoxSettings(**grid), 10.0, 0.0, 3)
+    options = RenderOptions(method=method)
+    cand = CandidateSelector(scene, illum.box, options, pts, n) if method == "proposed" and scene.n_polygons else None
+    lit = light_points(gl, scene, illum, pts, n, options, Timings(), candidates=cand)
+    assert np.all(np.isfinite(lit.E_sky)) and np.all(lit.E_sky >= 0)
+    assert np.all(np.isfinite(lit.E_sun)) and np.all((0 <= lit.sun_fraction) & (lit.sun_fraction <= 1))
