@@ -173,7 +173,9 @@ def cmd_irradiance(args):
               stream=sys.stdout)
     timings["total"] = time.perf_counter() - t0
     if args.stats:
-        _write_json(args.stats, {"timings": dict(timings), "counts": lit.counts, "method": options.method})
+        counts = dict(lit.counts)
+        effects = counts.pop("effects")
+        _write_json(args.stats, {"timings": dict(timings), "counts": counts, "effects": effects, "method": options.method})
     gl.release()
     return 0
 

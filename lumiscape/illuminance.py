@@ -41,7 +41,7 @@ def sun_visible_fraction(box, sun_visible) -> np.ndarray:
     sun_visible: (p, k) unoccluded share of each layer-3 element inside the disc; the
     elements' weights (uniform, or limb-darkened per channel) sum to 1.
     """
-    return np.asarray(sun_visible, dtype=np.float64) @ box.sun_weight
+    return np.clip(np.asarray(sun_visible, dtype=np.float64) @ box.sun_weight, 0.0, 1.0)  # rounding of the weights' sum
 
 
 def sun_irradiance(direct_normal, sun_direction, normals, fraction) -> np.ndarray:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .camera import Camera
+from .effects import parse_forced, plan_effects
 from .errors import InputError, require_range
 from .illuminance import SEEN_COSINE, illuminance_lux, sky_irradiance, sun_irradiance, sun_visible_fraction
 from .lighting import Illumination, build_illumination
@@ -47,6 +48,7 @@ class RenderOptions:
     small_node: bool = True
     cplanes: bool = True
     cplane_spacing: float = 0.0
+    forced_effects: dict = field(default_factory=dict)
 
 
 def _flag(cfg, key, default):
@@ -74,7 +76,8 @@ def options_from_config(cfg: dict, method=None):
         ground_albedo=require_range("render.ground_albedo", cfg.get("ground_albedo", 0.2), 0.0, 1.0),
         behind_surface=_flag(cfg, "behind_surface", True), small_node=_flag(cfg, "small_node", True),
         cplanes=_flag(cfg, "cplanes", True),
-        cplane_spacing=require_range("render.cplane_spacing", cfg.get("cplane_spacing", 0.0), 0.0, 1e6))
+        cplane_spacing=require_range("render.cplane_spacing", cfg.get("cplane_spacing", 0.0), 0.0, 1e6),
+        forced_effects=parse_forced(cfg))
     return box, opts
 
 
@@ -143,13 +146,15 @@ def moment_illumination(scene, box_settings, when=None) -> Illumination:
 
 
 def light_points(gl, scene, illum: Illumination, points, normals, options: RenderOptions, timings: Timings,
-                 mirror=None, shininess=None, quiet=True, candidates=None) -> PointLighting:
+                 mirror=None, shininess=None, quiet=True, candidates=None, plan=None) -> PointLighting:
     """Sky and sun irradiance at world points with unit normals (eq. 1, §3 (1)).
 
     mirror, shininess: mirror directions and Phong exponents of the points that need sky
     specular light (None: no specular work). candidates: a `culling.CandidateSelector`
     (the proposed method) or None (every polygon is a candidate: the conventional method).
+    plan: an `effects.EffectPlan` (default: decided here, without specular light).
     """
+    plan = plan or plan_effects(scene, illum, options.forced_effects, None)
     box = illum.box
     P = len(points)
     points = np.asarray(points, float)
@@ -201,15 +206,15 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
         renderer.release()
         _move_candidate_time(timings, candidates, f"occlusion_{row}")
 
-    if sky_volumes:
-        if scene.n_polygons == 0:
+    if sky_volumes and plan.runs("skylight"):
+        if scene.n_polygons == 0 or not plan.runs("sky_occlusion"):
             with timings("illuminance_sky"):
                 eq1(slice(0, P), np.ones((P, len(box.C)), np.float32))
         else:
             run_pass("skylight", sky_volumes, np.arange(P), box.volumes_in_front(normals, sky_volumes),
                      candidates.sky_lists if candidates is not None else None,
                      lambda part, H, S: eq1(part, H), horizon=True)
-    if illum.sun_up:
+    if plan.runs("direct_light"):
         s = illum.sun.direction
         facing = normals @ s > SEEN_COSINE  # as for sky samples: what the passes can see
         idx = np.nonzero(facing)[0]
@@ -223,6 +228,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
                      candidates.sun_lists(idx) if candidates is not None else None, visible_share, horizon=False)
         with timings("illuminance_direct"):
             E_sun = sun_irradiance(illum.direct_normal, s, normals, fraction[:, None]) * facing[:, None]
+    counts["effects"] = plan.as_stats()
     return PointLighting(E_sky, E_sun, fraction, spec, counts)
 
 
@@ -266,7 +272,8 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     shin = np.array([m.shininess for m in scene.materials])[mats] if len(mats) else np.zeros(0)
     to_camera = -vis.rays
     mirror = reflect(to_camera, vis.normals)
-    specular = ks > 0
+    plan = plan_effects(scene, illum, options.forced_effects, bool((ks > 0).any()))
+    specular = ks > 0 if not options.forced_effects.get("specular") else np.ones(len(ks), bool)
     candidates = None
     if options.method == "proposed" and scene.n_polygons:
         from .culling import CandidateSelector
@@ -276,8 +283,8 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
                                            vis.primitive.ravel()[vis.pixels])
         candidates.booked = candidates.seconds
     lit = light_points(gl, scene, illum, vis.points, vis.normals, options, timings,
-                       mirror=mirror if specular.any() else None,
-                       shininess=np.where(specular, shin, np.nan), quiet=quiet, candidates=candidates)
+                       mirror=mirror if plan.runs("specular") else None,
+                       shininess=np.where(specular, shin, np.nan), quiet=quiet, candidates=candidates, plan=plan)
     with timings("other"):
         H, W = camera.height, camera.width
         radiance = np.zeros((H * W, 3))
@@ -297,11 +304,12 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     # "other" is everything not in another row (file output is added by the caller).
     timings["other"] = max(timings["total"] - sum(timings[k] for k in TIMING_ROWS if k not in ("total", "other")), 0.0)
     counts = dict(lit.counts)
+    effects = counts.pop("effects")
     counts.update({"pixels": H * W, "background_pixels": int(background.sum()),
                    "box_elements": int(len(illum.box.C)), "sky_elements": int(illum.box.sky_mask.sum()),
                    "sun_elements": int(len(illum.box.sun_cell_i)), "removed_degenerate": scene.removed_degenerate})
     if candidates is not None:
         counts.update(candidates.counts)
-    stats = {"timings": dict(timings), "counts": counts, "method": options.method, "gl": gl.info()}
+    stats = {"timings": dict(timings), "counts": counts, "effects": effects, "method": options.method, "gl": gl.info()}
     return RenderResult(radiance.reshape(H, W, 3), layers["E_sky"], layers["E_sun"], layers["sun_fraction"],
                         layers["illuminance_lux"], illum.horizontal_global() / np.pi, stats, illum)

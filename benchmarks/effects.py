@@ -1,0 +1,55 @@
+"""Speed-up of each effect shortcut (SPEC §8) on a scene that allows it, against the same
+render with the shortcut forced off, side by side in one run. Also checks that each pair gives
+identical images (the shortcuts are exact).
+
+    python benchmarks/effects.py [--width 64 --height 48] [--gl egl]
+"""
+import argparse
+import dataclasses
+
+import numpy as np
+
+from _common import ROOT, markdown, save
+from lumiscape.camera import Camera
+from lumiscape.gl import create_context
+from lumiscape.pipeline import options_from_config, render
+from lumiscape.scene import load_scene
+
+
+def timed(gl, scene, cam, render_cfg):
+    box, options = options_from_config(render_cfg)
+    res = render(gl, scene, cam, box, options)
+    return res.stats["timings"]["total"], res
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--width", type=int, default=64)
+    ap.add_argument("--height", type=int, default=48)
+    ap.add_argument("--gl", default=None)
+    args = ap.parse_args()
+    gl = create_context(args.gl)
+    default = ROOT / "scenes" / "default.toml"
+    cases = []
+    diffuse = load_scene(default)
+    diffuse.materials = [dataclasses.replace(m, specular=0.0) for m in diffuse.materials]
+    cases.append(("diffuse-only town", "specular", diffuse, {"effects": {"specular": True}}, {}))
+    night = load_scene(default, ["site.time=2026-01-21T18:30:00+09:00"])
+    cases.append(("town at dusk (sun down)", "direct_light", night, {"effects": {"direct_light": True}}, {}))
+    cam = Camera.from_config(load_scene(default).section("camera"), args.width, args.height)
+    rows, data = [], {}
+    for name, effect, scene, off, on in cases:
+        t_off, r_off = timed(gl, scene, cam, off)
+        t_on, r_on = timed(gl, scene, cam, on)
+        same = bool(np.allclose(r_off.radiance, r_on.radiance, rtol=0, atol=1e-9 * max(r_off.radiance.max(), 1e-30)))
+        rows.append([name, effect, f"{t_off:.2f}", f"{t_on:.2f}", f"{t_off / t_on:.2f}x", "yes" if same else "NO"])
+        data[name] = {"effect": effect, "forced_off_s": t_off, "auto_s": t_on, "speedup": t_off / t_on, "identical": same}
+        print(rows[-1], flush=True)
+    md = (f"{args.width}x{args.height}, {gl.info()['renderer']}\n\n"
+          + markdown(["scene", "shortcut", "without it (s)", "with it (s)", "speed-up", "same image"], rows))
+    print(md)
+    save("effects", md, data)
+
+
+if __name__ == "__main__":
+    main()
