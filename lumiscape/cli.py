@@ -46,7 +46,10 @@ def build_parser():
     r.add_argument("--stats", help="write Table 1 timings and counts to this JSON file")
     i = sub.add_parser("irradiance", help="sky and sun irradiance at points from a CSV")
     _common(i)
-    i.add_argument("--points", required=True, help="CSV with header x,y,z,nx,ny,nz (world metres)")
+    where = i.add_mutually_exclusive_group(required=True)
+    where.add_argument("--points", help="CSV with header x,y,z,nx,ny,nz (world metres)")
+    where.add_argument("--grid", help="ground:X0,Y0,X1,Y1,NX,NY[,Z] or facade:X0,Y0,X1,Y1,Z0,Z1,NU,NV")
+    i.add_argument("--map", help="with --grid: also write a false-colour PNG of the illuminance in lux")
     i.add_argument("-o", "--output", help="output CSV (default: standard output)")
     i.add_argument("--stats", help="write timings and counts to this JSON file")
     for name, helptext in (("sun", "sun position"), ("sky", "sky and sun energies with the seasonal correction")):
@@ -158,8 +161,17 @@ def cmd_irradiance(args):
 
     _check_writable(args.output, (".csv",) if args.output else None)
     _check_writable(args.stats, (".json",))
+    _check_writable(args.map, (".png",))
+    if args.map and not args.grid:
+        raise InputError("--map needs --grid (a map is drawn on a grid of receivers)")
     scene, box, options = _load(args)
-    points, normals = read_points_csv(args.points)
+    if args.grid:
+        from .maps import parse_grid
+
+        grid = parse_grid(args.grid)
+        points, normals = grid.points, grid.normals
+    else:
+        points, normals = read_points_csv(args.points)
     timings = Timings()
     t0 = time.perf_counter()
     with timings("sky_distribution"):
@@ -171,6 +183,10 @@ def cmd_irradiance(args):
     header = ["x", "y", "z", "nx", "ny", "nz", "E_sky", "E_sun", "sun_fraction", "E_total", "lux"]
     write_csv(args.output, header, [points, normals, E_sky, E_sun, lit.sun_fraction, E_sky + E_sun, lit.lux],
               stream=sys.stdout)
+    if args.map:
+        from .maps import write_map
+
+        write_map(args.map, lit.lux, grid.shape)
     timings["total"] = time.perf_counter() - t0
     if args.stats:
         counts = dict(lit.counts)

@@ -1,0 +1,147 @@
+"""Illuminance maps for planners: receiver grids on the ground or a facade, written as CSV and
+as a false-colour PNG with a legend in lux.
+
+Grids (world frame, metres):
+- ``ground:X0,Y0,X1,Y1,NX,NY[,Z]``: NX x NY points over the rectangle at height Z (default 0),
+  normal up;
+- ``facade:X0,Y0,X1,Y1,Z0,Z1,NU,NV``: NU x NV points on the vertical rectangle from (X0, Y0)
+  to (X1, Y1) between heights Z0 and Z1, normal horizontal and to the right of the direction
+  from the first corner to the second (swap them to turn it).
+Points sit at cell centres. The colour scale is viridis (Smith & van der Walt 2015, sampled at
+9 stops), linear in lux from 0 to the largest value rounded up.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+
+VIRIDIS = np.array([[68, 1, 84], [71, 44, 122], [59, 81, 139], [44, 113, 142], [33, 144, 141],
+                    [39, 173, 129], [92, 200, 99], [170, 220, 50], [253, 231, 37]], float) / 255.0
+
+# 3 x 5 bitmap glyphs for the legend's numbers and unit.
+GLYPHS = {
+    "0": "111101101101111", "1": "010110010010111", "2": "111001111100111", "3": "111001111001111",
+    "4": "101101111001001", "5": "111100111001111", "6": "111100111101111", "7": "111001001001001",
+    "8": "111101111101111", "9": "111101111001111", ".": "000000000000010", " ": "000000000000000",
+    "l": "100100100100111", "x": "000101010101000", "k": "100101110101101",
+}
+
+
+@dataclass
+class Grid:
+    """Receiver points (n, 3), unit normals (n, 3), and the map's shape (rows, cols)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    shape: tuple
+    kind: str
+
+
+def parse_grid(text: str) -> Grid:
+    kind, _, rest = text.partition(":")
+    try:
+        values = [float(v) for v in rest.split(",")]
+    except ValueError:
+        raise InputError(f"--grid {text!r}: expected numbers after '{kind}:'") from None
+    if not all(np.isfinite(values)):
+        raise InputError(f"--grid {text!r}: values must be finite")
+    if kind == "ground" and len(values) in (6, 7):
+        x0, y0, x1, y1, nx, ny = values[:6]
+        z = values[6] if len(values) == 7 else 0.0
+        nx, ny = _count(nx, "NX", text), _count(ny, "NY", text)
+        if x0 == x1 or y0 == y1:
+            raise InputError(f"--grid {text!r}: the rectangle has no area")
+        xs = x0 + (np.arange(nx) + 0.5) / nx * (x1 - x0)
+        ys = y0 + (np.arange(ny) + 0.5) / ny * (y1 - y0)
+        Y, X = np.meshgrid(ys[::-1], xs, indexing="ij")  # rows run north to south in the map
+        pts = np.stack([X.ravel(), Y.ravel(), np.full(X.size, z)], 1)
+        return Grid(pts, np.tile([0.0, 0.0, 1.0], (len(pts), 1)), (ny, nx), "ground")
+    if kind == "facade" and len(values) == 8:
+        x0, y0, x1, y1, z0, z1, nu, nv = values
+        nu, nv = _count(nu, "NU", text), _count(nv, "NV", text)
+        d = np.array([x1 - x0, y1 - y0, 0.0])
+        if np.linalg.norm(d) == 0 or z0 == z1:
+            raise InputError(f"--grid {text!r}: the rectangle has no area")
+        normal = np.array([d[1], -d[0], 0.0]) / np.linalg.norm(d)
+        u = (np.arange(nu) + 0.5) / nu
+        v = z0 + (np.arange(nv) + 0.5) / nv * (z1 - z0)
+        V, U = np.meshgrid(v[::-1], u, indexing="ij")  # rows run top to bottom
+        pts = np.stack([x0 + U.ravel() * d[0], y0 + U.ravel() * d[1], V.ravel()], 1)
+        return Grid(pts, np.tile(normal, (len(pts), 1)), (nv, nu), "facade")
+    raise InputError(f"--grid {text!r}: expected ground:X0,Y0,X1,Y1,NX,NY[,Z] or facade:X0,Y0,X1,Y1,Z0,Z1,NU,NV")
+
+
+def _count(value, name, text):
+    if value != int(value) or not 1 <= value <= 4096:
+        raise InputError(f"--grid {text!r}: {name} = {value:g} must be an integer in [1, 4096]")
+    return int(value)
+
+
+def colour(values, vmax):
+    """Viridis colours (..., 3) in [0, 1] for values in [0, vmax]."""
+    t = np.clip(np.asarray(values, float) / max(vmax, 1e-30), 0.0, 1.0) * (len(VIRIDIS) - 1)
+    i = np.minimum(t.astype(int), len(VIRIDIS) - 2)
+    f = (t - i)[..., None]
+    return VIRIDIS[i] * (1 - f) + VIRIDIS[i + 1] * f
+
+
+def nice_max(value):
+    """The smallest of 1, 2, 2.5, 5 x 10^k at or above `value` (> 0)."""
+    if value <= 0:
+        return 1.0
+    exp = 10.0 ** np.floor(np.log10(value))
+    for m in (1, 2, 2.5, 5, 10):
+        if m * exp >= value * (1 - 1e-12):
+            return m * exp
+    return 10 * exp
+
+
+def _text(canvas, x, y, text, scale=2):
+    for ch in text:
+        bits = GLYPHS.get(ch, GLYPHS[" "])
+        for k, b in enumerate(bits):
+            if b == "1":
+                r, c = divmod(k, 3)
+                canvas[y + r * scale:y + (r + 1) * scale, x + c * scale:x + (c + 1) * scale] = 1.0
+        x += 4 * scale
+    return x
+
+
+def map_image(lux, shape, cell_px=None):
+    """(H, W, 3) uint8 false-colour map of `lux` (n,) on `shape` with a legend in lux."""
+    rows, cols = shape
+    cell = cell_px or max(1, min(16, 480 // max(rows, cols)))
+    vmax = nice_max(float(np.max(lux)))
+    field = colour(np.asarray(lux, float).reshape(rows, cols), vmax)
+    field = np.repeat(np.repeat(field, cell, 0), cell, 1)
+    h, w = field.shape[:2]
+    height = max(h, 140)
+    legend_w = 110
+    canvas = np.ones((height + 20, w + legend_w + 20, 3))
+    canvas[10:10 + h, 10:10 + w] = field
+    bar_h = height - 20
+    bar = colour(np.linspace(vmax, 0, bar_h)[:, None].repeat(14, 1), vmax)
+    bx = w + 20
+    canvas[20:20 + bar_h, bx:bx + 14] = bar
+    ink = np.zeros(canvas.shape[:2])
+    for k in range(6):
+        value = vmax * (1 - k / 5)
+        y = 20 + int(round(k / 5 * (bar_h - 1)))
+        ink[y, bx + 14:bx + 20] = 1.0
+        label = (f"{value / 1000:g}k" if vmax >= 10000 else f"{value:.0f}" if vmax >= 10 else f"{value:.2f}")
+        _text(ink, bx + 24, max(y - 5, 0), label)
+    _text(ink, bx + 24, min(20 + bar_h + 4, canvas.shape[0] - 11), "lx")
+    canvas[ink > 0] = 0.0
+    return np.round(canvas * 255).astype(np.uint8)
+
+
+def write_map(path, lux, shape):
+    """Write the false-colour map as PNG (atomically)."""
+    import OpenImageIO as oiio
+
+    from .output import write_image
+
+    write_image(path, map_image(lux, shape), ["R", "G", "B"], oiio.UINT8)
