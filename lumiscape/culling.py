@@ -200,14 +200,15 @@ class SceneTree:
 class CPlanes:
     """The 16 c-planes of §4.2 and the integer indices of the scene tree's bounding boxes.
 
-    normals (16, 3) world unit vectors; volume_planes (n_volumes, 4) the c-planes bounding each
-    layer-1 face and layer 2 (layer 3 uses layer 2's); spacing (m).
+    normals (20, 3) world unit vectors: the paper's 16, then the 4 of layer 3's narrow view
+    volume, which only classify points (see `CandidateSelector.sun_commands`); volume_planes
+    (n_volumes, 4) the c-planes bounding each volume; spacing (m) between cutting planes.
     """
 
     def __init__(self, box, tree: SceneTree, spacing):
         self.spacing = float(spacing)
         normals, volume_planes = [], []
-        for index in range(len(box.volumes) - 1):  # every face and layer 2, not layer 3
+        for index in range(len(box.volumes)):  # every face, layer 2 and layer 3 (its own 4 planes)
             corners = box.volume_corners(index)
             centre = corners.mean(axis=0)
             planes = []
@@ -225,14 +226,18 @@ class CPlanes:
             volume_planes.append(planes)
         self.normals = np.array(normals)
         self.volume_planes = np.array(volume_planes, dtype=np.int64)
+        # Layer 3's planes are cut 1e4 times finer: its volume is only the sun's width, and the
+        # classification it serves wants the test nearly exact (finer cuts stay conservative).
+        self.plane_spacing = np.full(len(normals), self.spacing)
+        self.plane_spacing[np.unique(self.volume_planes[-1])] = self.spacing * 1e-4
         corner_proj = np.einsum("nck,pk->ncp", box_corners(tree.bb_lo, tree.bb_hi), self.normals)
         self.node_index = self._index(corner_proj.max(axis=1))
 
     def _index(self, projection):
-        return np.floor(projection / self.spacing).astype(np.int64)
+        return np.floor(projection / self.plane_spacing).astype(np.int64)
 
     def point_index(self, points):
-        """(p, 16) indices of points (scene frame)."""
+        """(p, 20) indices of points (scene frame)."""
         return self._index(np.asarray(points, float) @ self.normals.T)
 
 
@@ -277,13 +282,14 @@ class CandidateSelector:
         leaf_sorted = np.asarray(scene.triangles, np.int64)[self.tree.tri_order].ravel()
         proxy = (len(scene.vertices) + 8 * np.arange(self.tree.n_nodes)[:, None, None] + BOX_FACES[None]).ravel()
         self.proxy_base = len(leaf_sorted)
+        self.all_vertices = np.concatenate([np.asarray(scene.vertices, float) - self.origin, self.proxy_vertices])
         self.index_pool = np.concatenate([leaf_sorted, proxy]).astype(np.uint32)
         self.node_centre = 0.5 * (self.tree.bb_lo + self.tree.bb_hi)
         # dS_je: the solid angle of each volume's corner element (its smallest), eq. 2
         from .spherical import rectangle_solid_angle
 
         dS = []
-        for vol in box.volumes[:-1]:
+        for vol in box.volumes:
             xs, ys = vol.cell_edges()
             dS.append(float(rectangle_solid_angle(xs[0], xs[1], ys[0], ys[1], vol.distance)))
         self.corner_element_solid_angle = np.array(dS)
@@ -314,7 +320,40 @@ class CandidateSelector:
 
         return lists
 
-    def _lists(self, pids, vols, horizon):
+    def sun_certainly_visible(self, subset) -> np.ndarray:
+        """(len(subset),) bool: points whose sun disc certainly no polygon can touch, so their
+        layer-3 pass can be skipped (fraction 1, exactly; SPEC §8).
+
+        Conservative: a point qualifies only if no scene-tree leaf passes the c-plane test of
+        layer 3's own narrow view volume (and the horizon and behind-surface tests), which never
+        drops a polygon that reaches into that volume. Small-node boxes are not used here.
+        """
+        if self.cplanes is None:
+            return np.zeros(len(subset), bool)
+        subset = np.asarray(subset)
+        tile, first, count = self._lists(subset, np.full(len(subset), len(self.box.volumes) - 1),
+                                         horizon=self.sun_clear_of_horizon, small_node=False)
+        # then each polygon of the surviving leaves, exactly: in front of the receiver's plane,
+        # above the horizon (while the disc is), and inside all four planes of layer 3's volume
+        busy = np.zeros(len(subset), bool)
+        n_tri = count // 3
+        keep = n_tri > 0
+        tile, first, n_tri = tile[keep], first[keep], n_tri[keep]
+        planes = self.cplanes.normals[self.cplanes.volume_planes[-1]]  # (4, 3)
+        for a in range(0, len(tile), 4096):
+            t, f, c = tile[a:a + 4096], first[a:a + 4096], n_tri[a:a + 4096]
+            owner = np.repeat(t, c)
+            offs = np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
+            idx = self.index_pool[np.repeat(f, c)[:, None] + 3 * offs[:, None] + np.arange(3)]
+            verts = self.all_vertices[idx] - self.eyes[subset[owner]][:, None, :]  # (m, 3, 3)
+            ok = np.einsum("mvk,mk->mv", verts, self.normals[subset[owner]]).max(axis=1) > 0.0
+            if self.sun_clear_of_horizon:
+                ok &= verts[:, :, 2].max(axis=1) > 0.0
+            ok &= (np.einsum("mvk,pk->mvp", verts, planes).max(axis=1) >= 0.0).all(axis=1)
+            busy[owner[ok]] = True
+        return ~busy
+
+    def _lists(self, pids, vols, horizon, small_node=None):
         t0 = time.perf_counter()
         key_cols = [vols[:, None], self.surface[pids][:, None]]
         if self.cplanes is not None:
@@ -341,7 +380,8 @@ class CandidateSelector:
             sl = slice(a, min(G, a + TRAVERSAL_GROUPS))
             lg, ln, pg, pn = self._traverse(sl.stop - sl.start, g_vol[sl], g_normal[sl], g_offset[sl],
                                             None if g_cells is None else g_cells[sl],
-                                            g_lo[sl], g_hi[sl], g_horizon[sl])
+                                            g_lo[sl], g_hi[sl], g_horizon[sl],
+                                            self.options.small_node if small_node is None else small_node)
             parts.append((lg + a, ln, pg + a, pn))
         leaf_g, leaf_n, proxy_g, proxy_n = (np.concatenate([p[i] for p in parts]) for i in range(4))
         # Each group's list is a set of ranges of the static index pool: its passing leaves
@@ -387,7 +427,7 @@ class CandidateSelector:
             ok &= (self.node_index_by_volume[g_vol[g], nodes] >= g_cells[g]).all(axis=1)
         return ok
 
-    def _traverse(self, G, g_vol, g_normal, g_offset, g_cells, g_lo, g_hi, g_horizon):
+    def _traverse(self, G, g_vol, g_normal, g_offset, g_cells, g_lo, g_hi, g_horizon, small_node):
         tree = self.tree
         root_children = tree.child_ids[tree.child_start[0]:tree.child_start[0] + tree.child_count[0]]
         g = np.repeat(np.arange(G), len(root_children))
@@ -396,7 +436,7 @@ class CandidateSelector:
         while len(nodes):
             ok = self._node_passes(g, nodes, g_vol, g_normal, g_offset, g_cells, g_horizon)
             g, nodes = g[ok], nodes[ok]
-            if self.options.small_node and len(nodes):
+            if small_node and len(nodes):
                 centre = self.node_centre[nodes]
                 nearest = np.clip(centre, g_lo[g], g_hi[g])
                 l_or = np.linalg.norm(centre - nearest, axis=1)

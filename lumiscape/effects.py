@@ -11,6 +11,10 @@ decision and its reason go into ``--stats`` (``effects``). Each automatic skip i
 - ``seasonal_correction``: skipped when the scene fixes the sun and sky energies itself (the
   standard skies) or turns it off (``atmosphere.seasonal_correction = false``).
 - ``sky_occlusion``: the skylight passes themselves; skipped only when the scene has no polygon.
+- Layer-3 passes of points whose sun disc no polygon can touch (proposed method): classified by
+  `culling.CandidateSelector.sun_certainly_visible` (layer 3's own narrow view volume, tested
+  exactly per polygon) and given a visible fraction of 1 without a pass; counted in the stats
+  as ``sun_passes_skipped``. Points facing away from the sun get no pass either (no sun terms).
 
 ``[render] effects = {specular = true, direct_light = false, ...}`` forces an effect on or off
 (``"auto"`` is the default). Forcing on an effect that auto would skip costs time and changes

@@ -218,6 +218,14 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
         s = illum.sun.direction
         facing = normals @ s > SEEN_COSINE  # as for sky samples: what the passes can see
         idx = np.nonzero(facing)[0]
+        if candidates is not None and len(idx) and scene.n_polygons:
+            # the effect a scene does not call for: a layer-3 pass where nothing can touch the disc
+            with timings("candidate_limitation"):
+                clear = candidates.sun_certainly_visible(idx)
+            candidates.booked = candidates.seconds
+            fraction[idx[clear]] = 1.0
+            counts["sun_passes_skipped"] = int(clear.sum())
+            idx = idx[~clear]
         if len(idx) and scene.n_polygons == 0:
             fraction[idx] = 1.0
         elif len(idx):

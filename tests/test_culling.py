@@ -154,3 +154,25 @@ def test_eq2_bound_never_underestimates_where_it_fires():
             fired += 1
             assert box_solid_angle(lo, hi, p) <= bound
     assert fired > 500
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("seed", [0, 1])
+def test_skipped_sun_passes_are_never_wrong(gl, seed):
+    """Points whose layer-3 pass is skipped as certainly sunlit: the conventional method (which
+    never skips) must find the disc fully visible there, on random scenes."""
+    rng = np.random.default_rng(seed)
+    tris = rng.uniform(-3, 3, (120, 3, 3)) + rng.uniform([-40, -40, 0], [40, 40, 15], (120, 1, 3))
+    cfg = {"site": SITE, "atmosphere": {"P": 0.8},
+           "object": [{"vertices": tris.reshape(-1, 3).tolist(), "triangles": np.arange(360).reshape(120, 3).tolist()}]}
+    scene = build_scene(cfg, Path("/tmp/sunrand.toml"))
+    illum = build_illumination(SunPosition(rng.uniform(10, 70), rng.uniform(0, 360)), {"P": 0.8}, BoxSettings(), 35.68, 139.77, 1)
+    pts = np.column_stack([rng.uniform(-40, 40, (300, 2)), np.zeros(300)])
+    normals = np.tile([0.0, 0.0, 1.0], (300, 1))
+    conventional = light_points(gl, scene, illum, pts, normals, RenderOptions(method="conventional"), Timings())
+    options = RenderOptions(method="proposed", small_node=False)
+    sel = CandidateSelector(scene, illum.box, options, pts, normals)
+    proposed = light_points(gl, scene, illum, pts, normals, options, Timings(), candidates=sel)
+    skipped = proposed.counts["sun_passes_skipped"]
+    assert 0 < skipped < 300
+    assert np.array_equal(conventional.sun_fraction, proposed.sun_fraction)
