@@ -61,6 +61,13 @@ def build_parser():
         s.add_argument("--json", action="store_true")
         if name == "sky":
             s.add_argument("--P", type=float, help="atmospheric transmittance (default: Linke climatology)")
+    se = sub.add_parser("season", help="the same view at the same sun altitude on several dates (Figs. 6-7)")
+    _common(se)
+    se.add_argument("--dates", nargs="+", required=True, help="dates YYYY-MM-DD to compare with the scene's own")
+    se.add_argument("-o", "--output", required=True, help="output folder for the images, sheet.png and colours.csv")
+    se.add_argument("--width", type=int)
+    se.add_argument("--height", type=int)
+    se.add_argument("--afternoon", action="store_true", help="match the altitude in the afternoon (default: morning)")
     info = sub.add_parser("info", help="GL backend, renderer and limits")
     info.add_argument("--gl")
     return parser
@@ -278,7 +285,52 @@ def cmd_info(args):
     return 0
 
 
-COMMANDS = {"render": cmd_render, "irradiance": cmd_irradiance, "sun": cmd_sun, "sky": cmd_sky, "info": cmd_info}
+def cmd_season(args):
+    import datetime as dt
+
+    from .camera import Camera
+    from .gl import create_context
+    from .output import write_csv, write_image, write_render
+    from .seasons import colour_table, sample_points, season_frames, sheet
+
+    folder = Path(args.output)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"output {folder}: exists and is not a folder")
+    dates = []
+    for text in args.dates:
+        try:
+            dates.append(dt.date.fromisoformat(text))
+        except ValueError:
+            raise InputError(f"--dates {text!r}: expected YYYY-MM-DD") from None
+    scene, box, options = _load(args)
+    camera = Camera.from_config(scene.section("camera"), args.width, args.height)
+    gl = create_context(args.gl)
+    frames = season_frames(gl, scene, camera, box, options, dates, morning=not args.afternoon, quiet=args.quiet)
+    folder.mkdir(parents=True, exist_ok=True)
+    _check_writable(folder / "sheet.png", (".png",))
+    white = frames[0].result.white_radiance
+    for fr in frames:
+        write_render(folder / f"season_{fr.date.isoformat()}.png", fr.result.radiance, {}, white, options.exposure)
+    picks = sample_points(frames[0].result)
+    import OpenImageIO as oiio
+
+    write_image(folder / "sheet.png", sheet(frames, picks, white), ["R", "G", "B"], oiio.UINT8)
+    rows = colour_table(frames, picks, white)
+    with open(folder / "colours.csv.tmp", "w") as f:
+        f.write("point,date,time,P,r,g,b,blue_over_red,lux\n")
+        for r in rows:
+            f.write(f"{r['point']},{r['date']},{r['time']},{r['P']},{r['r']},{r['g']},{r['b']},{r['blue_over_red']:.4f},{r['lux']:.1f}\n")
+    os.replace(folder / "colours.csv.tmp", folder / "colours.csv")
+    for fr in frames:
+        print(f"{fr.date.isoformat()} {fr.time.strftime('%H:%M:%S%z')} altitude {fr.altitude_deg:.3f} deg, "
+              f"azimuth {fr.azimuth_deg:.1f} deg, P {fr.P:.3f}")
+    for r in rows:
+        print(f"  {r['point']:<7} {r['date']}  rgb {r['r']:3d} {r['g']:3d} {r['b']:3d}  blue/red {r['blue_over_red']:.3f}  {r['lux']:9.0f} lx")
+    gl.release()
+    return 0
+
+
+COMMANDS = {"render": cmd_render, "season": cmd_season, "irradiance": cmd_irradiance, "sun": cmd_sun, "sky": cmd_sky, "info": cmd_info}
 
 
 def main(argv=None) -> int:
