@@ -1,10 +1,12 @@
 """Visible-surface extraction (SPEC §6; Table 1 row "visible surface extraction").
 
-A z-buffer pass from the camera writes, per pixel, the index of the nearest triangle. The
-calculation point of each pixel is then found in float64 on the CPU, where the pixel's ray
-meets that triangle's plane, so points stay exact far from the origin. Normals are the
-triangles' geometric normals turned toward the camera (back faces and flipped windings are
-seen from the side the camera is on).
+A z-buffer pass from the camera fills float and integer targets: position relative to the
+camera, geometric normal, material and object ids, and the index of the nearest triangle
+(`VisibleSurfaces.gbuffer`). The calculation point of each pixel is then computed again in
+float64 on the CPU, where the pixel's ray meets that triangle's plane, so that points stay
+exact far from the origin and at any depth (the float32 target agrees with it to float32
+precision; a test checks). Normals are the triangles' geometric normals turned toward the
+camera (back faces and flipped windings are seen from the side the camera is on).
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ class VisibleSurfaces:
     points: np.ndarray
     normals: np.ndarray
     rays: np.ndarray
+    gbuffer: dict
 
 
 def triangle_normals(vertices, triangles) -> np.ndarray:
@@ -44,25 +47,41 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
         near = max(far * 1e-6, 1e-4)
         prog = program(ctx, "visible")
         prog["view_projection"].write(camera.view_projection(near, far).astype("f4").tobytes())
-        prog["first_primitive"].value = 0
         vbo = ctx.buffer(np.ascontiguousarray(rel, dtype="f4").tobytes())
         ibo = ctx.buffer(np.ascontiguousarray(scene.triangles, dtype="u4").tobytes())
+        tri_n = np.zeros((scene.n_polygons, 4), "f4")
+        tri_n[:, :3] = triangle_normals(scene.vertices, scene.triangles)
+        ids = np.stack([scene.triangle_material, scene.triangle_object], 1).astype("i4")
+        normals_ssbo, ids_ssbo = ctx.buffer(tri_n.tobytes()), ctx.buffer(ids.tobytes())
+        normals_ssbo.bind_to_storage_buffer(0)
+        ids_ssbo.bind_to_storage_buffer(1)
         vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position")], index_buffer=ibo, index_element_size=4)
-        tex = ctx.texture((W, H), 1, dtype="i4")
+        targets = [ctx.texture((W, H), 1, dtype="i4"), ctx.texture((W, H), 4, dtype="f4"),
+                   ctx.texture((W, H), 4, dtype="f4"), ctx.texture((W, H), 2, dtype="i4")]
         depth = ctx.depth_renderbuffer((W, H))
-        fbo = ctx.framebuffer(color_attachments=[tex], depth_attachment=depth)
+        fbo = ctx.framebuffer(color_attachments=targets, depth_attachment=depth)
         fbo.use()
         fbo.viewport = (0, 0, W, H)
         fbo.clear(depth=1.0)
-        tex.write(np.zeros((H, W), dtype="i4").tobytes())
+        for tex, comps, dtype in zip(targets, (1, 4, 4, 2), ("i4", "f4", "f4", "i4")):
+            tex.write(np.zeros((H, W, comps), dtype=dtype).tobytes())
         ctx.enable(ctx.DEPTH_TEST)
         ctx.disable(ctx.CULL_FACE)
         vao.render(mode=ctx.TRIANGLES)
         ctx.disable(ctx.DEPTH_TEST)
-        raw = np.frombuffer(fbo.read(components=1, dtype="i4"), dtype=np.int32).reshape(H, W)
-        prim = raw[::-1].astype(np.int64) - 1
-        for obj in (vao, vbo, ibo, fbo, tex, depth, prog):
+
+        def read(index, comps, dtype):
+            raw = np.frombuffer(fbo.read(components=comps, attachment=index, dtype=dtype), dtype=np.dtype(dtype))
+            return raw.reshape(H, W, comps)[::-1]
+
+        prim = read(0, 1, "i4")[..., 0].astype(np.int64) - 1
+        ids_img = read(3, 2, "i4")
+        gbuffer = {"position": read(1, 4, "f4")[..., :3], "normal": read(2, 4, "f4")[..., :3],
+                   "material": ids_img[..., 0], "object": ids_img[..., 1], "primitive": prim}
+        for obj in [vao, vbo, ibo, fbo, depth, prog, normals_ssbo, ids_ssbo] + targets:
             obj.release()
+    else:
+        gbuffer = {"primitive": prim}
     rays = camera.pixel_rays().reshape(-1, 3)
     pixels = np.nonzero(prim.ravel() >= 0)[0]
     tri = prim.ravel()[pixels]
@@ -74,4 +93,4 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
     t = np.einsum("ij,ij->i", n, a - camera.position) / safe
     points = camera.position + t[:, None] * d
     n = np.where((denom > 0)[:, None], -n, n)
-    return VisibleSurfaces(prim, pixels, points, n, d)
+    return VisibleSurfaces(prim, pixels, points, n, d, gbuffer)

@@ -190,3 +190,24 @@ def test_lift_offset_scales():
     assert lift_offset(1.0) == pytest.approx(2e-6)
     assert lift_offset(1e4) == pytest.approx(2e-2)
     assert lift_offset(1e-3) == pytest.approx(2e-9)
+
+
+def test_visible_surface_gbuffer_agrees_with_float64_points(gl):
+    from lumiscape.camera import Camera
+    from lumiscape.visible import extract_visible_surfaces
+
+    cfg = {"site": {"latitude": 35.68, "longitude": 139.77, "time": "2026-01-21T12:00:00+09:00"},
+           "generate": {"polygons": 2000, "seed": 2}}
+    scene = build_scene(cfg, Path("/tmp/g.toml"))
+    cam = Camera.from_config({"position": [-60.0, -70.0, 30.0], "look_at": [0, 0, 0], "width": 40, "height": 30})
+    vis = extract_visible_surfaces(gl, scene, cam)
+    g = vis.gbuffer
+    rows, cols = np.divmod(vis.pixels, cam.width)
+    rel = vis.points - cam.position
+    dist = np.linalg.norm(rel, axis=1)
+    assert np.all(np.linalg.norm(g["position"][rows, cols] - rel, axis=1) < 1e-3 * dist + 1e-3)
+    n_gl = g["normal"][rows, cols]
+    assert np.allclose(np.abs(np.einsum("ij,ij->i", n_gl, vis.normals)), 1.0, atol=1e-5)
+    tri = vis.primitive[rows, cols]
+    assert np.array_equal(g["object"][rows, cols], scene.triangle_object[tri])
+    assert np.array_equal(g["material"][rows, cols], scene.triangle_material[tri])
