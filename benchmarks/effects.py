@@ -36,6 +36,9 @@ def main():
     cases.append(("diffuse-only town", "specular", diffuse, {"effects": {"specular": True}}, {}))
     night = load_scene(default, ["site.time=2026-01-21T18:30:00+09:00"])
     cases.append(("town at dusk (sun down)", "direct_light", night, {"effects": {"direct_light": True}}, {}))
+    sunny = load_scene(default, ["site.time=2026-06-21T12:00:00+09:00"])
+    cases.append(("town at midsummer noon (mostly full sun)", "sun_classification", sunny,
+                  {}, {"effects": {"sun_classification": True}}))
     cam = Camera.from_config(load_scene(default).section("camera"), args.width, args.height)
     rows, data = [], {}
     for name, effect, scene, off, on in cases:

@@ -14,7 +14,9 @@ decision and its reason go into ``--stats`` (``effects``). Each automatic skip i
 - Layer-3 passes of points whose sun disc no polygon can touch (proposed method): classified by
   `culling.CandidateSelector.sun_certainly_visible` (layer 3's own narrow view volume, tested
   exactly per polygon) and given a visible fraction of 1 without a pass; counted in the stats
-  as ``sun_passes_skipped``. Points facing away from the sun get no pass either (no sun terms).
+  as ``sun_passes_skipped``; effect ``sun_classification``, off unless forced on, since it
+  measured slower than the cheap passes it saves on the default scene. Points facing away from the sun get
+  no pass either (no sun terms).
 
 ``[render] effects = {specular = true, direct_light = false, ...}`` forces an effect on or off
 (``"auto"`` is the default). Forcing on an effect that auto would skip costs time and changes
@@ -27,7 +29,7 @@ from dataclasses import dataclass, field
 
 from .errors import InputError
 
-EFFECTS = ("skylight", "sky_occlusion", "direct_light", "specular", "seasonal_correction")
+EFFECTS = ("skylight", "sky_occlusion", "direct_light", "sun_classification", "specular", "seasonal_correction")
 
 
 @dataclass
@@ -72,6 +74,10 @@ def plan_effects(scene, illumination, forced: dict, specular_visible: bool | Non
         auto["direct_light"] = (False, "the sky model has no direct sun")
     else:
         auto["direct_light"] = (True, "sun above the horizon")
+    # Off unless forced: on the default scene the classification costs more than the layer-3
+    # passes it saves, which the candidate lists already make cheap (benchmarks/effects.py: 0.92x).
+    auto["sun_classification"] = ((False, "costs more than the layer-3 passes it would save (measured)")
+                                  if auto["direct_light"][0] else (False, "no direct light"))
     if specular_visible is None:
         auto["specular"] = (False, "no camera: irradiance only")
     elif specular_visible:

@@ -218,7 +218,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
         s = illum.sun.direction
         facing = normals @ s > SEEN_COSINE  # as for sky samples: what the passes can see
         idx = np.nonzero(facing)[0]
-        if candidates is not None and len(idx) and scene.n_polygons:
+        if candidates is not None and len(idx) and scene.n_polygons and plan.runs("sun_classification"):
             # the effect a scene does not call for: a layer-3 pass where nothing can touch the disc
             with timings("candidate_limitation"):
                 clear = candidates.sun_certainly_visible(idx)

@@ -170,7 +170,7 @@ def test_skipped_sun_passes_are_never_wrong(gl, seed):
     pts = np.column_stack([rng.uniform(-40, 40, (300, 2)), np.zeros(300)])
     normals = np.tile([0.0, 0.0, 1.0], (300, 1))
     conventional = light_points(gl, scene, illum, pts, normals, RenderOptions(method="conventional"), Timings())
-    options = RenderOptions(method="proposed", small_node=False)
+    options = RenderOptions(method="proposed", small_node=False, forced_effects={"sun_classification": True})
     sel = CandidateSelector(scene, illum.box, options, pts, normals)
     proposed = light_points(gl, scene, illum, pts, normals, options, Timings(), candidates=sel)
     skipped = proposed.counts["sun_passes_skipped"]
