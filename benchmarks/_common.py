@@ -8,6 +8,17 @@ RESULTS = ROOT / "benchmarks" / "results"  # ignored by git
 sys.path.insert(0, str(ROOT))
 
 
+def image_parser(width=64, height=48):
+    """Arguments every rendering benchmark takes: image size and GL backend."""
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--width", type=int, default=width)
+    ap.add_argument("--height", type=int, default=height)
+    ap.add_argument("--gl", default=None, help="egl or osmesa (default: $LUMISCAPE_GL, else egl)")
+    return ap
+
+
 def save(name, table_md: str, data: dict):
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / f"{name}.md").write_text(table_md + "\n")

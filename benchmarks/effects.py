@@ -4,12 +4,11 @@ identical images (the shortcuts are exact).
 
     python benchmarks/effects.py [--width 64 --height 48] [--gl egl]
 """
-import argparse
 import dataclasses
 
 import numpy as np
 
-from _common import ROOT, markdown, save
+from _common import ROOT, image_parser, markdown, save
 from lumiscape.camera import Camera
 from lumiscape.gl import create_context
 from lumiscape.pipeline import options_from_config, render
@@ -23,10 +22,7 @@ def timed(gl, scene, cam, render_cfg):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--width", type=int, default=64)
-    ap.add_argument("--height", type=int, default=48)
-    ap.add_argument("--gl", default=None)
+    ap = image_parser(64, 48)
     args = ap.parse_args()
     gl = create_context(args.gl)
     default = ROOT / "scenes" / "default.toml"

@@ -7,11 +7,9 @@ to benchmarks/results/.
 
     python benchmarks/fig5.py [--width 48 --height 36] [--cap 120] [--gl egl]
 """
-import argparse
-
 import numpy as np
 
-from _common import RESULTS, ROOT, markdown, save
+from _common import RESULTS, ROOT, image_parser, markdown, save
 from lumiscape.camera import Camera
 from lumiscape.gl import create_context
 from lumiscape.pipeline import options_from_config, render
@@ -26,11 +24,8 @@ def fit_exponent(n, t):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--width", type=int, default=48)
-    ap.add_argument("--height", type=int, default=36)
+    ap = image_parser(48, 36)
     ap.add_argument("--cap", type=float, default=120.0, help="skip conventional runs predicted to exceed this (s)")
-    ap.add_argument("--gl", default=None)
     ap.add_argument("--counts", type=int, nargs="*", default=list(COUNTS))
     args = ap.parse_args()
     gl = create_context(args.gl)

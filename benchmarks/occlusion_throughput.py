@@ -7,12 +7,11 @@ throughputs in triangle-tile pairs per second, their ratio, and every Table 1 ro
 
     python benchmarks/occlusion_throughput.py [--width 64 --height 48] [--gl egl|osmesa]
 """
-import argparse
 import time
 
 import numpy as np
 
-from _common import ROOT, markdown, save
+from _common import ROOT, image_parser, markdown, save
 from lumiscape.camera import Camera
 from lumiscape.gl import create_context
 from lumiscape.pipeline import TIMING_ROWS, options_from_config, render
@@ -51,10 +50,7 @@ def bare_draw(gl, scene, illum, points, normals):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--width", type=int, default=64)
-    ap.add_argument("--height", type=int, default=48)
-    ap.add_argument("--gl", default=None)
+    ap = image_parser(64, 48)
     args = ap.parse_args()
     scene = load_scene(ROOT / "scenes" / "default.toml")
     box, options = options_from_config(scene.section("render"), "conventional")
