@@ -99,11 +99,14 @@ def cmd_render(args):
     from .camera import Camera
     from .gl import create_context
     from .output import write_render
-    from .pipeline import render
+    from .pipeline import path_cameras, render
 
     out = _check_writable(args.output, (".png", ".exr"))
     _check_writable(args.stats, (".json",))
     scene, box, options = _load(args)
+    cameras = path_cameras(scene, args.width, args.height)
+    if cameras:
+        return _render_frames(args, out, scene, box, options, cameras)
     camera = Camera.from_config(scene.section("camera"), args.width, args.height)
     gl = create_context(args.gl)
     result = render(gl, scene, camera, box, options, quiet=args.quiet)
@@ -119,6 +122,30 @@ def cmd_render(args):
     if not args.quiet:
         print(f"wrote {out} ({camera.width}x{camera.height}, {scene.n_polygons} polygons, "
               f"{options.method}, {timings['total']:.1f} s)", file=sys.stderr)
+    gl.release()
+    return 0
+
+
+def _render_frames(args, out, scene, box, options, cameras):
+    """A camera path: OUT_0000.png, OUT_0001.png, ... and per-frame stats."""
+    from .gl import create_context
+    from .output import write_render
+    from .pipeline import render_path
+
+    gl = create_context(args.gl)
+    frames = []
+    for k, result in render_path(gl, scene, cameras, box, options, quiet=args.quiet):
+        path = out.with_name(f"{out.stem}_{k:04d}{out.suffix}")
+        layers = {"E_sky": result.E_sky, "E_sun": result.E_sun, "sun_fraction": result.sun_fraction,
+                  "illuminance_lux": result.illuminance_lux}
+        write_render(path, result.radiance, layers, result.white_radiance, options.exposure)
+        frames.append({"frame": k, "file": str(path), "index_seconds": result.stats["index_seconds"],
+                       "timings": result.stats["timings"], "counts": result.stats["counts"]})
+        if not args.quiet:
+            print(f"wrote {path} (index {result.stats['index_seconds']:.3f} s, total "
+                  f"{result.stats['timings']['total']:.1f} s)", file=sys.stderr)
+    if args.stats:
+        _write_json(args.stats, {"frames": frames, "method": options.method, "gl": gl.info()})
     gl.release()
     return 0
 

@@ -173,6 +173,29 @@ class SceneTree:
         self.n_nodes = N
         self.depth = int(self.level.max())
 
+    def refit(self, triangles) -> np.ndarray:
+        """Recompute the boxes above `triangles` (moved polygons); returns the changed nodes."""
+        owner = np.full(len(self.tri_vertices), -1, np.int64)
+        leaves = np.nonzero(self.leaf_start >= 0)[0]
+        for n in leaves:
+            owner[self.tri_order[self.leaf_start[n]:self.leaf_start[n] + self.leaf_count[n]]] = n
+        changed = set(np.unique(owner[np.asarray(triangles, np.int64)]).tolist()) - {-1}
+        frontier = set(changed)
+        while frontier:
+            frontier = {int(self.parent[n]) for n in frontier if self.parent[n] >= 0} - changed
+            changed |= frontier
+        nodes = np.array(sorted(changed, key=lambda n: -self.level[n]), dtype=np.int64)
+        for n in nodes:  # deepest first, so children are refitted before their parents
+            if self.leaf_start[n] >= 0:
+                tris = self.tri_order[self.leaf_start[n]:self.leaf_start[n] + self.leaf_count[n]]
+                pts = self.tri_vertices[tris].reshape(-1, 3)
+                lo, hi = (pts.min(0), pts.max(0)) if len(pts) else (np.zeros(3), np.zeros(3))
+            else:
+                kids = self.child_ids[self.child_start[n]:self.child_start[n] + self.child_count[n]]
+                lo, hi = self.bb_lo[kids].min(0), self.bb_hi[kids].max(0)
+            self.bb_lo[n], self.bb_hi[n] = lo, hi
+        return nodes
+
     def subtree_triangles(self) -> np.ndarray:
         """(N,) number of polygons below each node."""
         count = self.leaf_count.astype(np.int64).copy()
@@ -230,8 +253,7 @@ class CPlanes:
         # classification it serves wants the test nearly exact (finer cuts stay conservative).
         self.plane_spacing = np.full(len(normals), self.spacing)
         self.plane_spacing[np.unique(self.volume_planes[-1])] = self.spacing * 1e-4
-        corner_proj = np.einsum("nck,pk->ncp", box_corners(tree.bb_lo, tree.bb_hi), self.normals)
-        self.node_index = self._index(corner_proj.max(axis=1))
+        # node indices are filled by `CullingIndex` (and refreshed for moving objects)
 
     def _index(self, projection):
         return np.floor(projection / self.plane_spacing).astype(np.int64)
@@ -246,60 +268,103 @@ def default_cplane_spacing(scene_radius):
     return max(float(scene_radius) / 48.0, 1e-6)
 
 
-class CandidateSelector:
-    """Per-tile candidate lists for the occlusion passes (the proposed method).
-
-    Built once per sun position and set of points: scene tree, c-plane indices and the proxy
-    boxes. `sky_lists` and `sun_lists` produce the index ranges that `OcclusionRenderer` draws.
-    points, normals: world frame; surface_ids: the visible triangle of each point (points on the
-    same triangle share its plane), or None (each point its own surface).
+class CullingIndex:
+    """What the candidate tests need that depends only on the scene and the sun (§4.2: "computed
+    once per sun position"): the scene tree, the c-plane indices of its boxes, the proxy boxes
+    and the static index pool. Shared by every frame of a camera path; `refresh` re-indexes
+    only the objects marked as moving (and their ancestors) after they move.
     """
 
-    def __init__(self, scene, box, options, points, normals, surface_ids=None):
+    def __init__(self, scene, box, options):
         t0 = time.perf_counter()
-        self.box, self.options = box, options
+        self.box = box
         self.origin = scene.origin
-        self.n_scene_vertices = len(scene.vertices)
         self.tree = SceneTree(scene, self.origin)
         spacing = options.cplane_spacing or default_cplane_spacing(scene.radius)
         self.cplanes = CPlanes(box, self.tree, spacing) if options.cplanes else None
-        lift = lift_offset(scene.radius)
-        self.eyes = np.asarray(points, float) + lift * np.asarray(normals, float) - self.origin
-        self.normals = np.asarray(normals, float)
-        self.surface = (np.arange(len(points)) if surface_ids is None else np.asarray(surface_ids, np.int64))
-        self.plane_offset = np.einsum("ij,ij->i", self.normals, self.eyes)
-        self.point_cells = self.cplanes.point_index(self.eyes) if self.cplanes else None
-        if self.cplanes is not None:  # (volumes, nodes, 4): each volume's own four c-plane indices
-            self.node_index_by_volume = np.stack([self.cplanes.node_index[:, planes]
-                                                  for planes in self.cplanes.volume_planes])
-        # Proxy geometry: every node's bounding box, 8 vertices after the scene's.
-        corners = box_corners(self.tree.bb_lo, self.tree.bb_hi)
-        self.proxy_vertices = corners.reshape(-1, 3)
-        self.diagonal = np.linalg.norm(self.tree.bb_hi - self.tree.bb_lo, axis=1)
         self.subtree_triangles = self.tree.subtree_triangles()
         # Static pool of vertex indices that every list is gathered from: the scene's triangles
         # in leaf order, then the 12 triangles of each node's proxy box.
         leaf_sorted = np.asarray(scene.triangles, np.int64)[self.tree.tri_order].ravel()
         proxy = (len(scene.vertices) + 8 * np.arange(self.tree.n_nodes)[:, None, None] + BOX_FACES[None]).ravel()
         self.proxy_base = len(leaf_sorted)
-        self.all_vertices = np.concatenate([np.asarray(scene.vertices, float) - self.origin, self.proxy_vertices])
         self.index_pool = np.concatenate([leaf_sorted, proxy]).astype(np.uint32)
-        self.node_centre = 0.5 * (self.tree.bb_lo + self.tree.bb_hi)
+        self.triangles = np.asarray(scene.triangles, np.int64)
+        self._derive(scene, np.arange(self.tree.n_nodes))
         # dS_je: the solid angle of each volume's corner element (its smallest), eq. 2
         from .spherical import rectangle_solid_angle
 
-        dS = []
-        for vol in box.volumes:
-            xs, ys = vol.cell_edges()
-            dS.append(float(rectangle_solid_angle(xs[0], xs[1], ys[0], ys[1], vol.distance)))
-        self.corner_element_solid_angle = np.array(dS)
+        self.corner_element_solid_angle = np.array([
+            float(rectangle_solid_angle(xs[0], xs[1], ys[0], ys[1], vol.distance))
+            for vol in box.volumes for xs, ys in [vol.cell_edges()]])
+        self.sun_clear_of_horizon = bool(np.arcsin(np.clip(box.frame[2][2], -1, 1)) > box.sun_radius_rad)
+        self.seconds = time.perf_counter() - t0
+
+    def _derive(self, scene, nodes):
+        """Quantities of `nodes` that follow from their boxes: c-plane indices, proxies, sizes."""
+        tree = self.tree
+        if self.cplanes is not None:
+            corner_proj = np.einsum("nck,pk->ncp", box_corners(tree.bb_lo[nodes], tree.bb_hi[nodes]),
+                                    self.cplanes.normals)
+            if not hasattr(self, "node_index_by_volume"):
+                self.cplanes.node_index = np.zeros((tree.n_nodes, len(self.cplanes.normals)), np.int64)
+                self.node_index_by_volume = np.zeros((len(self.cplanes.volume_planes), tree.n_nodes, 4), np.int64)
+            self.cplanes.node_index[nodes] = self.cplanes._index(corner_proj.max(axis=1))
+            for v, planes in enumerate(self.cplanes.volume_planes):  # each volume's own four planes
+                self.node_index_by_volume[v, nodes] = self.cplanes.node_index[nodes][:, planes]
+        corners = box_corners(tree.bb_lo, tree.bb_hi)
+        self.proxy_vertices = corners.reshape(-1, 3)
+        self.diagonal = np.linalg.norm(tree.bb_hi - tree.bb_lo, axis=1)
+        self.node_centre = 0.5 * (tree.bb_lo + tree.bb_hi)
+        self.all_vertices = np.concatenate([np.asarray(scene.vertices, float) - self.origin, self.proxy_vertices])
+
+    def refresh(self, scene, objects) -> float:
+        """Re-index after the objects `objects` (indices) moved in `scene.vertices`; seconds."""
+        t0 = time.perf_counter()
+        tree = self.tree
+        tris = np.concatenate([np.arange(o.first_triangle, o.first_triangle + o.n_triangles)
+                               for o in (scene.objects[i] for i in objects)] or [np.zeros(0, np.int64)])
+        tree.tri_vertices[tris] = scene.vertices[self.triangles[tris]] - self.origin
+        nodes = tree.refit(tris)
+        self._derive(scene, nodes)
+        return time.perf_counter() - t0
+
+
+class CandidateSelector:
+    """Per-tile candidate lists for the occlusion passes (the proposed method).
+
+    Uses a `CullingIndex` (built here unless one is given, e.g. shared by a camera path's
+    frames) and the calculation points. `sky_lists` and `sun_lists` produce the index ranges
+    that `OcclusionRenderer` draws. points, normals: world frame; surface_ids: the visible
+    triangle of each point (points on the same triangle share its plane), or None.
+    """
+
+    def __init__(self, scene, box, options, points, normals, surface_ids=None, index=None):
+        t0 = time.perf_counter()
+        self.box, self.options = box, options
+        self.index = index or CullingIndex(scene, box, options)
+        for name in ("origin", "tree", "cplanes", "subtree_triangles", "proxy_base", "index_pool",
+                     "corner_element_solid_angle", "sun_clear_of_horizon"):
+            setattr(self, name, getattr(self.index, name))
+        lift = lift_offset(scene.radius)
+        self.eyes = np.asarray(points, float) + lift * np.asarray(normals, float) - self.origin
+        self.normals = np.asarray(normals, float)
+        self.surface = (np.arange(len(points)) if surface_ids is None else np.asarray(surface_ids, np.int64))
+        self.plane_offset = np.einsum("ij,ij->i", self.normals, self.eyes)
+        self.point_cells = self.cplanes.point_index(self.eyes) if self.cplanes else None
         self.counts = {"tree_nodes": int(self.tree.n_nodes), "tree_depth": self.tree.depth,
                        "cplanes": 0 if self.cplanes is None else int(len(self.cplanes.normals)),
                        "cplane_spacing_m": 0.0 if self.cplanes is None else self.cplanes.spacing,
                        "candidate_groups": 0, "candidate_triangles": 0, "proxy_boxes": 0}
-        self.seconds = time.perf_counter() - t0
+        self.seconds = time.perf_counter() - t0 + (0.0 if index is not None else self.index.seconds)
         self.booked = 0.0  # seconds already booked to the Table 1 row by the caller
-        self.sun_clear_of_horizon = bool(np.arcsin(np.clip(box.frame[2][2], -1, 1)) > box.sun_radius_rad)
+
+    # boxes follow the index (they change when moving objects are re-indexed)
+    node_index_by_volume = property(lambda self: self.index.node_index_by_volume)
+    proxy_vertices = property(lambda self: self.index.proxy_vertices)
+    diagonal = property(lambda self: self.index.diagonal)
+    node_centre = property(lambda self: self.index.node_centre)
+    all_vertices = property(lambda self: self.index.all_vertices)
 
     @property
     def layer2(self):

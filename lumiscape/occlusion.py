@@ -93,6 +93,7 @@ class OcclusionRenderer:
     def __init__(self, gl, box, vertices, triangles, volumes, supersample=1, framebuffer_size=None,
                  near=0.0, proxy_vertices=None, max_points=None, horizon=True, index_pool=None):
         self.gl, self.ctx, self.box = gl, gl.ctx, box
+        gl.make_current()
         self.near = float(near)
         self.k = int(supersample)
         active = list(volumes)
@@ -223,6 +224,7 @@ class OcclusionRenderer:
         H (b, n_sky): 1 - coverage of every sky element (1 for elements this renderer does not
         draw); sun_visible (b, n_sun): the same for layer-3 elements inside the disc.
         """
+        self.gl.make_current()
         eyes = np.asarray(eyes, dtype=np.float64)
         normals = np.asarray(normals, dtype=np.float64)
         self.stats = {"tiles": 0, "commands": 0, "triangle_tiles": 0, "batches": 0, "proxy_only_elements": 0}

@@ -266,8 +266,9 @@ class RenderResult:
 
 
 def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: RenderOptions, quiet=True,
-           illumination=None, timings=None) -> RenderResult:
-    """Render one image of `scene` from `camera` (SPEC §6)."""
+           illumination=None, timings=None, culling_index=None) -> RenderResult:
+    """Render one image of `scene` from `camera` (SPEC §6). culling_index: a shared
+    `culling.CullingIndex` (camera paths), else one is built for this image."""
     timings = timings or Timings()
     t_start = time.perf_counter()
     with timings("sky_distribution"):
@@ -288,7 +289,7 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
 
         with timings("candidate_limitation"):
             candidates = CandidateSelector(scene, illum.box, options, vis.points, vis.normals,
-                                           vis.primitive.ravel()[vis.pixels])
+                                           vis.primitive.ravel()[vis.pixels], index=culling_index)
         candidates.booked = candidates.seconds
     lit = light_points(gl, scene, illum, vis.points, vis.normals, options, timings,
                        mirror=mirror if plan.runs("specular") else None,
@@ -321,3 +322,58 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     stats = {"timings": dict(timings), "counts": counts, "effects": effects, "method": options.method, "gl": gl.info()}
     return RenderResult(radiance.reshape(H, W, 3), layers["E_sky"], layers["E_sun"], layers["sun_fraction"],
                         layers["illuminance_lux"], illum.horizontal_global() / np.pi, stats, illum)
+
+
+def path_cameras(scene, width=None, height=None) -> list:
+    """The cameras of ``camera.path`` (each entry overrides the base camera's keys), or []."""
+    cfg = scene.section("camera")
+    path = cfg.get("path")
+    if path is None:
+        return []
+    if not isinstance(path, list) or not path or not all(isinstance(p, dict) for p in path):
+        raise InputError("camera.path: expected a list of tables like {position = [...], look_at = [...]}")
+    cams = []
+    for k, entry in enumerate(path):
+        unknown = set(entry) - {"position", "look_at", "up", "fov_deg"}
+        if unknown:
+            raise InputError(f"camera.path[{k}].{sorted(unknown)[0]}: unknown key (position, look_at, up, fov_deg)")
+        base = {key: v for key, v in cfg.items() if key != "path"}
+        cams.append(Camera.from_config({**base, **entry}, width, height))
+    for obj in scene.objects:
+        if obj.path_translate is not None and len(obj.path_translate) != len(cams):
+            raise InputError(f"object {obj.name!r}: path_translate has {len(obj.path_translate)} entries, "
+                             f"camera.path has {len(cams)} frames")
+    return cams
+
+
+def render_path(gl, scene, cameras, box_settings, options, quiet=True):
+    """Render one frame per camera (issue: camera paths). Sun, sky and box are built once; the
+    culling index (scene tree, c-plane indices, pool) is built once and only the objects
+    marked as moving are re-indexed per frame, after moving by their ``path_translate``.
+    Yields (frame number, RenderResult); each result's stats hold ``index_seconds``.
+    """
+    illum = moment_illumination(scene, box_settings)
+    index = None
+    base = scene.vertices.copy()
+    movers = [i for i, o in enumerate(scene.objects) if o.moving and o.path_translate is not None]
+    for k, camera in enumerate(cameras):
+        timings = Timings()
+        with timings("candidate_limitation"):
+            for i in movers:
+                o = scene.objects[i]
+                sl = slice(o.first_vertex, o.first_vertex + o.n_vertices)
+                scene.vertices[sl] = base[sl] + o.path_translate[k]
+            index_seconds = 0.0
+            if options.method == "proposed" and scene.n_polygons:
+                from .culling import CullingIndex
+
+                if index is None:
+                    index = CullingIndex(scene, illum.box, options)
+                    index_seconds = index.seconds
+                elif movers:
+                    index_seconds = index.refresh(scene, movers)
+        result = render(gl, scene, camera, box_settings, options, quiet, illumination=illum, timings=timings,
+                        culling_index=index)
+        result.stats["index_seconds"] = index_seconds
+        yield k, result
+    scene.vertices[:] = base

@@ -35,7 +35,7 @@ KNOWN_KEYS = {
     "generate": {"kind", "polygons", "seed", "extent"},
     "material": {"name", "diffuse", "specular", "shininess"},
     "object": {"name", "mesh", "primitive", "size", "vertices", "triangles", "group", "material",
-               "translate", "rotate_deg", "scale", "matrix", "up_axis", "moving"},
+               "translate", "rotate_deg", "scale", "matrix", "up_axis", "moving", "path_translate"},
 }
 TABLES = {"site", "atmosphere", "camera", "render", "generate"}
 ARRAYS = {"material", "object"}
@@ -59,6 +59,9 @@ class SceneObject:
     first_triangle: int
     n_triangles: int
     moving: bool = False
+    first_vertex: int = 0
+    n_vertices: int = 0
+    path_translate: np.ndarray | None = None  # (frames, 3) offsets along a camera path, metres
 
 
 @dataclass
@@ -323,9 +326,10 @@ def build_scene(config: dict, path: Path) -> Scene:
     vertices, triangles, tri_obj, objects = [], [], [], []
     n_vertices = 0
 
-    def add(name, group, material, v, f, moving=False):
+    def add(name, group, material, v, f, moving=False, path_translate=None):
         nonlocal n_vertices
-        objects.append(SceneObject(name, tuple(group), material, sum(len(t) for t in triangles), len(f), moving))
+        objects.append(SceneObject(name, tuple(group), material, sum(len(t) for t in triangles), len(f), moving,
+                                   n_vertices, len(v), path_translate))
         vertices.append(v)
         triangles.append(f + n_vertices)
         tri_obj.append(np.full(len(f), len(objects) - 1, np.int32))
@@ -373,7 +377,15 @@ def build_scene(config: dict, path: Path) -> Scene:
         moving = obj.get("moving", False)
         if not isinstance(moving, bool):
             raise InputError(f"{where}.moving = {moving!r}: expected true or false")
-        add(obj.get("name", f"object{i}"), [g for g in group.split("/") if g], mat_names[mname], v, f, moving)
+        offsets = None
+        if "path_translate" in obj:
+            if not moving:
+                raise InputError(f"{where}.path_translate: only for objects with moving = true")
+            raw = obj["path_translate"]
+            if not isinstance(raw, list) or not raw:
+                raise InputError(f"{where}.path_translate: expected a list of [dx, dy, dz], one per camera.path frame")
+            offsets = np.array([vector(t, f"{where}.path_translate") for t in raw])
+        add(obj.get("name", f"object{i}"), [g for g in group.split("/") if g], mat_names[mname], v, f, moving, offsets)
 
     if vertices:
         V = np.concatenate(vertices)

@@ -38,6 +38,7 @@ def triangle_normals(vertices, triangles) -> np.ndarray:
 
 def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
     ctx = gl.ctx
+    gl.make_current()
     W, H = camera.width, camera.height
     rel = scene.vertices - camera.position
     prim = np.full((H, W), -1, dtype=np.int64)

@@ -66,12 +66,17 @@ class _OSMesaLoader:
     def load_opengl_function(self, name):
         return self._lib.OSMesaGetProcAddress(name.encode()) or 0
 
+    def make_current(self):
+        if self._handle and not self._lib.OSMesaMakeCurrent(self._handle, self._buffer, 0x1401, 4, 4):
+            raise GLUnavailableError("gl backend 'osmesa': OSMesaMakeCurrent failed")
+
     def release(self):
         if self._handle:
             self._lib.OSMesaDestroyContext(self._handle)
             self._handle = None
 
     def __enter__(self):
+        self.make_current()
         return self
 
     def __exit__(self, *args):
@@ -85,6 +90,11 @@ class GLContext:
     backend: str
     ctx: object
     _proc: object
+
+    def make_current(self):
+        """Make this context current on the calling thread: another context (a second backend,
+        a CLI call inside the same process) may have been made current since."""
+        self.ctx.__enter__()
 
     def enable_clip_distances(self, count: int):
         """glEnable(GL_CLIP_DISTANCEi) for i < count (moderngl has no flag for these)."""
