@@ -190,8 +190,14 @@ class SingleScatteringSky:
         return np.asarray(self.params.band_irradiance_Wm2, dtype=float) / self.distance_au ** 2
 
     def _extinction(self, air, aerosol):
+        """Transmittance exp(-tau) per channel; 0 where the path meets the ground (inf depth),
+        also with a coefficient of 0 (no aerosol), where inf * 0 would give NaN."""
         p = self.params
-        return np.exp(-(np.multiply.outer(air, p.beta_rayleigh) + np.multiply.outer(aerosol, p.beta_mie_extinction)))
+        air, aerosol = np.asarray(air, float), np.asarray(aerosol, float)
+        shadow = np.isinf(air) | np.isinf(aerosol)
+        air, aerosol = np.where(shadow, 0.0, air), np.where(shadow, 0.0, aerosol)
+        t = np.exp(-(np.multiply.outer(air, p.beta_rayleigh) + np.multiply.outer(aerosol, p.beta_mie_extinction)))
+        return np.where(shadow[..., None], 0.0, t)
 
     def direct_normal(self) -> np.ndarray:
         """Direct normal spectral irradiance at the ground, eq. 5: I'_DS = E0 exp(-t), W/m^2."""

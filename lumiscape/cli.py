@@ -317,7 +317,7 @@ def cmd_season(args):
 
     from .camera import Camera
     from .gl import create_context
-    from .output import write_csv, write_image, write_render
+    from .output import write_image, write_render
     from .seasons import colour_table, sample_points, season_frames, sheet
 
     folder = Path(args.output)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import copy
 import datetime as _dt
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -84,7 +84,6 @@ class Scene:
     longitude: float
     elevation: float
     removed_degenerate: int = 0
-    extra: dict = field(default_factory=dict)
 
     @property
     def bounds(self):

@@ -33,8 +33,6 @@ from .errors import InputError, require_range
 SOLAR_CONSTANT_WM2 = 1361.0
 LOW_SUN_GUARD_DEG = 3.0
 FACTOR_CLAMP = 20.0
-#: The paper's Tokyo transmittances (Udagawa 1986) for the months it uses.
-TOKYO_P = {1: 0.80, 4: 0.71, 7: 0.62}
 #: Luminous efficacies, lm/W (Littlefair 1985, review of measured clear-sky values).
 EFFICACY_BEAM_LM_PER_W = 93.0
 EFFICACY_SKY_LM_PER_W = 130.0

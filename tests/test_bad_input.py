@@ -1,6 +1,5 @@
 """Bad input: a one-line message naming the problem, exit status 2, nothing written (issue:
 hard cases and bad input). Property-based tests over scene files and parameters."""
-import ctypes
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +10,7 @@ from hypothesis import strategies as st
 from lumiscape.cli import main
 from lumiscape.errors import GLUnavailableError, InputError
 from lumiscape.pipeline import options_from_config
-from lumiscape.scene import build_scene, load_scene
+from lumiscape.scene import build_scene
 
 HEAD = """
 [site]

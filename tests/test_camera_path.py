@@ -60,7 +60,6 @@ def test_frames_and_index_once(tmp_path, gl_backend, monkeypatch):
 
 def test_moving_object_matches_a_static_scene_at_that_pose(tmp_path, gl_backend):
     """Frame 2 of the path equals a still render with the bus placed at its frame-2 position."""
-    from lumiscape.camera import Camera
     from lumiscape.gl import create_context
     from lumiscape.pipeline import options_from_config, path_cameras, render, render_path
     from lumiscape.scene import load_scene

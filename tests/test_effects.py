@@ -1,7 +1,4 @@
 """Only the effects a scene calls for (SPEC §8): decisions, reasons, exactness of the skips."""
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np

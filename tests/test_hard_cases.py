@@ -1,5 +1,4 @@
 """Hard cases stay numerically stable (issue: hard cases), for both methods where both apply."""
-import datetime as dt
 import subprocess
 import sys
 from pathlib import Path

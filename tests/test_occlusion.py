@@ -1,6 +1,4 @@
 """GL occlusion passes against analytic cases and an independent numpy ray cast (SPEC §4)."""
-import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -104,7 +102,6 @@ def test_penumbra_follows_chord_area(gl):
     N3 = 21
     illum = illumination(sun, {**UNIFORM, "direct_normal_Wm2": 900.0}, N3=N3)
     r = sun.angular_radius
-    s = sun.direction
     offsets = np.linspace(-1.5, 1.5, 41)  # in sun radii
     # place points so that the angular offset of the edge from the sun centre is known exactly
     pts, d_expected = [], []

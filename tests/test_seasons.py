@@ -1,5 +1,4 @@
 """Seasons (paper §5-§6, Figs. 6-7): same altitude on other dates, each month's P."""
-import numpy as np
 import pytest
 
 from lumiscape.cli import main
