@@ -153,3 +153,12 @@ def test_layer3_disc():
     assert ld.sun_weight.sum(0) == pytest.approx(np.ones(3))
     centre = np.argmin(np.hypot(ld.sun_cell_i - 4, ld.sun_cell_j - 4))
     assert ld.sun_weight[centre, 2] > ld.sun_weight[:, 2].min()  # limb darker than centre
+
+
+def test_pure_rayleigh_sky_is_finite_and_in_earth_shadow_dark():
+    for alt in (40.0, -3.0, -40.0):
+        sky = PhysicalSky(SunPosition(alt, 150.0), 0.0, AtmosphereParameters(aerosol_scattering=0.0))
+        rad = sky.radiance(np.array([[0, 0, 1.0], [1.0, 0, 0.05]]))
+        assert np.all(np.isfinite(rad)) and np.all(np.isfinite(sky.direct_normal()))
+        if alt <= -40:
+            assert rad.max() == 0.0 and sky.direct_normal().max() == 0.0
