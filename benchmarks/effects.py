@@ -35,6 +35,9 @@ def main():
     sunny = load_scene(default, ["site.time=2026-06-21T12:00:00+09:00"])
     cases.append(("town at midsummer noon (mostly full sun)", "sun_classification", sunny,
                   {}, {"effects": {"sun_classification": True}}))
+    sparse = load_scene(default, ["generate.polygons=3000", "generate.extent=1500"])
+    cases.append(("sparse town on open ground", "candidate culling (most points have none)", sparse,
+                  {"method": "conventional"}, {"small_node": False}))  # the exact reductions only
     cam = Camera.from_config(load_scene(default).section("camera"), args.width, args.height)
     rows, data = [], {}
     for name, effect, scene, off, on in cases:
