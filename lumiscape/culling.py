@@ -385,26 +385,32 @@ class CandidateSelector:
 
         return lists
 
-    def sun_certainly_visible(self, subset) -> np.ndarray:
-        """(len(subset),) bool: points whose sun disc certainly no polygon can touch, so their
-        layer-3 pass can be skipped (fraction 1, exactly; SPEC §8).
+    def classify_sun(self, subset):
+        """(clear, hidden): bool arrays over `subset` of the points whose layer-3 pass can be
+        skipped because the sun disc is certainly fully visible (fraction 1) or certainly fully
+        hidden (fraction 0), exactly as the pass would find (SPEC §8).
 
-        Conservative: a point qualifies only if no scene-tree leaf passes the c-plane test of
-        layer 3's own narrow view volume (and the horizon and behind-surface tests), which never
-        drops a polygon that reaches into that volume. Small-node boxes are not used here.
+        Clear: no polygon reaches layer 3's own narrow view volume. First the tree's boxes are
+        tested against its four c-planes (cut finely; conservative), then every polygon of the
+        surviving leaves exactly: in front of the receiver's plane, above the horizon (while the
+        disc is) and inside all four planes. Hidden: one such polygon contains all four corner
+        rays of the layer-3 window, which lies wholly in front of the receiver; being convex,
+        it then covers every coverage sample of the disc. Small-node boxes are not used.
         """
+        n = len(subset)
         if self.cplanes is None:
-            return np.zeros(len(subset), bool)
+            return np.zeros(n, bool), np.zeros(n, bool)
         subset = np.asarray(subset)
-        tile, first, count = self._lists(subset, np.full(len(subset), len(self.box.volumes) - 1),
+        tile, first, count = self._lists(subset, np.full(n, len(self.box.volumes) - 1),
                                          horizon=self.sun_clear_of_horizon, small_node=False)
-        # then each polygon of the surviving leaves, exactly: in front of the receiver's plane,
-        # above the horizon (while the disc is), and inside all four planes of layer 3's volume
-        busy = np.zeros(len(subset), bool)
+        busy = np.zeros(n, bool)
+        hidden = np.zeros(n, bool)
         n_tri = count // 3
         keep = n_tri > 0
         tile, first, n_tri = tile[keep], first[keep], n_tri[keep]
         planes = self.cplanes.normals[self.cplanes.volume_planes[-1]]  # (4, 3)
+        corners = self.box.volume_corners(len(self.box.volumes) - 1)  # (4, 3) window corner rays
+        window_in_front = (self.normals[subset] @ corners.T > 0.0).all(axis=1)
         for a in range(0, len(tile), 4096):
             t, f, c = tile[a:a + 4096], first[a:a + 4096], n_tri[a:a + 4096]
             owner = np.repeat(t, c)
@@ -416,7 +422,11 @@ class CandidateSelector:
                 ok &= verts[:, :, 2].max(axis=1) > 0.0
             ok &= (np.einsum("mvk,pk->mvp", verts, planes).max(axis=1) >= 0.0).all(axis=1)
             busy[owner[ok]] = True
-        return ~busy
+            sel = ok & window_in_front[owner]
+            if sel.any():
+                covers = _rays_hit(verts[sel], corners).all(axis=1)
+                hidden[owner[sel][covers]] = True
+        return ~busy, hidden
 
     def _lists(self, pids, vols, horizon, small_node=None):
         t0 = time.perf_counter()
@@ -521,3 +531,24 @@ class CandidateSelector:
             nodes = tree.child_ids[np.repeat(tree.child_start[inodes], cnt) + offs]
         cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0, np.int64)  # noqa: E731
         return cat(out_tg), cat(out_tt), cat(out_pg), cat(out_pn)
+
+
+def _rays_hit(triangles, directions):
+    """(m, k) bool: does the ray t d (t > 0) from the origin hit triangle m strictly inside?
+    triangles (m, 3, 3) relative to the ray origin; directions (k, 3). Moller-Trumbore with a
+    small margin, so that a hit means the direction is well inside (no rasterisation ties)."""
+    a = triangles[:, 0, :][:, None, :]
+    e1 = (triangles[:, 1, :] - triangles[:, 0, :])[:, None, :]
+    e2 = (triangles[:, 2, :] - triangles[:, 0, :])[:, None, :]
+    d = np.asarray(directions, float)[None, :, :]
+    p = np.cross(d, e2)
+    det = np.einsum("mki,mki->mk", e1 * np.ones_like(p), p)
+    ok = np.abs(det) > 1e-18
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    tvec = -a
+    u = np.einsum("mki,mki->mk", tvec * np.ones_like(p), p) * inv
+    q = np.cross(tvec * np.ones_like(p), e1 * np.ones_like(p))
+    v = np.einsum("mki,mki->mk", d * np.ones_like(q), q) * inv
+    t = np.einsum("mki,mki->mk", e2 * np.ones_like(q), q) * inv
+    margin = 1e-6
+    return ok & (u > margin) & (v > margin) & (u + v < 1 - margin) & (t > 0)

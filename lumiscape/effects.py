@@ -11,10 +11,11 @@ decision and its reason go into ``--stats`` (``effects``). Each automatic skip i
 - ``seasonal_correction``: skipped when the scene fixes the sun and sky energies itself (the
   standard skies) or turns it off (``atmosphere.seasonal_correction = false``).
 - ``sky_occlusion``: the skylight passes themselves; skipped only when the scene has no polygon.
-- Layer-3 passes of points whose sun disc no polygon can touch (proposed method): classified by
-  `culling.CandidateSelector.sun_certainly_visible` (layer 3's own narrow view volume, tested
-  exactly per polygon) and given a visible fraction of 1 without a pass; counted in the stats
-  as ``sun_passes_skipped``; effect ``sun_classification``, off unless forced on, since it
+- Layer-3 passes of points whose sun disc is certainly clear or certainly covered (proposed
+  method): classified by `culling.CandidateSelector.classify_sun` (layer 3's own narrow view
+  volume, tested exactly per polygon; one polygon containing the whole disc window) and given
+  a visible fraction of 1 or 0 without a pass; counted in the stats as ``sun_passes_skipped``
+  and ``sun_passes_skipped_hidden``; effect ``sun_classification``, off unless forced on, since it
   measured slower than the cheap passes it saves on the default scene. Points facing away from the sun get
   no pass either (no sun terms).
 

@@ -41,7 +41,14 @@ def sun_visible_fraction(box, sun_visible) -> np.ndarray:
     sun_visible: (p, k) unoccluded share of each layer-3 element inside the disc; the
     elements' weights (uniform, or limb-darkened per channel) sum to 1.
     """
-    return np.clip(np.asarray(sun_visible, dtype=np.float64) @ box.sun_weight, 0.0, 1.0)  # rounding of the weights' sum
+    # an explicit sum, not a matrix product: BLAS may round a row differently depending on
+    # how many rows share the call, and a point must not depend on its batch
+    s = np.asarray(sun_visible, dtype=np.float64)
+    share = np.clip((s[:, :, None] * box.sun_weight[None]).sum(axis=1), 0.0, 1.0)
+    if s.shape[1]:  # a wholly visible (hidden) disc is exactly 1 (0), whatever the weights' rounding
+        share[s.min(axis=1) >= 1.0] = 1.0
+        share[s.max(axis=1) <= 0.0] = 0.0
+    return share
 
 
 def sun_irradiance(direct_normal, sun_direction, normals, fraction) -> np.ndarray:

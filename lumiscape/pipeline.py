@@ -221,11 +221,13 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
         if candidates is not None and len(idx) and scene.n_polygons and plan.runs("sun_classification"):
             # the effect a scene does not call for: a layer-3 pass where nothing can touch the disc
             with timings("candidate_limitation"):
-                clear = candidates.sun_certainly_visible(idx)
+                clear, hidden = candidates.classify_sun(idx)
             candidates.booked = candidates.seconds
             fraction[idx[clear]] = 1.0
+            fraction[idx[hidden & ~clear]] = 0.0
             counts["sun_passes_skipped"] = int(clear.sum())
-            idx = idx[~clear]
+            counts["sun_passes_skipped_hidden"] = int((hidden & ~clear).sum())
+            idx = idx[~(clear | hidden)]
         if len(idx) and scene.n_polygons == 0:
             fraction[idx] = 1.0
         elif len(idx):

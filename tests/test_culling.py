@@ -159,10 +159,10 @@ def test_eq2_bound_never_underestimates_where_it_fires():
 @pytest.mark.gl
 @pytest.mark.parametrize("seed", [0, 1])
 def test_skipped_sun_passes_are_never_wrong(gl, seed):
-    """Points whose layer-3 pass is skipped as certainly sunlit: the conventional method (which
-    never skips) must find the disc fully visible there, on random scenes."""
+    """Points whose layer-3 pass is skipped as certainly sunlit or certainly hidden: the
+    conventional method (which never skips) must find the same fraction there, on random scenes."""
     rng = np.random.default_rng(seed)
-    tris = rng.uniform(-3, 3, (120, 3, 3)) + rng.uniform([-40, -40, 0], [40, 40, 15], (120, 1, 3))
+    tris = rng.uniform(-6, 6, (120, 3, 3)) + rng.uniform([-40, -40, 2], [40, 40, 15], (120, 1, 3))
     cfg = {"site": SITE, "atmosphere": {"P": 0.8},
            "object": [{"vertices": tris.reshape(-1, 3).tolist(), "triangles": np.arange(360).reshape(120, 3).tolist()}]}
     scene = build_scene(cfg, Path("/tmp/sunrand.toml"))
@@ -174,5 +174,6 @@ def test_skipped_sun_passes_are_never_wrong(gl, seed):
     sel = CandidateSelector(scene, illum.box, options, pts, normals)
     proposed = light_points(gl, scene, illum, pts, normals, options, Timings(), candidates=sel)
     skipped = proposed.counts["sun_passes_skipped"]
-    assert 0 < skipped < 300
+    hidden = proposed.counts["sun_passes_skipped_hidden"]
+    assert 0 < skipped and 0 < hidden and skipped + hidden < 300
     assert np.array_equal(conventional.sun_fraction, proposed.sun_fraction)
