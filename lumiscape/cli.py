@@ -33,6 +33,8 @@ def _common(p, scene=True):
         p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                        help="override a scene-file value (repeatable)")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--quality", choices=("draft", "default", "accurate"),
+                       help="element-grid preset (benchmarks/accuracy.py): replaces the scene's values; --set still overrides it")
 
 
 def build_parser():
@@ -77,7 +79,10 @@ def _load(args):
     from .pipeline import options_from_config
     from .scene import load_scene
 
-    scene = load_scene(args.scene, args.overrides)
+    from .pipeline import QUALITY_PRESETS
+
+    preset = QUALITY_PRESETS[args.quality] if args.quality else None
+    scene = load_scene(args.scene, args.overrides, preset)
     box, options = options_from_config(scene.section("render"), args.method)
     return scene, box, options
 

@@ -51,6 +51,15 @@ class RenderOptions:
     forced_effects: dict = field(default_factory=dict)
 
 
+#: Named settings taken from the accuracy benchmark's Pareto front (benchmarks/accuracy.py);
+#: `--quality NAME` applies one, and scene values and `--set` override it.
+QUALITY_PRESETS = {
+    "draft": {"N1": 7, "Nc": 1, "N2": 5, "N3": 5, "supersample": 1},
+    "default": {"N1": 11, "Nc": 3, "N2": 9, "N3": 9, "supersample": 1},
+    "accurate": {"N1": 15, "Nc": 5, "N2": 11, "N3": 15, "supersample": 2},
+}
+
+
 def _flag(cfg, key, default):
     value = cfg.get(key, default)
     if not isinstance(value, bool):

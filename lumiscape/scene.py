@@ -303,11 +303,15 @@ def _materials(config, path):
     return out, names
 
 
-def load_scene(path, overrides=None) -> Scene:
-    """Read, validate and build a scene from a TOML file, with ``--set`` overrides applied."""
+def load_scene(path, overrides=None, render_preset=None) -> Scene:
+    """Read, validate and build a scene from a TOML file. `render_preset` (a dict of
+    ``[render]`` values, e.g. a quality preset) replaces the file's values; ``--set``
+    overrides are applied last."""
     path = Path(path)
-    config = apply_overrides(read_config(path), overrides)
-    return build_scene(config, path)
+    config = read_config(path)
+    if render_preset:
+        config.setdefault("render", {}).update(render_preset)
+    return build_scene(apply_overrides(config, overrides), path)
 
 
 def build_scene(config: dict, path: Path) -> Scene:

@@ -1,0 +1,126 @@
+"""What accuracy costs in time: the renderer against converged references (issue: accuracy).
+
+Points: visible surface points of the default scene seen by a small camera (random subset).
+Reference per point: `lumiscape.reference` (Embree ray casting, stratified, to 0.1% standard
+error) over the same corrected sky radiance and sun disc. For each setting: time of the
+irradiance passes, RMS and max relative error of E_sky and E_total, RMS and max absolute error
+of the sun's visible fraction. Prints a table, writes Markdown/JSON and error-against-time on
+log axes (PNG) with the Pareto front marked.
+
+    python benchmarks/accuracy.py [--points 150] [--gl egl]
+"""
+import time
+
+import numpy as np
+
+from _common import RESULTS, ROOT, image_parser, markdown, save
+from lumiscape.camera import Camera
+from lumiscape.culling import CandidateSelector
+from lumiscape.gl import create_context
+from lumiscape.occlusion import lift_offset
+from lumiscape.pipeline import QUALITY_PRESETS, Timings, light_points, moment_illumination, options_from_config
+from lumiscape.reference import RayCaster, sky_reference, sun_reference
+from lumiscape.scene import load_scene
+from lumiscape.visible import extract_visible_surfaces
+
+SETTINGS = [
+    ("N1=15,N2=11", {"N1": 15, "Nc": 5, "N2": 11}), ("N1=15,ss2", {"N1": 15, "Nc": 5, "supersample": 2}),
+    ("N1=15,N2=11,ss2", {"N1": 15, "Nc": 5, "N2": 11, "supersample": 2}),
+    ("draft", QUALITY_PRESETS["draft"]),
+    ("default", QUALITY_PRESETS["default"]),
+    ("accurate", QUALITY_PRESETS["accurate"]),
+    ("N1=7", {"N1": 7}), ("N1=15", {"N1": 15, "Nc": 5}), ("N2=5", {"N2": 5}), ("N2=1", {"N2": 1}),
+    ("N3=5", {"N3": 5}), ("N3=15", {"N3": 15}), ("supersample=2", {"supersample": 2}),
+    ("supersample=4", {"supersample": 4}), ("small_node=off", {"small_node": False}),
+    ("side_rule=uniform", {"side_rule": "uniform"}), ("box_half_width=0.8", {"box_half_width": 0.8}),
+    ("cplane_spacing=2m", {"cplane_spacing": 2.0}), ("conventional", {"method": "conventional"}),
+]
+
+
+def main():
+    ap = image_parser(96, 72)
+    ap.add_argument("--points", type=int, default=150)
+    args = ap.parse_args()
+    gl = create_context(args.gl)
+    scene = load_scene(ROOT / "scenes" / "default.toml")
+    cam = Camera.from_config(scene.section("camera"), args.width, args.height)
+    vis = extract_visible_surfaces(gl, scene, cam)
+    rng = np.random.default_rng(1)
+    box0, options0 = options_from_config({})
+    illum0 = moment_illumination(scene, box0)
+    # random visible points, plus a third as many in penumbra (so the sun's error is measured)
+    every = vis.points, vis.normals
+    lit0 = light_points(gl, scene, illum0, *every, options_from_config({"method": "conventional"})[1], Timings())
+    penumbra = np.nonzero((lit0.sun_fraction > 0) & (lit0.sun_fraction < 1))[0]
+    pick = np.concatenate([rng.choice(len(vis.points), size=min(args.points, len(vis.points)), replace=False),
+                           rng.choice(penumbra, size=min(args.points // 3, len(penumbra)), replace=False)])
+    pts, nrm = vis.points[pick], vis.normals[pick]
+    surfaces = vis.primitive.ravel()[vis.pixels][pick]
+    caster = RayCaster(scene.vertices[scene.triangles])
+    lift = lift_offset(scene.radius)
+    t0 = time.perf_counter()
+    ref_sky = np.array([sky_reference(caster, illum0.sky_radiance, p + lift * n, n, rel_tol=1e-3, seed=k).value.sum()
+                        for k, (p, n) in enumerate(zip(pts, nrm))])
+    s = illum0.sun.direction
+    ref_sun = np.array([float(sun_reference(caster, s, illum0.sun.angular_radius, p + lift * n, rel_tol=2e-3, seed=k).value)
+                        if n @ s > 0 else 0.0 for k, (p, n) in enumerate(zip(pts, nrm))])
+    ref_total = ref_sky + ref_sun * illum0.direct_normal.sum() * np.clip(nrm @ s, 0, None)
+    print(f"references: {len(pts)} points, {time.perf_counter() - t0:.1f} s ({caster.backend})", flush=True)
+    rows, data = [], {}
+    for name, cfg in SETTINGS:
+        box, options = options_from_config(cfg)
+        illum = illum0 if box == box0 else moment_illumination(scene, box)
+        t = time.perf_counter()
+        cand = (CandidateSelector(scene, illum.box, options, pts, nrm, surfaces) if options.method == "proposed" else None)
+        lit = light_points(gl, scene, illum, pts, nrm, options, Timings(), candidates=cand)
+        seconds = time.perf_counter() - t
+        e_sky = lit.E_sky.sum(1)
+        ok = ref_sky > 1e-6 * ref_sky.max()
+        rel_sky = (e_sky[ok] - ref_sky[ok]) / ref_sky[ok]
+        rel_tot = (lit.E_total.sum(1)[ok] - ref_total[ok]) / ref_total[ok]
+        sun_err = lit.sun_fraction - ref_sun
+        rec = {"seconds": seconds, "rms_rel_E_sky": float(np.sqrt(np.mean(rel_sky ** 2))),
+               "max_rel_E_sky": float(np.abs(rel_sky).max()), "rms_rel_E_total": float(np.sqrt(np.mean(rel_tot ** 2))),
+               "rms_sun_fraction": float(np.sqrt(np.mean(sun_err ** 2))), "max_sun_fraction": float(np.abs(sun_err).max()),
+               "settings": cfg}
+        data[name] = rec
+        rows.append([name, f"{seconds:.2f}", f"{100 * rec['rms_rel_E_sky']:.2f}%", f"{100 * rec['max_rel_E_sky']:.1f}%",
+                     f"{100 * rec['rms_rel_E_total']:.2f}%", f"{rec['rms_sun_fraction']:.4f}", f"{rec['max_sun_fraction']:.3f}"])
+        print(rows[-1], flush=True)
+    names = list(data)
+    front = [a for a in names if not any(data[b]["seconds"] <= data[a]["seconds"] and data[b]["rms_rel_E_sky"] <= data[a]["rms_rel_E_sky"]
+                                         and (data[b]["seconds"], data[b]["rms_rel_E_sky"]) != (data[a]["seconds"], data[a]["rms_rel_E_sky"])
+                                         for b in names)]
+    for r in rows:
+        r.append("yes" if r[0] in front else "")
+    md = (f"Default scene, {len(pts)} visible points ({args.width}x{args.height} view), references to 0.1% ({caster.backend})\n\n"
+          + markdown(["setting", "time (s)", "RMS rel E_sky", "max rel E_sky", "RMS rel E_total", "RMS sun fraction",
+                      "max sun fraction", "Pareto"], rows)
+          + f"\n\ndraft is {data['default']['seconds'] / data['draft']['seconds']:.1f}x faster than default.")
+    print(md)
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6.5, 4.5))
+        for n in names:
+            d = data[n]
+            ax.loglog(d["seconds"], max(d["rms_rel_E_sky"], 1e-5), "o" if n in front else ".", color="C1" if n in front else "C0")
+            ax.annotate(n, (d["seconds"], max(d["rms_rel_E_sky"], 1e-5)), fontsize=7)
+        fr = sorted(front, key=lambda n: data[n]["seconds"])
+        ax.loglog([data[n]["seconds"] for n in fr], [max(data[n]["rms_rel_E_sky"], 1e-5) for n in fr], "-", color="C1")
+        ax.set_xlabel("time of the irradiance passes (s)")
+        ax.set_ylabel("RMS relative error of E_sky")
+        ax.grid(True, which="both", alpha=0.3)
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        fig.tight_layout()
+        fig.savefig(RESULTS / "accuracy.png", dpi=120)
+    except ImportError:
+        pass
+    save("accuracy", md, data)
+
+
+if __name__ == "__main__":
+    main()

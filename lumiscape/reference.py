@@ -1,0 +1,133 @@
+"""Converged numerical references that share no code with the occlusion passes (issue:
+accuracy). Independent CPU ray casting over the same sky radiance and sun disc.
+
+- Skylight: E = integral over the directions above both the receiver's plane and the horizon
+  of L(d) V(d) cos(theta) d(omega), estimated by stratified cosine-weighted sampling about the
+  normal (Malley's method: E = pi / N sum L(d_k) V(d_k)), in K independent jittered batches;
+  the standard error of their mean is the error estimate. The sample count doubles until it is
+  below the asked relative tolerance.
+- Sun: the visible share of the disc, by stratified samples uniform in area over the disc.
+Visibility: Embree through embreex when it is installed (a benchmark dependency), else numpy
+Moller-Trumbore. Frames: world, metres; radiance W m^-2 sr^-1 per channel.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class RayCaster:
+    """Occlusion queries (any hit with t > eps) against a triangle soup (n, 3, 3)."""
+
+    def __init__(self, triangles, prefer_embree=True):
+        self.triangles = np.asarray(triangles, float)
+        self._embree = None
+        if prefer_embree and len(self.triangles):
+            try:
+                from embreex import rtcore_scene as rtcs
+                from embreex.mesh_construction import TriangleMesh
+
+                self._embree = rtcs.EmbreeScene()
+                TriangleMesh(self._embree, self.triangles.astype(np.float32))
+            except ImportError:
+                self._embree = None
+
+    @property
+    def backend(self):
+        return "embree" if self._embree is not None else "numpy"
+
+    def occluded(self, origin, directions, eps=1e-7):
+        """(n,) bool for rays origin + t d, t > eps (origin (3,) or (n, 3))."""
+        d = np.asarray(directions, float)
+        o = np.broadcast_to(np.asarray(origin, float), d.shape)
+        if len(self.triangles) == 0:
+            return np.zeros(len(d), bool)
+        if self._embree is not None:
+            return self._embree.run(o.astype(np.float32), d.astype(np.float32), query="OCCLUDED") != -1
+        a = self.triangles[:, 0]
+        e1, e2 = self.triangles[:, 1] - a, self.triangles[:, 2] - a
+        out = np.zeros(len(d), bool)
+        for s in range(0, len(d), 512):
+            dd, oo = d[s:s + 512, None, :], o[s:s + 512, None, :]
+            p = np.cross(dd, e2[None])
+            det = np.einsum("nti,ti->nt", p, e1)
+            ok = np.abs(det) > 1e-15
+            inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+            tv = oo - a[None]
+            u = np.einsum("nti,nti->nt", tv, p) * inv
+            q = np.cross(tv, e1[None])
+            v = np.einsum("nti,nti->nt", dd, q) * inv
+            t = np.einsum("ti,nti->nt", e2, q) * inv
+            out[s:s + 512] = (ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > eps)).any(axis=1)
+        return out
+
+
+def _basis(n):
+    n = np.asarray(n, float) / np.linalg.norm(n)
+    helper = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
+    t = np.cross(n, helper)
+    t /= np.linalg.norm(t)
+    return t, np.cross(n, t), n
+
+
+@dataclass
+class Estimate:
+    value: np.ndarray      # per channel (skylight, W/m^2) or scalar (sun share)
+    rel_error: float       # standard error / value (broadband)
+    samples: int
+
+
+def sky_reference(caster, radiance, point, normal, rel_tol=1e-3, batches=8, start=256, max_samples=1 << 20,
+                  seed=0) -> Estimate:
+    """Converged skylight irradiance (3,) at `point` with unit `normal` (see module docstring)."""
+    rng = np.random.default_rng(seed)
+    t, b, n = _basis(normal)
+    side = int(np.sqrt(start))
+    while True:
+        parts = []
+        for _ in range(batches):
+            i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
+            u1 = (i.ravel() + rng.random(side * side)) / side
+            u2 = (j.ravel() + rng.random(side * side)) / side
+            r, phi = np.sqrt(u1), 2 * np.pi * u2
+            d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + np.sqrt(1 - u1)[:, None] * n
+            L = radiance(d)
+            L[d[:, 2] <= 0] = 0.0  # the ground hides what lies below the horizon
+            vis = ~caster.occluded(point, d)
+            parts.append(np.pi * (L * vis[:, None]).mean(axis=0))
+        parts = np.array(parts)
+        mean = parts.mean(axis=0)
+        err = parts.sum(axis=1).std(ddof=1) / np.sqrt(batches)
+        total = mean.sum()
+        rel = float(err / total) if total > 0 else 0.0
+        count = batches * side * side
+        if rel <= rel_tol or count >= max_samples:
+            return Estimate(mean, rel, count)
+        side = int(side * np.sqrt(2) + 1)
+
+
+def sun_reference(caster, sun_direction, radius_rad, point, rel_tol=1e-3, batches=8, start=256,
+                  max_samples=1 << 20, seed=0) -> Estimate:
+    """Converged visible share of the sun disc (uniform radiance) seen from `point`."""
+    rng = np.random.default_rng(seed)
+    t, b, s = _basis(sun_direction)
+    side = int(np.sqrt(start))
+    tan_r = np.tan(radius_rad)
+    while True:
+        parts = []
+        for _ in range(batches):
+            i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
+            u1 = (i.ravel() + rng.random(side * side)) / side
+            u2 = (j.ravel() + rng.random(side * side)) / side
+            rho, phi = tan_r * np.sqrt(u1), 2 * np.pi * u2
+            d = s + (rho * np.cos(phi))[:, None] * t + (rho * np.sin(phi))[:, None] * b
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            parts.append((~caster.occluded(point, d)).mean())
+        parts = np.array(parts)
+        mean = float(parts.mean())
+        err = float(parts.std(ddof=1) / np.sqrt(batches))
+        count = batches * side * side
+        if err <= rel_tol or count >= max_samples:  # an absolute tolerance on a share in [0, 1]
+            return Estimate(np.array(mean), err, count)
+        side = int(side * np.sqrt(2) + 1)

@@ -1,0 +1,52 @@
+"""The converged references themselves against analytic cases (within 0.2%)."""
+import numpy as np
+import pytest
+
+from lumiscape.reference import RayCaster, sky_reference, sun_reference
+from lumiscape.skymodels import make_sky_model
+from lumiscape.sun import SunPosition
+
+SUN = SunPosition(40.0, 180.0)
+
+
+def walls(w, h, L):
+    a = np.array([[[-w / 2, -L, 0], [-w / 2, L, 0], [-w / 2, L, h]], [[-w / 2, -L, 0], [-w / 2, L, h], [-w / 2, -L, h]]])
+    b = a.copy()
+    b[..., 0] = w / 2
+    return np.concatenate([a, b])
+
+
+@pytest.mark.parametrize("embree", [False, True])
+def test_uniform_sky_canyon(embree):
+    if embree:
+        pytest.importorskip("embreex")
+    w, h = 10.0, 10.0
+    caster = RayCaster(walls(w, h, 4000.0), prefer_embree=embree)
+    uniform = make_sky_model({"model": "uniform", "zenith_radiance": 1.0}, SUN)
+    est = sky_reference(caster, uniform.radiance, np.array([0, 0, 1e-6]), np.array([0, 0, 1.0]), rel_tol=5e-4)
+    exact = np.pi * w / np.sqrt(w * w + 4 * h * h)
+    assert est.rel_error <= 5e-4
+    assert est.value.sum() == pytest.approx(exact, rel=2e-3)
+
+
+def test_overcast_open_point():
+    overcast = make_sky_model({"model": "cie-overcast", "zenith_radiance": 1.0}, SUN)
+    est = sky_reference(RayCaster(np.zeros((0, 3, 3))), overcast.radiance, np.zeros(3), np.array([0, 0, 1.0]), rel_tol=5e-4)
+    assert est.value.sum() == pytest.approx(7 * np.pi / 9, rel=2e-3)
+
+
+@pytest.mark.parametrize("d", [-0.8, -0.3, 0.0, 0.4, 0.9])
+def test_sun_disc_cut_by_a_straight_edge(d):
+    """A half-plane occluder whose edge passes d radii from the disc centre (d > 0: centre visible)."""
+    sun = SunPosition(40.0, 180.0)
+    r = sun.angular_radius
+    s = sun.direction
+    # plate at height 20 m south of the edge; the point sees the edge at elevation 40 deg - d r
+    H = 20.0
+    ang = np.radians(40.0) - d * r
+    y = H / np.tan(ang)
+    plate = np.array([[[-3000, -3000, H], [3000, -3000, H], [3000, 0, H]], [[-3000, -3000, H], [3000, 0, H], [-3000, 0, H]]])
+    est = sun_reference(RayCaster(plate, prefer_embree=False), s, r, np.array([0.0, y, 0.0]), rel_tol=2e-4)
+    assert est.rel_error <= 2e-4
+    hidden = (np.arccos(d) - d * np.sqrt(1 - d * d)) / np.pi
+    assert float(est.value) == pytest.approx(1 - hidden, abs=2e-3)
