@@ -49,6 +49,7 @@ class RenderOptions:
     cplanes: bool = True
     cplane_spacing: float = 0.0
     forced_effects: dict = field(default_factory=dict)
+    point_stride: int = 1
 
 
 #: Named settings taken from the accuracy benchmark's Pareto front (benchmarks/accuracy.py);
@@ -86,7 +87,8 @@ def options_from_config(cfg: dict, method=None):
         behind_surface=_flag(cfg, "behind_surface", True), small_node=_flag(cfg, "small_node", True),
         cplanes=_flag(cfg, "cplanes", True),
         cplane_spacing=require_range("render.cplane_spacing", cfg.get("cplane_spacing", 0.0), 0.0, 1e6),
-        forced_effects=parse_forced(cfg))
+        forced_effects=parse_forced(cfg),
+        point_stride=require_range("render.point_stride", cfg.get("point_stride", 1), 1, 16, integer=True))
     return box, opts
 
 
@@ -294,17 +296,28 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     mirror = reflect(to_camera, vis.normals)
     plan = plan_effects(scene, illum, options.forced_effects, bool((ks > 0).any()))
     specular = ks > 0 if not options.forced_effects.get("specular") else np.ones(len(ks), bool)
-    candidates = None
-    if options.method == "proposed" and scene.n_polygons:
-        from .culling import CandidateSelector
+    def lighting(sel):
+        """Light the visible points `sel` (indices into vis.points)."""
+        candidates = None
+        index = culling_index
+        if options.method == "proposed" and scene.n_polygons:
+            from .culling import CandidateSelector
 
-        with timings("candidate_limitation"):
-            candidates = CandidateSelector(scene, illum.box, options, vis.points, vis.normals,
-                                           vis.primitive.ravel()[vis.pixels], index=culling_index)
-        candidates.booked = candidates.seconds
-    lit = light_points(gl, scene, illum, vis.points, vis.normals, options, timings,
-                       mirror=mirror if plan.runs("specular") else None,
-                       shininess=np.where(specular, shin, np.nan), quiet=quiet, candidates=candidates, plan=plan)
+            with timings("candidate_limitation"):
+                candidates = CandidateSelector(scene, illum.box, options, vis.points[sel], vis.normals[sel],
+                                               vis.primitive.ravel()[vis.pixels][sel], index=index)
+            candidates.booked = candidates.seconds
+        return light_points(gl, scene, illum, vis.points[sel], vis.normals[sel], options, timings,
+                            mirror=mirror[sel] if plan.runs("specular") else None,
+                            shininess=np.where(specular, shin, np.nan)[sel], quiet=quiet,
+                            candidates=candidates, plan=plan), candidates
+
+    if options.point_stride > 1 and len(vis.pixels):
+        from .interpolation import sparse_lighting
+
+        lit, candidates = sparse_lighting(vis, camera, options.point_stride, lighting, scene)
+    else:
+        lit, candidates = lighting(np.arange(len(vis.points)))
     with timings("other"):
         H, W = camera.height, camera.width
         radiance = np.zeros((H * W, 3))
