@@ -63,6 +63,12 @@ class RayCaster:
         return out
 
 
+def _stratified(side, rng):
+    """Jittered samples (u1, u2) in the unit square, one per cell of a side x side grid."""
+    i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
+    return (i.ravel() + rng.random(side * side)) / side, (j.ravel() + rng.random(side * side)) / side
+
+
 def _basis(n):
     n = np.asarray(n, float) / np.linalg.norm(n)
     helper = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
@@ -87,9 +93,7 @@ def sky_reference(caster, radiance, point, normal, rel_tol=1e-3, batches=8, star
     while True:
         parts = []
         for _ in range(batches):
-            i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
-            u1 = (i.ravel() + rng.random(side * side)) / side
-            u2 = (j.ravel() + rng.random(side * side)) / side
+            u1, u2 = _stratified(side, rng)
             r, phi = np.sqrt(u1), 2 * np.pi * u2
             d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + np.sqrt(1 - u1)[:, None] * n
             L = radiance(d)
@@ -117,9 +121,7 @@ def sun_reference(caster, sun_direction, radius_rad, point, rel_tol=1e-3, batche
     while True:
         parts = []
         for _ in range(batches):
-            i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
-            u1 = (i.ravel() + rng.random(side * side)) / side
-            u2 = (j.ravel() + rng.random(side * side)) / side
+            u1, u2 = _stratified(side, rng)
             rho, phi = tan_r * np.sqrt(u1), 2 * np.pi * u2
             d = s + (rho * np.cos(phi))[:, None] * t + (rho * np.sin(phi))[:, None] * b
             d /= np.linalg.norm(d, axis=1, keepdims=True)
