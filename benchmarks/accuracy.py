@@ -1,6 +1,8 @@
 """What accuracy costs in time: the renderer against converged references (issue: accuracy).
 
-Points: visible surface points of the default scene seen by a small camera (random subset).
+Each setting renders the whole view (its time is the render's); its errors are read at the
+pixels of sampled points: visible surface points of the default scene (a random subset, plus
+a third as many in penumbra).
 Reference per point: `lumiscape.reference` (Embree ray casting, stratified, to 0.1% standard
 error) over the same corrected sky radiance and sun disc. For each setting: time of the
 irradiance passes, RMS and max relative error of E_sky and E_total, RMS and max absolute error
@@ -15,22 +17,20 @@ import numpy as np
 
 from _common import RESULTS, ROOT, image_parser, markdown, save
 from lumiscape.camera import Camera
-from lumiscape.culling import CandidateSelector
 from lumiscape.gl import create_context
 from lumiscape.occlusion import lift_offset
-from lumiscape.pipeline import QUALITY_PRESETS, Timings, light_points, moment_illumination, options_from_config
+from lumiscape.pipeline import QUALITY_PRESETS, Timings, light_points, moment_illumination, options_from_config, render
 from lumiscape.reference import RayCaster, sky_reference, sun_reference
 from lumiscape.scene import load_scene
 from lumiscape.visible import extract_visible_surfaces
 
 SETTINGS = [
-    ("N1=15,N2=11", {"N1": 15, "Nc": 5, "N2": 11}), ("N1=15,ss2", {"N1": 15, "Nc": 5, "supersample": 2}),
-    ("N1=15,N2=11,ss2", {"N1": 15, "Nc": 5, "N2": 11, "supersample": 2}),
+    ("point_stride=2", {"point_stride": 2}), ("point_stride=3", {"point_stride": 3}),
     ("draft", QUALITY_PRESETS["draft"]),
     ("default", QUALITY_PRESETS["default"]),
     ("accurate", QUALITY_PRESETS["accurate"]),
     ("N1=7", {"N1": 7}), ("N1=15", {"N1": 15, "Nc": 5}), ("N2=5", {"N2": 5}), ("N2=1", {"N2": 1}),
-    ("N3=5", {"N3": 5}), ("N3=15", {"N3": 15}), ("supersample=2", {"supersample": 2}),
+    ("N3=5", {"N3": 5}), ("N3=15", {"N3": 15}), ("supersample=1", {"supersample": 1}),
     ("supersample=4", {"supersample": 4}), ("small_node=off", {"small_node": False}),
     ("side_rule=uniform", {"side_rule": "uniform"}), ("box_half_width=0.8", {"box_half_width": 0.8}),
     ("cplane_spacing=2m", {"cplane_spacing": 2.0}), ("conventional", {"method": "conventional"}),
@@ -55,7 +55,6 @@ def main():
     pick = np.concatenate([rng.choice(len(vis.points), size=min(args.points, len(vis.points)), replace=False),
                            rng.choice(penumbra, size=min(args.points // 3, len(penumbra)), replace=False)])
     pts, nrm = vis.points[pick], vis.normals[pick]
-    surfaces = vis.primitive.ravel()[vis.pixels][pick]
     caster = RayCaster(scene.vertices[scene.triangles])
     lift = lift_offset(scene.radius)
     t0 = time.perf_counter()
@@ -67,18 +66,20 @@ def main():
     ref_total = ref_sky + ref_sun * illum0.direct_normal.sum() * np.clip(nrm @ s, 0, None)
     print(f"references: {len(pts)} points, {time.perf_counter() - t0:.1f} s ({caster.backend})", flush=True)
     rows, data = [], {}
+    rows_px, cols_px = np.divmod(vis.pixels[pick], cam.width)
     for name, cfg in SETTINGS:
+        # time: a whole render of the view; errors: its pixels at the sampled points
         box, options = options_from_config(cfg)
-        illum = illum0 if box == box0 else moment_illumination(scene, box)
         t = time.perf_counter()
-        cand = (CandidateSelector(scene, illum.box, options, pts, nrm, surfaces) if options.method == "proposed" else None)
-        lit = light_points(gl, scene, illum, pts, nrm, options, Timings(), candidates=cand)
+        result = render(gl, scene, cam, box, options)
         seconds = time.perf_counter() - t
-        e_sky = lit.E_sky.sum(1)
+        e_sky = result.E_sky[rows_px, cols_px]
+        e_tot = e_sky + result.E_sun[rows_px, cols_px]
+        frac = result.sun_fraction[rows_px, cols_px]
         ok = ref_sky > 1e-6 * ref_sky.max()
         rel_sky = (e_sky[ok] - ref_sky[ok]) / ref_sky[ok]
-        rel_tot = (lit.E_total.sum(1)[ok] - ref_total[ok]) / ref_total[ok]
-        sun_err = lit.sun_fraction - ref_sun
+        rel_tot = (e_tot[ok] - ref_total[ok]) / ref_total[ok]
+        sun_err = frac - ref_sun
         rec = {"seconds": seconds, "rms_rel_E_sky": float(np.sqrt(np.mean(rel_sky ** 2))),
                "max_rel_E_sky": float(np.abs(rel_sky).max()), "rms_rel_E_total": float(np.sqrt(np.mean(rel_tot ** 2))),
                "rms_sun_fraction": float(np.sqrt(np.mean(sun_err ** 2))), "max_sun_fraction": float(np.abs(sun_err).max()),
@@ -111,7 +112,7 @@ def main():
             ax.annotate(n, (d["seconds"], max(d["rms_rel_E_sky"], 1e-5)), fontsize=7)
         fr = sorted(front, key=lambda n: data[n]["seconds"])
         ax.loglog([data[n]["seconds"] for n in fr], [max(data[n]["rms_rel_E_sky"], 1e-5) for n in fr], "-", color="C1")
-        ax.set_xlabel("time of the irradiance passes (s)")
+        ax.set_xlabel("render time of the view (s)")
         ax.set_ylabel("RMS relative error of E_sky")
         ax.grid(True, which="both", alpha=0.3)
         RESULTS.mkdir(parents=True, exist_ok=True)

@@ -166,6 +166,7 @@ class OcclusionRenderer:
         self.sky_offsets, self.sky_slot = offsets(box.volume_index, box.cell_i, box.cell_j)
         # coverage samples of each sky element that lie above the horizon (see module docstring)
         above = np.zeros(self.sky_offsets.shape, bool)
+        self.sample_dirs = np.zeros(self.sky_offsets.shape + (3,), np.float32)
         for v in set(box.volume_index.tolist()):
             sel = np.nonzero(box.volume_index == v)[0]
             vol = box.volumes[v]
@@ -173,7 +174,10 @@ class OcclusionRenderer:
             step_x, step_y = (xs[1] - xs[0]) / k, (ys[1] - ys[0]) / k
             x = xs[box.cell_i[sel]][:, None] + (dx[None, :] + 0.5) * step_x
             y = ys[box.cell_j[sel]][:, None] + (dy[None, :] + 0.5) * step_y
-            above[sel] = vol.point(x, y)[..., 2] >= 0.0
+            d = vol.point(x, y)
+            self.sample_dirs[sel] = d / np.linalg.norm(d, axis=-1, keepdims=True)
+            above[sel] = d[..., 2] >= 0.0
+        self.sample_above = above
         n_above = above.sum(axis=1)
         self.sky_samples = np.maximum(n_above, 1).astype(np.float32) if self.horizon else np.full(len(above), k * k, np.float32)
         # An element whose samples all lie below the horizon (a sliver of sky) takes the H of the
@@ -278,7 +282,19 @@ class OcclusionRenderer:
         local = np.arange(n)
         base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
                 + (local % self.blocks_per_row) * lay.block[0])
-        cover = image[base[:, None, None] + self.sky_offsets[None]].sum(axis=2, dtype=np.float32) / (255.0 * self.sky_samples)
+        covered = image[base[:, None, None] + self.sky_offsets[None]].sum(axis=2, dtype=np.float32) / 255.0
+        if self.k > 1 and np.any(normals):
+            # judge each element by its samples that the shader can draw: above the horizon (in
+            # the skylight passes) and in front of this receiver's plane
+            front = np.einsum("bk,esk->bes", normals.astype(np.float32), self.sample_dirs) > 5e-7
+            valid = front & self.sample_above[None] if self.horizon else front
+            no_plane = ~normals.any(axis=1)  # no receiver plane: every sample above the horizon
+            valid[no_plane] = self.sample_above[None] if self.horizon else True
+            samples = np.maximum(valid.sum(axis=2), 1).astype(np.float32)
+            samples[:, ~self.sample_above.any(axis=1)] = 1.0
+            cover = covered / samples
+        else:
+            cover = covered / self.sky_samples
         H = 1.0 - cover
         drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
         H[~drawn_sky] = 1.0

@@ -34,13 +34,14 @@ class RenderOptions:
     """How to compute, beyond the box's element grid (scene ``[render]`` table).
 
     method: 'proposed' (§4 candidate culling) or 'conventional' (every polygon everywhere).
-    supersample: coverage pixels per element side (1 = the paper's 0/1 H_i).
+    supersample: coverage pixels per element side (1 = the paper's 0/1 H_i; the default 2
+    measured 2.7x more accurate for 3% more time, benchmarks/accuracy.py).
     behind_surface, small_node, cplanes: the three reductions of §4, each switchable.
     cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
     """
 
     method: str = "proposed"
-    supersample: int = 1
+    supersample: int = 2
     framebuffer_size: int | None = None
     exposure: float = 1.0
     ground_albedo: float = 0.2
@@ -56,8 +57,8 @@ class RenderOptions:
 #: `--quality NAME` applies one, and scene values and `--set` override it.
 QUALITY_PRESETS = {
     "draft": {"N1": 7, "Nc": 1, "N2": 5, "N3": 5, "supersample": 1},
-    "default": {"N1": 11, "Nc": 3, "N2": 9, "N3": 9, "supersample": 1},
-    "accurate": {"N1": 15, "Nc": 5, "N2": 11, "N3": 15, "supersample": 2},
+    "default": {"N1": 11, "Nc": 3, "N2": 9, "N3": 9, "supersample": 2},
+    "accurate": {"N1": 15, "Nc": 5, "N2": 11, "N3": 15, "supersample": 4},
 }
 
 
@@ -80,7 +81,7 @@ def options_from_config(cfg: dict, method=None):
     fb = cfg.get("framebuffer_size")
     opts = RenderOptions(
         method=m,
-        supersample=require_range("render.supersample", cfg.get("supersample", 1), 1, 8, integer=True),
+        supersample=require_range("render.supersample", cfg.get("supersample", 2), 1, 8, integer=True),
         framebuffer_size=None if fb is None else require_range("render.framebuffer_size", fb, 64, 16384, integer=True),
         exposure=require_range("render.exposure", cfg.get("exposure", 1.0), 1e-6, 1e6),
         ground_albedo=require_range("render.ground_albedo", cfg.get("ground_albedo", 0.2), 0.0, 1.0),
