@@ -35,7 +35,7 @@ class RenderOptions:
 
     method: 'proposed' (§4 candidate culling) or 'conventional' (every polygon everywhere).
     supersample: coverage pixels per element side (1 = the paper's 0/1 H_i; the default 2
-    measured 2.7x more accurate for 3% more time, benchmarks/accuracy.py).
+    measured 2.6x more accurate for 3-11% more time, benchmarks/accuracy.py).
     behind_surface, small_node, cplanes: the three reductions of §4, each switchable.
     cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
     """
