@@ -40,7 +40,7 @@ def main():
                 last_n = max(done)
                 if done[last_n] * (n / last_n) ** max(fit_exponent(list(done), list(done.values())), 1.0) > args.cap:
                     continue
-            box, options = options_from_config(scene.section("render"), method)
+            box, options = options_from_config({**scene.section("render"), "supersample": 1}, method)
             st = render(gl, scene, camera, box, options).stats
             done[n] = st["timings"]["total"]
             occlusion[method][n] = st["timings"]["occlusion_sky"] + st["timings"]["occlusion_direct"]

@@ -1,4 +1,5 @@
-"""Reproduce the paper's Table 1: the default 27,403-polygon scene, both methods, same image.
+"""Reproduce the paper's Table 1: the default 27,403-polygon scene, both methods, same image,
+with the paper's 0/1 H_i (supersample 1).
 
 Prints the paper's rows with our two columns, our proposed/conventional ratio and the paper's
 columns beside them, and writes Markdown and JSON to benchmarks/results/. A peer column casts
@@ -96,7 +97,7 @@ def main():
     stats = {}
     for method in ("conventional", "proposed"):
         optical_depth_table.cache_clear()  # each method builds its own tables: a fair first row
-        box, options = options_from_config(scene.section("render"), method)
+        box, options = options_from_config({**scene.section("render"), "supersample": 1}, method)
         result = render(gl, scene, camera, box, options)
         stats[method] = result.stats
     c, p = stats["conventional"]["timings"], stats["proposed"]["timings"]
@@ -121,7 +122,7 @@ def main():
         vis = extract_visible_surfaces(gl, scene, camera)
         from lumiscape.pipeline import moment_illumination
 
-        box, _ = options_from_config(scene.section("render"), "proposed")
+        box, _ = options_from_config({**scene.section("render"), "supersample": 1}, "proposed")
         illum = moment_illumination(scene, box)
         seconds, agree, total = embree_peer(scene, illum, vis.points, vis.normals, gl)
         occl = p["occlusion_sky"] + p["occlusion_direct"] + p["candidate_limitation"]
