@@ -177,8 +177,9 @@ class SceneTree:
         """Recompute the boxes above `triangles` (moved polygons); returns the changed nodes."""
         owner = np.full(len(self.tri_vertices), -1, np.int64)
         leaves = np.nonzero(self.leaf_start >= 0)[0]
-        for n in leaves:
-            owner[self.tri_order[self.leaf_start[n]:self.leaf_start[n] + self.leaf_count[n]]] = n
+        counts = self.leaf_count[leaves]
+        offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+        owner[self.tri_order[np.repeat(self.leaf_start[leaves], counts) + offsets]] = np.repeat(leaves, counts)
         changed = set(np.unique(owner[np.asarray(triangles, np.int64)]).tolist()) - {-1}
         frontier = set(changed)
         while frontier:

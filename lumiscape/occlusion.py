@@ -154,8 +154,12 @@ class OcclusionRenderer:
         dx, dy = np.meshgrid(sub, sub, indexing="ij")
         dx, dy = dx.ravel(), dy.ravel()
 
+        slot_lookup = np.full(len(box.volumes), -1, np.int64)
+        for v, slot_index in self.slot_of_volume.items():
+            slot_lookup[v] = slot_index
+
         def offsets(vol_idx, ci, cj):
-            slot = np.array([self.slot_of_volume.get(int(v), -1) for v in vol_idx])
+            slot = slot_lookup[np.asarray(vol_idx, np.int64)]
             ox = np.where(slot >= 0, lay.offsets[np.maximum(slot, 0), 0], 0)
             px = ox[:, None] + ci[:, None] * k + dx[None, :]
             py = cj[:, None] * k + dy[None, :]
@@ -292,7 +296,7 @@ class OcclusionRenderer:
             valid[no_plane] = self.sample_above[None] if self.horizon else True
             samples = np.maximum(valid.sum(axis=2), 1).astype(np.float32)
             samples[:, ~self.sample_above.any(axis=1)] = 1.0
-            cover = covered / samples
+            cover = np.minimum(covered / samples, 1.0)  # a sample on the shader's threshold may count
         else:
             cover = covered / self.sky_samples
         H = 1.0 - cover

@@ -100,9 +100,11 @@ def direction_from_angles(altitude_deg, azimuth_deg) -> np.ndarray:
 
 
 def validate_site(latitude, longitude, elevation=0.0):
-    """Check and convert site coordinates: degrees, degrees east, metres above sea level."""
+    """Check and convert site coordinates: degrees, degrees east (-180..360, returned in
+    -180..180), metres above sea level."""
     lat = require_range("latitude", latitude, -90.0, 90.0)
     lon = require_range("longitude", longitude, -180.0, 360.0)
+    lon = ((lon + 180.0) % 360.0) - 180.0 if lon > 180.0 else lon  # 0-360 east becomes -180..180
     elev = require_range("elevation", elevation, -500.0, 9000.0)
     return lat, lon, elev
 
