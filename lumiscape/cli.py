@@ -322,7 +322,7 @@ def cmd_season(args):
 
     from .camera import Camera
     from .gl import create_context
-    from .output import write_image, write_render
+    from .output import atomic_path, write_image, write_render
     from .seasons import colour_table, sample_points, season_frames, sheet
 
     folder = Path(args.output)
@@ -348,11 +348,11 @@ def cmd_season(args):
 
     write_image(folder / "sheet.png", sheet(frames, picks, white), ["R", "G", "B"], oiio.UINT8)
     rows = colour_table(frames, picks, white)
-    with open(folder / "colours.csv.tmp", "w") as f:
-        f.write("point,date,time,P,r,g,b,blue_over_red,lux\n")
-        for r in rows:
-            f.write(f"{r['point']},{r['date']},{r['time']},{r['P']},{r['r']},{r['g']},{r['b']},{r['blue_over_red']:.4f},{r['lux']:.1f}\n")
-    os.replace(folder / "colours.csv.tmp", folder / "colours.csv")
+    lines = ["point,date,time,P,r,g,b,blue_over_red,lux"] + [
+        f"{r['point']},{r['date']},{r['time']},{r['P']},{r['r']},{r['g']},{r['b']},{r['blue_over_red']:.4f},{r['lux']:.1f}"
+        for r in rows]
+    with atomic_path(folder / "colours.csv") as tmp:
+        Path(tmp).write_text("\n".join(lines) + "\n")
     for fr in frames:
         print(f"{fr.date.isoformat()} {fr.time.strftime('%H:%M:%S%z')} altitude {fr.altitude_deg:.3f} deg, "
               f"azimuth {fr.azimuth_deg:.1f} deg, P {fr.P:.3f}")

@@ -14,8 +14,7 @@ import numpy as np
 from .atmosphere import SkyRadianceTable
 from .errors import InputError
 from .parallelepiped import BoxSettings, ReceivingBox, build_box
-from .seasonal import (LOW_SUN_GUARD_DEG, SeasonalCorrection, bouguer_direct_normal,
-                       nagata_sky_horizontal, resolve_transmittance, seasonal_factors)
+from .seasonal import LOW_SUN_GUARD_DEG, SeasonalCorrection, resolve_transmittance, seasonal_factors
 from .skymodels import make_sky_model
 from .sun import SunPosition
 
@@ -100,5 +99,3 @@ def build_illumination(sun: SunPosition, atmosphere: dict, box_settings: BoxSett
     return Illumination(sun, model, table, box, s_sun * np.asarray(direct, float), s_sky, s_sun,
                         correction, np.asarray(direct, float), np.asarray(sky_h, float))
 
-
-__all__ = ["Illumination", "build_illumination", "bouguer_direct_normal", "nagata_sky_horizontal"]

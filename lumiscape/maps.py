@@ -17,18 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
+from .glyphs import draw_text
 
 VIRIDIS = np.array([[68, 1, 84], [71, 44, 122], [59, 81, 139], [44, 113, 142], [33, 144, 141],
                     [39, 173, 129], [92, 200, 99], [170, 220, 50], [253, 231, 37]], float) / 255.0
-
-# 3 x 5 bitmap glyphs for the legend's numbers and unit.
-GLYPHS = {
-    "0": "111101101101111", "1": "010110010010111", "2": "111001111100111", "3": "111001111001111",
-    "4": "101101111001001", "5": "111100111001111", "6": "111100111101111", "7": "111001001001001",
-    "8": "111101111101111", "9": "111101111001111", ".": "000000000000010", " ": "000000000000000",
-    "l": "100100100100111", "x": "000101010101000", "k": "100101110101101",
-}
-
 
 @dataclass
 class Grid:
@@ -99,17 +91,6 @@ def nice_max(value):
     return 10 * exp
 
 
-def _text(canvas, x, y, text, scale=2):
-    for ch in text:
-        bits = GLYPHS.get(ch, GLYPHS[" "])
-        for k, b in enumerate(bits):
-            if b == "1":
-                r, c = divmod(k, 3)
-                canvas[y + r * scale:y + (r + 1) * scale, x + c * scale:x + (c + 1) * scale] = 1.0
-        x += 4 * scale
-    return x
-
-
 def map_image(lux, shape, cell_px=None):
     """(H, W, 3) uint8 false-colour map of `lux` (n,) on `shape` with a legend in lux."""
     rows, cols = shape
@@ -132,8 +113,8 @@ def map_image(lux, shape, cell_px=None):
         y = 20 + int(round(k / 5 * (bar_h - 1)))
         ink[y, bx + 14:bx + 20] = 1.0
         label = (f"{value / 1000:g}k" if vmax >= 10000 else f"{value:.0f}" if vmax >= 10 else f"{value:.2f}")
-        _text(ink, bx + 24, max(y - 5, 0), label)
-    _text(ink, bx + 24, min(20 + bar_h + 4, canvas.shape[0] - 11), "lx")
+        draw_text(ink, bx + 24, max(y - 5, 0), label, 1.0)
+    draw_text(ink, bx + 24, min(20 + bar_h + 4, canvas.shape[0] - 11), "lx", 1.0)
     canvas[ink > 0] = 0.0
     return np.round(canvas * 255).astype(np.uint8)
 

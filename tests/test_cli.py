@@ -70,7 +70,7 @@ def test_irradiance_csv(tmp_path, gl_backend):
     lines = r.stdout.strip().splitlines()
     assert lines[0] == "x,y,z,nx,ny,nz,E_sky,E_sun,sun_fraction,E_total,lux"
     open_e = float(lines[1].split(",")[6])
-    assert open_e == pytest.approx(np.pi, rel=1e-9 + 1e-9)  # CSV keeps 10 digits
+    assert open_e == pytest.approx(np.pi, rel=2e-9)  # the CSV keeps 10 digits
 
 
 BAD = [
