@@ -1,4 +1,4 @@
-"""Command line (SPEC §9): ``lumiscape render | irradiance | sun | sky | info``.
+"""Command line (SPEC §9): ``lumiscape render | irradiance | season | study | sun | sky | info``.
 
 Exit status: 0 on success, 2 for bad input (one line on standard error), 1 for an internal
 failure (one line; set LUMISCAPE_DEBUG=1 for the traceback).
@@ -70,6 +70,25 @@ def build_parser():
     se.add_argument("--width", type=int)
     se.add_argument("--height", type=int)
     se.add_argument("--afternoon", action="store_true", help="match the altitude in the afternoon (default: morning)")
+    st = sub.add_parser("study", help="shadow-hours, daily irradiation and sky factor over a time window (Dask)")
+    _common(st)
+    where = st.add_mutually_exclusive_group(required=True)
+    where.add_argument("--points", help="CSV with header x,y,z,nx,ny,nz (world metres)")
+    where.add_argument("--grid", help="ground:X0,Y0,X1,Y1,NX,NY[,Z] or facade:X0,Y0,X1,Y1,Z0,Z1,NU,NV")
+    st.add_argument("--date", help="YYYY-MM-DD (default: the scene's date)")
+    st.add_argument("--from", dest="start", default="00:00", help="first time of day HH:MM (default 00:00)")
+    st.add_argument("--to", dest="end", default="24:00", help="last time of day HH:MM (default 24:00)")
+    st.add_argument("--step", default="10min", help="time step: 10min, 600s, 0.5h (default 10min)")
+    st.add_argument("--solar-time", action="store_true", help="--from and --to are true solar time, not clock time")
+    st.add_argument("-o", "--output", required=True, help="output CSV, one row per receiver")
+    st.add_argument("--maps", help="with --grid: folder for false-colour PNG maps")
+    st.add_argument("--contours", default="2,3,4,5", help="hour values for contour lines on the hour maps (default 2,3,4,5)")
+    st.add_argument("--workers", type=int, help="local Dask worker processes (default: one per core; 0: no Dask)")
+    st.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://HOST:PORT) instead of a local cluster")
+    st.add_argument("--retries", type=int, default=2, help="retries of a failed step (default 2)")
+    st.add_argument("--cache", help="folder for finished steps, to resume from (default: OUTPUT.steps beside the CSV)")
+    st.add_argument("--no-resume", action="store_true", help="compute every step again, ignoring the cache")
+    st.add_argument("--stats", help="write timings and counts to this JSON file")
     info = sub.add_parser("info", help="GL backend, renderer and limits")
     info.add_argument("--gl")
     return parser
@@ -362,7 +381,85 @@ def cmd_season(args):
     return 0
 
 
-COMMANDS = {"render": cmd_render, "season": cmd_season, "irradiance": cmd_irradiance, "sun": cmd_sun, "sky": cmd_sky, "info": cmd_info}
+def cmd_study(args):
+    import datetime as dt
+
+    from .output import write_csv
+    from .study import Study, StudyFailed, StudyWindow, parse_clock, parse_step
+
+    out = _check_writable(args.output, (".csv",))
+    _check_writable(args.stats, (".json",))
+    if args.maps and not args.grid:
+        raise InputError("--maps needs --grid (a map is drawn on a grid of receivers)")
+    if args.maps and Path(args.maps).exists() and not Path(args.maps).is_dir():
+        raise InputError(f"--maps {args.maps}: exists and is not a folder")
+    if args.retries < 0 or args.retries > 20:
+        raise InputError(f"--retries {args.retries}: expected 0 to 20")
+    if args.workers is not None and args.scheduler:
+        raise InputError("--workers and --scheduler: give one (the scheduler's cluster has its own workers)")
+    try:
+        contours = tuple(float(v) for v in args.contours.split(",") if v.strip())
+    except ValueError:
+        raise InputError(f"--contours {args.contours!r}: expected hour values like 2,3,4,5") from None
+    if not all(np.isfinite(contours)) or any(c <= 0 for c in contours):
+        raise InputError(f"--contours {args.contours!r}: hour values must be positive")
+    step = parse_step(args.step)
+    start, end = parse_clock(args.start, "--from"), parse_clock(args.end, "--to")
+    scene, box, options = _load(args)
+    if args.grid:
+        from .maps import parse_grid
+
+        grid = parse_grid(args.grid)
+        points, normals = grid.points, grid.normals
+    else:
+        points, normals = read_points_csv(args.points)
+    try:
+        date = dt.date.fromisoformat(args.date) if args.date else scene.time.date()
+    except ValueError:
+        raise InputError(f"--date {args.date!r}: expected YYYY-MM-DD") from None
+    window = StudyWindow.build(date, start, end, step, scene.time.tzinfo, scene.latitude, scene.longitude,
+                               args.solar_time)
+    cache = Path(args.cache) if args.cache else out.with_name(out.name + ".steps")
+    if cache.exists() and not cache.is_dir():
+        raise InputError(f"--cache {cache}: exists and is not a folder")
+    study = Study(scene, box, options, points, normals, window, gl_backend=args.gl, cache_dir=cache)
+    if args.no_resume and cache.is_dir():
+        for f in cache.glob(f"{study.fingerprint}_*.npz"):
+            f.unlink()
+    try:
+        result = study.run(workers=args.workers, scheduler=args.scheduler, retries=args.retries, quiet=args.quiet)
+    except StudyFailed as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    header, columns = result.columns()
+    write_csv(out, header, columns)
+    if args.maps:
+        from .maps import write_map
+
+        folder = Path(args.maps)
+        folder.mkdir(parents=True, exist_ok=True)
+        day = date.isoformat()
+        span = float(window.weights_h.sum())
+        for name, values, unit, vmax, lines in (
+                ("sun_hours", result.sun_hours, "h", span, contours),
+                ("shade_hours", result.shade_hours, "h", span, contours),
+                ("irradiation_total", result.H_total, "Wh/m2", None, ()),
+                ("irradiation_direct", result.H_direct, "Wh/m2", None, ()),
+                ("irradiation_sky", result.H_sky, "Wh/m2", None, ()),
+                ("sky_factor", 100.0 * result.sky_factor, "%", 100.0, ())):
+            title = f"{name.replace('_', ' ')} {day}"
+            write_map(folder / f"{name}.png", values, grid.shape, unit=unit, vmax=vmax, contours=lines, title=title)
+    st = result.stats
+    print(f"study: {len(window.times)} time steps and the sky factor: {st['computed']} tasks computed, "
+          f"{st['reused']} reused from {cache}, {len(st['retried'])} retried, {st['seconds']:.1f} s; wrote {out}"
+          + (f" and maps in {args.maps}" if args.maps else ""), file=sys.stderr)
+    if args.stats:
+        _write_json(args.stats, {**st, "times": [t.isoformat() for t in window.times],
+                                 "weights_h": window.weights_h.tolist(), "method": options.method})
+    return 0
+
+
+COMMANDS = {"study": cmd_study, "render": cmd_render, "season": cmd_season, "irradiance": cmd_irradiance, "sun": cmd_sun, "sky": cmd_sky, "info": cmd_info}
 
 
 def main(argv=None) -> int:

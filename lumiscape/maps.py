@@ -8,7 +8,8 @@ Grids (world frame, metres):
   to (X1, Y1) between heights Z0 and Z1, normal horizontal and to the right of the direction
   from the first corner to the second (swap them to turn it).
 Points sit at cell centres. The colour scale is viridis (Smith & van der Walt 2015, sampled at
-9 stops), linear in lux from 0 to the largest value rounded up.
+9 stops), linear from 0 to the largest value rounded up (lux for illuminance; hours, Wh/m^2
+or a share of the sky for studies, with contour lines at chosen levels).
 """
 from __future__ import annotations
 
@@ -91,38 +92,86 @@ def nice_max(value):
     return 10 * exp
 
 
-def map_image(lux, shape, cell_px=None):
-    """(H, W, 3) uint8 false-colour map of `lux` (n,) on `shape` with a legend in lux."""
+def upsample(field, cell):
+    """Bilinear interpolation of a (rows, cols) field given at cell centres onto a pixel grid
+    of `cell` pixels per cell (edges held), so contour lines run smoothly between receivers."""
+    rows, cols = field.shape
+
+    def coords(n):
+        return np.clip((np.arange(n * cell) + 0.5) / cell - 0.5, 0.0, n - 1)
+
+    r, c = coords(rows), coords(cols)
+    r0, c0 = np.minimum(r.astype(int), max(rows - 2, 0)), np.minimum(c.astype(int), max(cols - 2, 0))
+    r1, c1 = np.minimum(r0 + 1, rows - 1), np.minimum(c0 + 1, cols - 1)
+    fr, fc = (r - r0)[:, None], (c - c0)[None, :]
+    top = field[r0][:, c0] * (1 - fc) + field[r0][:, c1] * fc
+    bottom = field[r1][:, c0] * (1 - fc) + field[r1][:, c1] * fc
+    return top * (1 - fr) + bottom * fr
+
+
+def contour_mask(field, level):
+    """(H, W) bool: pixels where `field` crosses `level` toward a right or lower neighbour."""
+    above = field >= level
+    edge = np.zeros_like(above)
+    edge[:, :-1] |= above[:, :-1] != above[:, 1:]
+    edge[:-1, :] |= above[:-1, :] != above[1:, :]
+    return edge
+
+
+def _label(value, vmax):
+    if vmax >= 10000:
+        return f"{value / 1000:g}k"
+    return f"{value:.0f}" if vmax >= 10 else f"{value:.3g}"
+
+
+def map_image(values, shape, cell_px=None, unit="lx", vmax=None, contours=(), title=None):
+    """(H, W, 3) uint8 false-colour map of `values` (n,) on `shape` (rows, cols), with a
+    colour legend in `unit` (0 to `vmax`, default the largest value rounded up), black contour
+    lines labelled at the levels in `contours`, and an optional title above."""
     rows, cols = shape
     cell = cell_px or max(1, min(16, 480 // max(rows, cols)))
-    vmax = nice_max(float(np.max(lux)))
-    field = colour(np.asarray(lux, float).reshape(rows, cols), vmax)
-    field = np.repeat(np.repeat(field, cell, 0), cell, 1)
+    values = np.asarray(values, float).reshape(rows, cols)
+    vmax = nice_max(float(np.max(values))) if vmax is None else float(vmax)
+    smooth = upsample(values, cell) if contours else None
+    field = colour(np.repeat(np.repeat(values, cell, 0), cell, 1), vmax)
     h, w = field.shape[:2]
+    top = 24 if title else 10
     height = max(h, 140)
     legend_w = 110
-    canvas = np.ones((height + 20, w + legend_w + 20, 3))
-    canvas[10:10 + h, 10:10 + w] = field
+    canvas = np.ones((height + top + 22, w + legend_w + 20, 3))
+    canvas[top:top + h, 10:10 + w] = field
+    ink = np.zeros(canvas.shape[:2])
+    for level in contours:
+        mask = contour_mask(smooth, level)
+        if not mask.any():
+            continue
+        ink[top:top + h, 10:10 + w][mask] = 1.0
+        ys, xs = np.nonzero(mask)
+        k = len(ys) // 2  # label the line near its middle pixel, kept inside the field
+        lx, ly = min(int(xs[k]) + 12, 10 + w - 24), min(max(int(ys[k]) + top - 5, top), top + h - 12)
+        text = f"{level:g}{unit.strip()[:1] if unit.strip().lower() == 'h' else ''}"
+        canvas[ly - 1:ly + 11, lx - 1:lx + 8 * len(text) + 1] = 1.0
+        draw_text(ink, lx, ly, text, 1.0)
+    if title:
+        draw_text(ink, 10, 6, title, 1.0)
     bar_h = height - 20
     bar = colour(np.linspace(vmax, 0, bar_h)[:, None].repeat(14, 1), vmax)
     bx = w + 20
-    canvas[20:20 + bar_h, bx:bx + 14] = bar
-    ink = np.zeros(canvas.shape[:2])
+    canvas[top + 10:top + 10 + bar_h, bx:bx + 14] = bar
     for k in range(6):
         value = vmax * (1 - k / 5)
-        y = 20 + int(round(k / 5 * (bar_h - 1)))
+        y = top + 10 + int(round(k / 5 * (bar_h - 1)))
         ink[y, bx + 14:bx + 20] = 1.0
-        label = (f"{value / 1000:g}k" if vmax >= 10000 else f"{value:.0f}" if vmax >= 10 else f"{value:.2f}")
-        draw_text(ink, bx + 24, max(y - 5, 0), label, 1.0)
-    draw_text(ink, bx + 24, min(20 + bar_h + 4, canvas.shape[0] - 11), "lx", 1.0)
+        draw_text(ink, bx + 24, max(y - 5, 0), _label(value, vmax), 1.0)
+    draw_text(ink, bx + 24, top + 10 + bar_h + 8, unit, 1.0)
     canvas[ink > 0] = 0.0
     return np.round(canvas * 255).astype(np.uint8)
 
 
-def write_map(path, lux, shape):
-    """Write the false-colour map as PNG (atomically)."""
+def write_map(path, values, shape, **kw):
+    """Write the false-colour map as PNG (atomically); keywords as for `map_image`."""
     import OpenImageIO as oiio
 
     from .output import write_image
 
-    write_image(path, map_image(lux, shape), ["R", "G", "B"], oiio.UINT8)
+    write_image(path, map_image(values, shape, **kw), ["R", "G", "B"], oiio.UINT8)

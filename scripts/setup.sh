@@ -23,7 +23,7 @@ PY="${PYTHON:-python3}"
 if [ ! -x .venv/bin/python ]; then
     "$PY" -m venv .venv
 fi
-if ! .venv/bin/python -c "import lumiscape, moderngl, pytest, hypothesis" 2>/dev/null; then
+if ! .venv/bin/python -c "import lumiscape, moderngl, pytest, hypothesis, distributed" 2>/dev/null; then
     .venv/bin/python -m pip install -q --upgrade pip
     .venv/bin/python -m pip install -q -e ".[test]"
 fi

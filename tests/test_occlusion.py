@@ -51,23 +51,12 @@ def test_unoccluded_point_gets_exact_box_sums(gl):
     assert np.array_equal(lit.E_sky, np.repeat(unoccluded, 2, axis=0))
 
 
-@pytest.mark.parametrize("supersample", [1, 4])
-def test_street_canyon(gl, supersample):
-    """Floor centre of a long canyon, width w, walls h: E = pi L w / sqrt(w^2 + 4 h^2)."""
-    w, h, L = 10.0, 10.0, 4000.0
-    scene = make_scene([quad(-w / 2, 0, -L, L, 0, h, "x"), quad(w / 2, 0, -L, L, 0, h, "x")])
-    sun = SunPosition(55.0, 200.0)
-    illum = illumination(sun)
-    p = np.array([[0.0, 0.0, 0.0]])
-    n = np.array([[0.0, 0.0, 1.0]])
-    lit = light_points(gl, scene, illum, p, n, RenderOptions(supersample=supersample), Timings())
-    exact = np.pi * w / np.sqrt(w * w + 4 * h * h)
-    # Error budget from the element grid: the weight of the coverage samples' cells (k x k per
-    # element) that a wall's top edge cuts (corners on both sides), from the box geometry alone.
-    box = illum.box
+def cut_budget(box, k, blocked):
+    """Error budget from the element grid: the weight of the coverage samples' cells (k x k per
+    element) that an occluder's edge cuts (corners on both sides), from the box geometry alone.
+    blocked(c): bool per corner direction c (..., 3) (below the horizon counts as blocked)."""
     weights = np.maximum(box.G[:, :, 2], 0).sum(1)
     budget = 0.0
-    k = supersample
     for e, vol in enumerate(box.volumes[:-1]):
         sel = np.nonzero(box.volume_index == e)[0]
         xs, ys = vol.cell_edges()
@@ -80,11 +69,49 @@ def test_street_canyon(gl, supersample):
                         y = ys[box.cell_j[sel]] + (b + db) / k * (ys[1] - ys[0])
                         corners.append(vol.point(x, y))
                 c = np.stack(corners, 1)
-                blocked = (c[..., 2] <= 0) | (np.abs(c[..., 0]) * h > (w / 2) * c[..., 2])
-                cut = blocked.any(1) != blocked.all(1)
+                hidden = (c[..., 2] <= 0) | blocked(c)
+                cut = hidden.any(1) != hidden.all(1)
                 budget += weights[sel][cut].sum() / k ** 2
+    return budget
+
+
+@pytest.mark.parametrize("supersample", [1, 4])
+def test_street_canyon(gl, supersample):
+    """Floor centre of a long canyon, width w, walls h: E = pi L w / sqrt(w^2 + 4 h^2)."""
+    w, h, L = 10.0, 10.0, 4000.0
+    scene = make_scene([quad(-w / 2, 0, -L, L, 0, h, "x"), quad(w / 2, 0, -L, L, 0, h, "x")])
+    sun = SunPosition(55.0, 200.0)
+    illum = illumination(sun)
+    p = np.array([[0.0, 0.0, 0.0]])
+    n = np.array([[0.0, 0.0, 1.0]])
+    lit = light_points(gl, scene, illum, p, n, RenderOptions(supersample=supersample), Timings())
+    exact = np.pi * w / np.sqrt(w * w + 4 * h * h)
+    budget = cut_budget(illum.box, supersample, lambda c: np.abs(c[..., 0]) * h > (w / 2) * c[..., 2])
     assert abs(lit.E_sky.sum() - exact) <= budget
     assert abs(lit.E_sky.sum() - exact) / exact < (0.05 if supersample == 1 else 0.01)
+
+
+@pytest.mark.parametrize("supersample", [1, 4])
+def test_long_overhang(gl, supersample):
+    """A horizontal point 3 m inside the edge of a long canopy (height 4 m, from x = -20 to 3):
+    E = pi L (1 - F), F = (x2 / sqrt(x2^2 + h^2) - x1 / sqrt(x1^2 + h^2)) / 2."""
+    h, x1, x2, L = 4.0, -20.0, 3.0, 4000.0
+    scene = make_scene([quad(x1, x2, -L, L, h, h, "z")])
+    illum = illumination(SunPosition(35.0, 160.0))
+    lit = light_points(gl, scene, illum, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]),
+                       RenderOptions(supersample=supersample), Timings())
+    exact = np.pi * (1 - (x2 / np.hypot(x2, h) - x1 / np.hypot(x1, h)) / 2)
+
+    def under_plate(c):  # the ray reaches height h inside x1..x2
+        x = h * c[..., 0] / np.where(c[..., 2] > 0, c[..., 2], 1.0)
+        return (c[..., 2] > 0) & (x > x1) & (x < x2)
+
+    budget = cut_budget(illum.box, supersample, under_plate)
+    assert abs(lit.E_sky.sum() - exact) <= budget
+    # supersampling converges to each element's exact covered share, but eq. 1 weighs that share
+    # by the element's whole cosine moment: with exact shares this case is still 1.5% high at
+    # the default grid, so the bound at supersample 4 is that discretisation's, not coverage's
+    assert abs(lit.E_sky.sum() - exact) / exact < (0.05 if supersample == 1 else 0.02)
 
 
 def chord_hidden_fraction(d):

@@ -29,6 +29,20 @@ def test_uniform_sky_canyon(embree):
     assert est.value.sum() == pytest.approx(exact, rel=2e-3)
 
 
+@pytest.mark.parametrize("x1, x2", [(-20.0, 3.0), (-40.0, -2.0)])
+def test_uniform_sky_under_a_long_overhang(x1, x2):
+    """A horizontal point under a long canopy at height h spanning x1..x2 (long in y): the
+    canopy's view factor from the point is (x2 / sqrt(x2^2 + h^2) - x1 / sqrt(x1^2 + h^2)) / 2,
+    so E = pi L (1 - F)."""
+    h, L = 4.0, 4000.0
+    plate = np.array([[[x1, -L, h], [x2, -L, h], [x2, L, h]], [[x1, -L, h], [x2, L, h], [x1, L, h]]])
+    uniform = make_sky_model({"model": "uniform", "zenith_radiance": 1.0}, SUN)
+    est = sky_reference(RayCaster(plate, prefer_embree=False), uniform.radiance, np.zeros(3), np.array([0, 0, 1.0]),
+                        rel_tol=5e-4)
+    F = (x2 / np.hypot(x2, h) - x1 / np.hypot(x1, h)) / 2
+    assert est.value.sum() == pytest.approx(np.pi * (1 - F), rel=2e-3)
+
+
 def test_overcast_open_point():
     overcast = make_sky_model({"model": "cie-overcast", "zenith_radiance": 1.0}, SUN)
     est = sky_reference(RayCaster(np.zeros((0, 3, 3))), overcast.radiance, np.zeros(3), np.array([0, 0, 1.0]), rel_tol=5e-4)
