@@ -7,7 +7,9 @@ Reference per point: `lumiscape.reference` (Embree ray casting, stratified, to 0
 error) over the same corrected sky radiance and sun disc. For each setting: time of the
 irradiance passes, RMS and max relative error of E_sky and E_total, RMS and max absolute error
 of the sun's visible fraction. Prints a table, writes Markdown/JSON and error-against-time on
-log axes (PNG) with the Pareto front marked.
+log axes (PNG) with the Pareto front marked, and the largest (and 99th-percentile) 8-bit pixel
+difference of each setting's PNG against a converged image (a setting finer than all swept ones,
+whose own error against the references is printed beside it).
 
     python benchmarks/accuracy.py [--points 150] [--gl egl]
 """
@@ -19,6 +21,7 @@ from _common import RESULTS, ROOT, image_parser, markdown, save
 from lumiscape.camera import Camera
 from lumiscape.gl import create_context
 from lumiscape.occlusion import lift_offset
+from lumiscape.output import display_image
 from lumiscape.pipeline import QUALITY_PRESETS, Timings, light_points, moment_illumination, options_from_config, render
 from lumiscape.reference import RayCaster, sky_reference, sun_reference
 from lumiscape.scene import load_scene
@@ -35,6 +38,9 @@ SETTINGS = [
     ("side_rule=uniform", {"side_rule": "uniform"}), ("box_half_width=0.8", {"box_half_width": 0.8}),
     ("cplane_spacing=2m", {"cplane_spacing": 2.0}), ("conventional", {"method": "conventional"}),
 ]
+#: The converged image the 8-bit differences are taken against: finer than every swept setting
+#: (its own errors against the references are printed with the table).
+CONVERGED = {"N1": 19, "Nc": 7, "N2": 13, "N3": 21, "supersample": 6}
 
 
 def main():
@@ -67,7 +73,8 @@ def main():
     print(f"references: {len(pts)} points, {time.perf_counter() - t0:.1f} s ({caster.backend})", flush=True)
     rows, data = [], {}
     rows_px, cols_px = np.divmod(vis.pixels[pick], cam.width)
-    for name, cfg in SETTINGS:
+    converged_png = None
+    for name, cfg in [("converged", CONVERGED)] + SETTINGS:
         # time: a whole render of the view; errors: its pixels at the sampled points
         box, options = options_from_config(cfg)
         t = time.perf_counter()
@@ -80,23 +87,32 @@ def main():
         rel_sky = (e_sky[ok] - ref_sky[ok]) / ref_sky[ok]
         rel_tot = (e_tot[ok] - ref_total[ok]) / ref_total[ok]
         sun_err = frac - ref_sun
-        rec = {"seconds": seconds, "rms_rel_E_sky": float(np.sqrt(np.mean(rel_sky ** 2))),
+        png = display_image(result.radiance, result.white_radiance).astype(int)
+        if converged_png is None:
+            converged_png = png
+        diff = np.abs(png - converged_png).max(axis=2)
+        rec = {"seconds": seconds, "max_8bit_diff": int(diff.max()), "p99_8bit_diff": float(np.percentile(diff, 99)),
+               "rms_rel_E_sky": float(np.sqrt(np.mean(rel_sky ** 2))),
                "max_rel_E_sky": float(np.abs(rel_sky).max()), "rms_rel_E_total": float(np.sqrt(np.mean(rel_tot ** 2))),
                "rms_sun_fraction": float(np.sqrt(np.mean(sun_err ** 2))), "max_sun_fraction": float(np.abs(sun_err).max()),
                "settings": cfg}
         data[name] = rec
         rows.append([name, f"{seconds:.2f}", f"{100 * rec['rms_rel_E_sky']:.2f}%", f"{100 * rec['max_rel_E_sky']:.1f}%",
-                     f"{100 * rec['rms_rel_E_total']:.2f}%", f"{rec['rms_sun_fraction']:.4f}", f"{rec['max_sun_fraction']:.3f}"])
+                     f"{100 * rec['rms_rel_E_total']:.2f}%", f"{rec['rms_sun_fraction']:.4f}", f"{rec['max_sun_fraction']:.3f}",
+                     str(rec["max_8bit_diff"]), f"{rec['p99_8bit_diff']:.0f}"])
         print(rows[-1], flush=True)
-    names = list(data)
+    names = [n for n in data if n != "converged"]
     front = [a for a in names if not any(data[b]["seconds"] <= data[a]["seconds"] and data[b]["rms_rel_E_sky"] <= data[a]["rms_rel_E_sky"]
                                          and (data[b]["seconds"], data[b]["rms_rel_E_sky"]) != (data[a]["seconds"], data[a]["rms_rel_E_sky"])
                                          for b in names)]
     for r in rows:
         r.append("yes" if r[0] in front else "")
+    conv = rows.pop(0)
     md = (f"Default scene, {len(pts)} visible points ({args.width}x{args.height} view), references to 0.1% ({caster.backend})\n\n"
           + markdown(["setting", "time (s)", "RMS rel E_sky", "max rel E_sky", "RMS rel E_total", "RMS sun fraction",
-                      "max sun fraction", "Pareto"], rows)
+                      "max sun fraction", "max 8-bit diff", "99th pct 8-bit diff", "Pareto"], rows)
+          + f"\n\n8-bit differences against the converged image ({CONVERGED}: {conv[1]} s, RMS rel E_sky {conv[2]}, "
+            f"RMS sun fraction {conv[5]} against the references)."
           + f"\n\ndraft is {data['default']['seconds'] / data['draft']['seconds']:.1f}x faster than default.")
     print(md)
     try:
