@@ -5,8 +5,8 @@ pixels of sampled points: visible surface points of the default scene (a random 
 a third as many in penumbra).
 Reference per point: `lumiscape.reference` (Embree ray casting, stratified, to 0.1% standard
 error) over the same corrected sky radiance and sun disc. For each setting: time of the
-irradiance passes, RMS and max relative error of E_sky and E_total, RMS and max absolute error
-of the sun's visible fraction. Prints a table, writes Markdown/JSON and error-against-time on
+irradiance passes, RMS and max relative error of E_sky, E_sun (where the sun shines) and
+E_total, RMS and max absolute error of the sun's visible fraction. Prints a table, writes Markdown/JSON and error-against-time on
 log axes (PNG) with the Pareto front marked, and the largest (and 99th-percentile) 8-bit pixel
 difference of each setting's PNG against a converged image (a setting finer than all swept ones,
 whose own error against the references is printed beside it).
@@ -29,10 +29,13 @@ from lumiscape.visible import extract_visible_surfaces
 
 SETTINGS = [
     ("point_stride=2", {"point_stride": 2}), ("point_stride=3", {"point_stride": 3}),
+    ("point_stride=2 loose", {"point_stride": 2, "interpolation": "loose"}),
+    ("small_node_factor=16", {"small_node_factor": 16.0}), ("small_node_factor=32", {"small_node_factor": 32.0}),
     ("draft", QUALITY_PRESETS["draft"]),
     ("default", QUALITY_PRESETS["default"]),
     ("accurate", QUALITY_PRESETS["accurate"]),
-    ("N1=7", {"N1": 7}), ("N1=15", {"N1": 15, "Nc": 5}), ("N2=5", {"N2": 5}), ("N2=1", {"N2": 1}),
+    ("N1=7", {"N1": 7}), ("N1=15", {"N1": 15, "Nc": 5}), ("Nc=1", {"Nc": 1}), ("Nc=5", {"Nc": 5}),
+    ("N2=5", {"N2": 5}), ("N2=1", {"N2": 1}),
     ("N3=5", {"N3": 5}), ("N3=15", {"N3": 15}), ("supersample=1", {"supersample": 1}),
     ("supersample=4", {"supersample": 4}), ("small_node=off", {"small_node": False}),
     ("side_rule=uniform", {"side_rule": "uniform"}), ("box_half_width=0.8", {"box_half_width": 0.8}),
@@ -41,6 +44,7 @@ SETTINGS = [
 #: The converged image the 8-bit differences are taken against: finer than every swept setting
 #: (its own errors against the references are printed with the table).
 CONVERGED = {"N1": 19, "Nc": 7, "N2": 13, "N3": 21, "supersample": 6}
+ROUNDS = 3
 
 
 def main():
@@ -69,7 +73,8 @@ def main():
     s = illum0.sun.direction
     ref_sun = np.array([float(sun_reference(caster, s, illum0.sun.angular_radius, p + lift * n, rel_tol=2e-3, seed=k).value)
                         if n @ s > 0 else 0.0 for k, (p, n) in enumerate(zip(pts, nrm))])
-    ref_total = ref_sky + ref_sun * illum0.direct_normal.sum() * np.clip(nrm @ s, 0, None)
+    ref_e_sun = ref_sun * illum0.direct_normal.sum() * np.clip(nrm @ s, 0, None)
+    ref_total = ref_sky + ref_e_sun
     print(f"references: {len(pts)} points, {time.perf_counter() - t0:.1f} s ({caster.backend})", flush=True)
     rows, data = [], {}
     rows_px, cols_px = np.divmod(vis.pixels[pick], cam.width)
@@ -83,25 +88,40 @@ def main():
         e_sky = result.E_sky[rows_px, cols_px]
         e_tot = e_sky + result.E_sun[rows_px, cols_px]
         frac = result.sun_fraction[rows_px, cols_px]
+        e_sun = result.E_sun[rows_px, cols_px]
         ok = ref_sky > 1e-6 * ref_sky.max()
+        lit = ref_e_sun > 1e-3 * ref_e_sun.max()  # the sun's relative error where it shines
         rel_sky = (e_sky[ok] - ref_sky[ok]) / ref_sky[ok]
+        rel_sun = (e_sun[lit] - ref_e_sun[lit]) / ref_e_sun[lit]
         rel_tot = (e_tot[ok] - ref_total[ok]) / ref_total[ok]
         sun_err = frac - ref_sun
         png = display_image(result.radiance, result.white_radiance).astype(int)
         if converged_png is None:
             converged_png = png
         diff = np.abs(png - converged_png).max(axis=2)
-        rec = {"seconds": seconds, "max_8bit_diff": int(diff.max()), "p99_8bit_diff": float(np.percentile(diff, 99)),
-               "rms_rel_E_sky": float(np.sqrt(np.mean(rel_sky ** 2))),
-               "max_rel_E_sky": float(np.abs(rel_sky).max()), "rms_rel_E_total": float(np.sqrt(np.mean(rel_tot ** 2))),
-               "rms_sun_fraction": float(np.sqrt(np.mean(sun_err ** 2))), "max_sun_fraction": float(np.abs(sun_err).max()),
-               "settings": cfg}
+        rms = lambda x: float(np.sqrt(np.mean(x ** 2)))  # noqa: E731
+        rec = {"seconds": seconds, "rms_rel_E_sky": rms(rel_sky), "max_rel_E_sky": float(np.abs(rel_sky).max()),
+               "rms_rel_E_sun": rms(rel_sun), "max_rel_E_sun": float(np.abs(rel_sun).max()),
+               "rms_rel_E_total": rms(rel_tot), "max_rel_E_total": float(np.abs(rel_tot).max()),
+               "rms_sun_fraction": rms(sun_err), "max_sun_fraction": float(np.abs(sun_err).max()),
+               "max_8bit_diff": int(diff.max()), "p99_8bit_diff": float(np.percentile(diff, 99)), "settings": cfg}
         data[name] = rec
-        rows.append([name, f"{seconds:.2f}", f"{100 * rec['rms_rel_E_sky']:.2f}%", f"{100 * rec['max_rel_E_sky']:.1f}%",
-                     f"{100 * rec['rms_rel_E_total']:.2f}%", f"{rec['rms_sun_fraction']:.4f}", f"{rec['max_sun_fraction']:.3f}",
+        pct = lambda v, d=2: f"{100 * v:.{d}f}%"  # noqa: E731
+        rows.append([name, f"{seconds:.2f}", pct(rec["rms_rel_E_sky"]), pct(rec["max_rel_E_sky"], 1),
+                     pct(rec["rms_rel_E_sun"]), pct(rec["max_rel_E_sun"], 1), pct(rec["rms_rel_E_total"]),
+                     pct(rec["max_rel_E_total"], 1), f"{rec['rms_sun_fraction']:.4f}", f"{rec['max_sun_fraction']:.3f}",
                      str(rec["max_8bit_diff"]), f"{rec['p99_8bit_diff']:.0f}"])
         print(rows[-1], flush=True)
-    names = [n for n in data if n != "converged"]
+    # the presets' speed ratio, robust to a shared machine's noise: interleaved rounds, fastest each
+    preset_best = {k: np.inf for k in ("draft", "default", "accurate")}
+    for _ in range(ROUNDS):
+        for k in preset_best:
+            box, options = options_from_config(QUALITY_PRESETS[k])
+            t = time.perf_counter()
+            render(gl, scene, cam, box, options)
+            preset_best[k] = min(preset_best[k], time.perf_counter() - t)
+    data["preset_seconds_best_of_rounds"] = preset_best
+    names = [n for n in data if n not in ("converged", "preset_seconds_best_of_rounds")]
     front = [a for a in names if not any(data[b]["seconds"] <= data[a]["seconds"] and data[b]["rms_rel_E_sky"] <= data[a]["rms_rel_E_sky"]
                                          and (data[b]["seconds"], data[b]["rms_rel_E_sky"]) != (data[a]["seconds"], data[a]["rms_rel_E_sky"])
                                          for b in names)]
@@ -109,11 +129,14 @@ def main():
         r.append("yes" if r[0] in front else "")
     conv = rows.pop(0)
     md = (f"Default scene, {len(pts)} visible points ({args.width}x{args.height} view), references to 0.1% ({caster.backend})\n\n"
-          + markdown(["setting", "time (s)", "RMS rel E_sky", "max rel E_sky", "RMS rel E_total", "RMS sun fraction",
-                      "max sun fraction", "max 8-bit diff", "99th pct 8-bit diff", "Pareto"], rows)
+          + markdown(["setting", "time (s)", "RMS rel E_sky", "max rel E_sky", "RMS rel E_sun", "max rel E_sun",
+                      "RMS rel E_total", "max rel E_total", "RMS sun fraction", "max sun fraction", "max 8-bit diff",
+                      "99th pct 8-bit diff", "Pareto"], rows)
           + f"\n\n8-bit differences against the converged image ({CONVERGED}: {conv[1]} s, RMS rel E_sky {conv[2]}, "
-            f"RMS sun fraction {conv[5]} against the references)."
-          + f"\n\ndraft is {data['default']['seconds'] / data['draft']['seconds']:.1f}x faster than default.")
+            f"RMS sun fraction {conv[8]} against the references)."
+          + f"\n\nPresets, fastest of {ROUNDS} interleaved renders each: "
+          + ", ".join(f"{k} {v:.2f} s" for k, v in preset_best.items())
+          + f"; draft is {preset_best['default'] / preset_best['draft']:.1f}x faster than default (target 4x).")
     print(md)
     try:
         import matplotlib

@@ -34,6 +34,7 @@ def main():
     ap.add_argument("--full", action="store_true", help="100 x 100 receivers at 10-minute steps")
     ap.add_argument("--gl", default=None)
     ap.add_argument("--quality", default=None, choices=("draft", "default", "accurate"))
+    ap.add_argument("--scaling-only", action="store_true", help="only the pinned 1- and 2-worker runs")
     args = ap.parse_args()
     if args.full:
         args.grid, args.step = 100, "10min"
@@ -74,6 +75,8 @@ def main():
         ("Dask, 2 workers, unpinned", "1 each", lambda: on_cluster(2, 1)),
         (f"Dask, 1 worker, {cores} threads", str(cores), lambda: on_cluster(1, cores)),
     ]
+    if args.scaling_only:
+        configs = configs[1:3]
     rows, data, reference = [], {}, None
     for name, threads, run in configs:
         seconds, r = run()
@@ -85,10 +88,10 @@ def main():
         rows.append([name, threads, f"{seconds:.1f}", f"{tasks / seconds:.3f}", "yes" if same else "NO"])
         print(rows[-1], flush=True)
     one, two = data["Dask, 1 worker"], data["Dask, 2 workers"]
-    plain = data["plain, one process (no Dask)"]
+    plain = data.get("plain, one process (no Dask)")
     best_name = max((k for k in data if k.startswith("Dask")), key=lambda k: data[k]["tasks_per_s"])
     scaling = two["tasks_per_s"] / one["tasks_per_s"]
-    versus_plain = data[best_name]["tasks_per_s"] / plain["tasks_per_s"]
+    versus_plain = data[best_name]["tasks_per_s"] / plain["tasks_per_s"] if plain else float("nan")
     summary = {"scaling_2_over_1_worker": scaling, "best_dask": best_name, "best_dask_over_plain": versus_plain,
                "receivers": len(grid.points), "steps": len(window.times), "step": args.step}
     data["summary"] = summary
@@ -98,7 +101,7 @@ def main():
           + f"\n\n2 workers / 1 worker (one thread each): {scaling:.2f}x (target >= 1.7x)\n"
           f"best Dask configuration ({best_name}) / plain process: {versus_plain:.2f}x")
     print(md)
-    save("study", md, data)
+    save(f"study_{len(grid.points)}x{len(window.times)}", md, data)
 
 
 def _timed(fn):

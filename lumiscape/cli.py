@@ -367,8 +367,9 @@ def cmd_season(args):
 
     write_image(folder / "sheet.png", sheet(frames, picks, white), ["R", "G", "B"], oiio.UINT8)
     rows = colour_table(frames, picks, white)
-    lines = ["point,date,time,P,r,g,b,blue_over_red,lux"] + [
-        f"{r['point']},{r['date']},{r['time']},{r['P']},{r['r']},{r['g']},{r['b']},{r['blue_over_red']:.4f},{r['lux']:.1f}"
+    lines = ["point,date,time,P,r,g,b,blue_over_red,blue_excess,lux"] + [
+        f"{r['point']},{r['date']},{r['time']},{r['P']},{r['r']},{r['g']},{r['b']},{r['blue_over_red']:.4f},"
+        f"{r['blue_excess']},{r['lux']:.1f}"
         for r in rows]
     with atomic_path(folder / "colours.csv") as tmp:
         Path(tmp).write_text("\n".join(lines) + "\n")
@@ -376,7 +377,8 @@ def cmd_season(args):
         print(f"{fr.date.isoformat()} {fr.time.strftime('%H:%M:%S%z')} altitude {fr.altitude_deg:.3f} deg, "
               f"azimuth {fr.azimuth_deg:.1f} deg, P {fr.P:.3f}")
     for r in rows:
-        print(f"  {r['point']:<7} {r['date']}  rgb {r['r']:3d} {r['g']:3d} {r['b']:3d}  blue/red {r['blue_over_red']:.3f}  {r['lux']:9.0f} lx")
+        print(f"  {r['point']:<7} {r['date']}  rgb {r['r']:3d} {r['g']:3d} {r['b']:3d}  blue/red {r['blue_over_red']:.3f}"
+              f"  b-r {r['blue_excess']:+4d}  {r['lux']:9.0f} lx")
     gl.release()
     return 0
 

@@ -516,7 +516,8 @@ class CandidateSelector:
                 centre = self.node_centre[nodes]
                 nearest = np.clip(centre, g_lo[g], g_hi[g])
                 l_or = np.linalg.norm(centre - nearest, axis=1)
-                replace = ((self.corner_element_solid_angle[g_vol[g]] > small_node_bound(self.diagonal[nodes], l_or))
+                threshold = self.options.small_node_factor * self.corner_element_solid_angle[g_vol[g]]
+                replace = ((threshold > small_node_bound(self.diagonal[nodes], l_or))
                            & (self.subtree_triangles[nodes] > 12))  # a box only where it draws less
                 out_pg.append(g[replace])
                 out_pn.append(nodes[replace])

@@ -2,41 +2,56 @@
 
 With ``render.point_stride = s`` the occlusion passes run at every s-th pixel in each direction
 ("anchors"). Every other visible pixel inside a cell of four anchors is interpolated
-bilinearly from them when the cell is uniform:
+bilinearly from them when the cell is uniform; ``render.interpolation`` picks the rule:
 
+``strict`` (the default):
 - all four anchors see geometry, lie on the same object, and their normals agree with the
   pixel's within 2 deg (so the cell spans no edge or crease);
 - their sun visible fractions are all 1 or all 0 (no shadow edge crosses the cell);
 - their total irradiance agrees within 5% of the largest (no sky-light gradient to miss).
 
-Every other pixel is refined: computed by the passes like an anchor. The rule is conservative
-for shadow edges a cell's corners can see, and its error is measured by benchmarks/accuracy.py
-like any other setting. Units follow `pipeline.PointLighting`.
+``loose`` (the draft preset): the anchors may lie on other objects, normals may differ from
+the pixel's by up to 30 deg and totals by 20%; shadow edges are still refined.
+
+Either way the sun's term of an interpolated pixel is recomputed with its own normal from the
+interpolated visible fraction (exactly 0 or 1 in a uniform cell), so it is exact across
+creases; only the skylight is interpolated. Every other pixel is refined: computed by the
+passes like an anchor. The rules are conservative for shadow edges a cell's corners can see,
+and their error is measured by benchmarks/accuracy.py like any other setting. Units follow
+`pipeline.PointLighting`.
 """
 from __future__ import annotations
 
 import numpy as np
 
-NORMAL_COS = np.cos(np.radians(2.0))
-IRRADIANCE_TOLERANCE = 0.05
+#: rule -> (same object required, largest normal angle deg, irradiance tolerance)
+RULES = {"strict": (True, 2.0, 0.05), "loose": (False, 30.0, 0.20)}
+INTERPOLATION_RULES = tuple(RULES)
+NORMAL_COS = np.cos(np.radians(RULES["strict"][1]))
+IRRADIANCE_TOLERANCE = RULES["strict"][2]
 
 
-def refinement_mask(anchor_ok, same_object, normal_cos, fractions, totals):
+def refinement_mask(anchor_ok, same_object, normal_cos, fractions, totals, rule="strict"):
     """(n,) bool: which in-cell pixels may be interpolated (see the module docstring).
 
     anchor_ok, same_object: (n,) bool; normal_cos: (n, 4) cosines between the pixel's normal and
     its anchors'; fractions, totals: (n, 4) the anchors' sun fractions and E_total sums.
     """
+    need_same, angle, tolerance = RULES[rule]
     shadow_uniform = np.all(fractions >= 1.0, axis=1) | np.all(fractions <= 0.0, axis=1)
     spread = totals.max(axis=1) - totals.min(axis=1)
-    smooth = spread <= IRRADIANCE_TOLERANCE * np.maximum(totals.max(axis=1), 1e-30)
-    return anchor_ok & same_object & np.all(normal_cos >= NORMAL_COS, axis=1) & shadow_uniform & smooth
+    smooth = spread <= tolerance * np.maximum(totals.max(axis=1), 1e-30)
+    same = same_object if need_same else True
+    return anchor_ok & same & np.all(normal_cos >= np.cos(np.radians(angle)), axis=1) & shadow_uniform & smooth
 
 
-def sparse_lighting(vis, camera, stride, lighting, scene):
+def sparse_lighting(vis, camera, stride, lighting, scene, sun_term=None, rule="strict"):
     """PointLighting for every visible point of `vis` from anchors every `stride` pixels.
 
     lighting(indices) -> (PointLighting, candidates) lights the given visible points.
+    sun_term(indices, fraction (m,)) -> E_sun (m, 3): the direct irradiance of those points
+    with their own normals, zeroing in place the fraction of those turned from the sun (None:
+    the sun's term is interpolated too).
     """
     from .pipeline import PointLighting
 
@@ -74,7 +89,7 @@ def sparse_lighting(vis, camera, stride, lighting, scene):
     same = np.all(obj[safe] == obj[rest][:, None], axis=1)
     ncos = np.einsum("nk,nck->nc", vis.normals[rest], vis.normals[safe])
     totals = (E_sky[safe] + E_sun[safe]).sum(axis=2)
-    interp = refinement_mask(ok, same, ncos, frac[safe], totals)
+    interp = refinement_mask(ok, same, ncos, frac[safe], totals, rule)
     # bilinear weights inside the cell
     ty = np.where(r1 > r0, (r - r0) / np.maximum(r1 - r0, 1), 0.0)
     tx = np.where(c1 > c0, (c - c0) / np.maximum(c1 - c0, 1), 0.0)
@@ -83,6 +98,10 @@ def sparse_lighting(vis, camera, stride, lighting, scene):
     E_sky[idx] = np.einsum("nc,nck->nk", wi, E_sky[ci])
     E_sun[idx] = np.einsum("nc,nck->nk", wi, E_sun[ci])
     frac[idx] = np.einsum("nc,nc->n", wi, frac[ci])
+    if sun_term is not None and len(idx):
+        f = frac[idx]
+        E_sun[idx] = sun_term(idx, f)  # may zero the fraction of faces turned from the sun
+        frac[idx] = f
     if spec is not None:
         spec[idx] = np.einsum("nc,nck->nk", wi, spec[ci])
     refine = rest[~interp]

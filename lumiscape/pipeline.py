@@ -14,6 +14,7 @@ import numpy as np
 from .camera import Camera
 from .effects import parse_forced, plan_effects
 from .errors import InputError, require_range
+from .interpolation import INTERPOLATION_RULES
 from .illuminance import SEEN_COSINE, illuminance_lux, sky_irradiance, sun_irradiance, sun_visible_fraction
 from .lighting import Illumination, build_illumination
 from .occlusion import OcclusionRenderer, lift_offset
@@ -37,6 +38,9 @@ class RenderOptions:
     supersample: coverage pixels per element side (1 = the paper's 0/1 H_i; the default 2
     measured 2.6x more accurate for 3-11% more time, benchmarks/accuracy.py).
     behind_surface, small_node, cplanes: the three reductions of §4, each switchable.
+    small_node_factor: eq. 2 fires when ``l_R^2 / l_OR^2 < factor * dS`` (1 = the paper; the
+    draft preset's 32 draws many more nodes as their boxes: faster, darker skylight).
+    point_stride, interpolation: sparse calculation points and their rule (`interpolation`).
     cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
     """
 
@@ -51,15 +55,24 @@ class RenderOptions:
     cplane_spacing: float = 0.0
     forced_effects: dict = field(default_factory=dict)
     point_stride: int = 1
+    interpolation: str = "strict"
+    small_node_factor: float = 1.0
 
 
 #: Named settings taken from the accuracy benchmark's Pareto front (benchmarks/accuracy.py);
 #: `--quality NAME` applies one, and scene values and `--set` override it.
 QUALITY_PRESETS = {
-    "draft": {"N1": 7, "Nc": 1, "N2": 5, "N3": 5, "supersample": 1},
+    "draft": {"N1": 5, "Nc": 1, "N2": 3, "N3": 5, "supersample": 1, "small_node_factor": 32.0},
     "default": {"N1": 11, "Nc": 3, "N2": 9, "N3": 9, "supersample": 2},
     "accurate": {"N1": 15, "Nc": 5, "N2": 11, "N3": 15, "supersample": 4},
 }
+
+
+def _choice(cfg, key, default, allowed):
+    value = cfg.get(key, default)
+    if value not in allowed:
+        raise InputError(f"render.{key} = {value!r}: expected one of {', '.join(allowed)}")
+    return value
 
 
 def _flag(cfg, key, default):
@@ -89,7 +102,9 @@ def options_from_config(cfg: dict, method=None):
         cplanes=_flag(cfg, "cplanes", True),
         cplane_spacing=require_range("render.cplane_spacing", cfg.get("cplane_spacing", 0.0), 0.0, 1e6),
         forced_effects=parse_forced(cfg),
-        point_stride=require_range("render.point_stride", cfg.get("point_stride", 1), 1, 16, integer=True))
+        point_stride=require_range("render.point_stride", cfg.get("point_stride", 1), 1, 16, integer=True),
+        interpolation=_choice(cfg, "interpolation", "strict", INTERPOLATION_RULES),
+        small_node_factor=require_range("render.small_node_factor", cfg.get("small_node_factor", 1.0), 1.0, 1e4))
     return box, opts
 
 
@@ -267,7 +282,8 @@ def _move_candidate_time(timings, candidates, row):
 @dataclass
 class RenderResult:
     """Images (H, W, ...) rows top to bottom: radiance (3 channels, W m^-2 sr^-1), broadband
-    E_sky, E_sun (W/m^2), sun_fraction, illuminance_lux; stats: Table 1 timings and counts."""
+    E_sky, E_sun (W/m^2), sun_fraction, illuminance_lux; stats: Table 1 timings and counts;
+    irradiance_rgb (H, W, 3): E_sky + E_sun per channel (the light's colour, W/m^2)."""
 
     radiance: np.ndarray
     E_sky: np.ndarray
@@ -277,6 +293,7 @@ class RenderResult:
     white_radiance: float
     stats: dict
     illumination: Illumination
+    irradiance_rgb: np.ndarray | None = None
 
 
 def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: RenderOptions, quiet=True,
@@ -297,14 +314,19 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     mirror = reflect(to_camera, vis.normals)
     plan = plan_effects(scene, illum, options.forced_effects, bool((ks > 0).any()))
     specular = ks > 0 if not options.forced_effects.get("specular") else np.ones(len(ks), bool)
+    shared = {"index": culling_index}
+
     def lighting(sel):
-        """Light the visible points `sel` (indices into vis.points)."""
+        """Light the visible points `sel` (indices into vis.points); sparse points call it twice,
+        and both calls share one culling index (it depends on the sun, not on the points)."""
         candidates = None
-        index = culling_index
         if options.method == "proposed" and scene.n_polygons:
-            from .culling import CandidateSelector
+            from .culling import CandidateSelector, CullingIndex
 
             with timings("candidate_limitation"):
+                if shared["index"] is None:
+                    shared["index"] = CullingIndex(scene, illum.box, options)
+                index = shared["index"]
                 candidates = CandidateSelector(scene, illum.box, options, vis.points[sel], vis.normals[sel],
                                                vis.primitive.ravel()[vis.pixels][sel], index=index)
             candidates.booked = candidates.seconds
@@ -316,7 +338,18 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     if options.point_stride > 1 and len(vis.pixels):
         from .interpolation import sparse_lighting
 
-        lit, candidates = sparse_lighting(vis, camera, options.point_stride, lighting, scene)
+        def sun_term(sel, fraction):
+            """E_sun with each pixel's own normal; a face turned from the sun gets no sun (and
+            its fraction becomes 0, as a computed point's would)."""
+            n = vis.normals[sel]
+            facing = n @ illum.sun.direction > SEEN_COSINE
+            fraction *= facing
+            if not plan.runs("direct_light"):
+                return np.zeros((len(sel), 3))
+            return sun_irradiance(illum.direct_normal, illum.sun.direction, n, fraction[:, None])
+
+        lit, candidates = sparse_lighting(vis, camera, options.point_stride, lighting, scene, sun_term,
+                                          options.interpolation)
     else:
         lit, candidates = lighting(np.arange(len(vis.points)))
     with timings("other"):
@@ -345,8 +378,11 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     if candidates is not None:
         counts.update(candidates.counts)
     stats = {"timings": dict(timings), "counts": counts, "effects": effects, "method": options.method, "gl": gl.info()}
+    irradiance_rgb = np.zeros((H * W, 3))
+    irradiance_rgb[vis.pixels] = lit.E_sky + lit.E_sun
     return RenderResult(radiance.reshape(H, W, 3), layers["E_sky"], layers["E_sun"], layers["sun_fraction"],
-                        layers["illuminance_lux"], illum.horizontal_global() / np.pi, stats, illum)
+                        layers["illuminance_lux"], illum.horizontal_global() / np.pi, stats, illum,
+                        irradiance_rgb.reshape(H, W, 3))
 
 
 def path_cameras(scene, width=None, height=None) -> list:

@@ -31,7 +31,7 @@ KNOWN_KEYS = {
     "camera": {"position", "look_at", "up", "fov_deg", "width", "height", "path"},
     "render": {"N1", "Nc", "N2", "N3", "box_half_width", "side_rule", "subcells", "supersample",
                "method", "limb_darkening", "exposure", "ground_albedo", "behind_surface", "small_node",
-               "cplanes", "cplane_spacing", "framebuffer_size", "effects", "point_stride"},
+               "cplanes", "cplane_spacing", "framebuffer_size", "effects", "point_stride", "interpolation", "small_node_factor"},
     "generate": {"kind", "polygons", "seed", "extent"},
     "material": {"name", "diffuse", "specular", "shininess"},
     "object": {"name", "mesh", "primitive", "size", "vertices", "triangles", "group", "material",

@@ -48,6 +48,8 @@ def bouguer_direct_normal(I0, P, altitude_deg):
     s = np.sin(np.radians(altitude_deg))
     if s <= 0:
         return 0.0
+    if s < 1e-9:  # an air mass beyond 1e9: the beam is gone (1 / s would overflow)
+        return float(I0) if P >= 1.0 else 0.0
     return float(I0 * P ** (1.0 / s))
 
 

@@ -95,14 +95,22 @@ def sheet(frames, picks, white):
 
 
 def colour_table(frames, picks, white):
-    """Rows (point, date, r8, g8, b8, blue ratio, lux) of the sampled display colours."""
+    """Rows (point, date, r8, g8, b8, blue ratio, blue excess, lux) of the sampled display colours.
+
+    blue_over_red: the linear blue/red ratio of the light falling on the point (its
+    chromaticity; fixed for skylight alone); blue_excess: b8 - r8 of that light on a white
+    Lambertian surface at the common exposure, how much bluer it looks whatever the material.
+    """
     rows = []
     for fr in frames:
         img = display_image(fr.result.radiance, white)
+        light = display_image(fr.result.irradiance_rgb / np.pi, white).astype(int)  # on white paper
         for name, (r, c) in picks.items():
             rgb = img[r, c].astype(int)
             rows.append({"point": name, "date": fr.date.isoformat(), "time": fr.time.strftime("%H:%M"),
                          "P": round(fr.P, 3), "r": int(rgb[0]), "g": int(rgb[1]), "b": int(rgb[2]),
-                         "blue_over_red": float(fr.result.radiance[r, c, 2] / max(fr.result.radiance[r, c, 0], 1e-30)),
+                         "blue_over_red": float(fr.result.irradiance_rgb[r, c, 2]
+                                                / max(fr.result.irradiance_rgb[r, c, 0], 1e-30)),
+                         "blue_excess": int(light[r, c, 2] - light[r, c, 0]),
                          "lux": float(fr.result.illuminance_lux[r, c])})
     return rows

@@ -31,6 +31,8 @@ CASES = {
     "wrong_type": (HEAD + "[render]\nN1 = 'eleven'\n", "render.N1"),
     "latitude": (HEAD.replace("35.0", "135.0", 1), "latitude"),
     "N1_even": (HEAD + "[render]\nN1 = 10\n", "render.N1"),
+    "interpolation": (HEAD + "[render]\ninterpolation = 'smooth'\n", "render.interpolation"),
+    "small_node_factor": (HEAD + "[render]\nsmall_node_factor = 0.5\n", "render.small_node_factor"),
     "Nc_ge_N1": (HEAD + "[render]\nN1 = 5\nNc = 5\n", "render.Nc"),
     "negative_reflectance": (HEAD + "[[material]]\nname='m'\ndiffuse=[-0.1, 0.5, 0.5]\n", "diffuse"),
     "reflectance_above_1": (HEAD + "[[material]]\nname='m'\ndiffuse=[0.5, 1.5, 0.5]\n", "diffuse"),

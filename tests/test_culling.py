@@ -177,3 +177,17 @@ def test_skipped_sun_passes_are_never_wrong(gl, seed):
     hidden = proposed.counts["sun_passes_skipped_hidden"]
     assert 0 < skipped and 0 < hidden and skipped + hidden < 300
     assert np.array_equal(conventional.sun_fraction, proposed.sun_fraction)
+
+
+@pytest.mark.gl
+def test_small_node_factor_draws_fewer_triangles_and_one_is_the_paper(gl):
+    from lumiscape.scene import load_scene
+
+    scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "default.toml", ["generate.polygons=3000"])
+    cam = Camera.from_config(scene.section("camera"), 24, 18)
+    base = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1))
+    paper = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1, small_node_factor=1.0))
+    coarse = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1, small_node_factor=16.0))
+    assert np.array_equal(base.E_sky, paper.E_sky)
+    assert coarse.stats["counts"]["sky_triangle_tiles"] < base.stats["counts"]["sky_triangle_tiles"]
+    assert coarse.stats["counts"]["small_node_elements"] >= base.stats["counts"]["small_node_elements"]

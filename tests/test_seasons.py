@@ -35,13 +35,20 @@ def test_season_sheet_and_colours(tmp_path, capsys, gl_backend):
     for name in ("sheet.png", "colours.csv", "season_2026-01-21.png", "season_2026-07-21.png", "season_2026-04-21.png"):
         assert (out / name).stat().st_size > 0
     rows = [r.split(",") for r in (out / "colours.csv").read_text().strip().splitlines()[1:]]
-    lux = {(r[0], r[1]): float(r[8]) for r in rows}
+    lux = {(r[0], r[1]): float(r[9]) for r in rows}
+    ratio = {(r[0], r[1]): float(r[7]) for r in rows}
+    excess = {(r[0], r[1]): int(r[8]) for r in rows}
+    dates = ("2026-01-21", "2026-04-21", "2026-07-21")
     for point in {r[0] for r in rows}:
-        jan, apr, jul = (lux[(point, d)] for d in ("2026-01-21", "2026-04-21", "2026-07-21"))
+        jan, apr, jul = (lux[(point, d)] for d in dates)
         if point.startswith("sun"):
             assert jan > apr > jul  # a larger direct share in winter: sunlit points brighter
+            j, a, u = (ratio[(point, d)] for d in dates)
+            assert j < a < u  # ... and whiter (less blue light for the same red) in winter
         else:
             assert jan < apr < jul  # shade brighter in summer (more skylight)
+            j, a, u = (excess[(point, d)] for d in dates)
+            assert j <= a <= u and j < u  # ... and, at one exposure, bluer to the eye
 
 
 def test_season_bad_date(tmp_path, capsys):
