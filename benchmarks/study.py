@@ -12,6 +12,7 @@ Each configuration computes every step afresh (no cache) and all must give ident
 
     python benchmarks/study.py                 # 20 x 20 grid, 30-minute steps (a few minutes)
     python benchmarks/study.py --full          # the issue's 100 x 100 grid, 10-minute steps (hours here)
+    python benchmarks/study.py --grid 100 --step 2h --scaling-only   # that grid, 5 steps (15 min here)
 """
 import argparse
 import datetime as dt
@@ -99,7 +100,8 @@ def main():
           f"+ the sky factor, {cores} cores\n\n"
           + markdown(["configuration", "rasteriser threads", "time (s)", "tasks/s", "same numbers"], rows)
           + f"\n\n2 workers / 1 worker (one thread each): {scaling:.2f}x (target >= 1.7x)\n"
-          f"best Dask configuration ({best_name}) / plain process: {versus_plain:.2f}x")
+          + (f"best Dask configuration ({best_name}) / plain process: {versus_plain:.2f}x" if plain else
+             "plain process: not run (--scaling-only)"))
     print(md)
     save(f"study_{len(grid.points)}x{len(window.times)}", md, data)
 
