@@ -61,7 +61,7 @@ def main():
         with Client(cluster) as client:
             client.wait_for_workers(n)
             if pin:  # worker k on core k: each worker's threads share one core
-                for k, address in enumerate(sorted(client.scheduler_info(n_workers=-1)["workers"])):
+                for k, address in enumerate(sorted(client.nthreads())):
                     client.run(pin_worker_threads, [k % cores], workers=[address])
             t0 = time.perf_counter()
             r = study().run(client=client)

@@ -394,7 +394,7 @@ class Study:
             client, cluster = connect(workers, scheduler)
         try:
             stats["executor"] = "dask"
-            stats["workers"] = len(client.scheduler_info(n_workers=-1)["workers"]) if hasattr(client, "scheduler_info") else None
+            stats["workers"] = len(client.nthreads())
             scene_f, setup_f = client.scatter([self.scene, self.setup], broadcast=True, hash=False)
 
             def submit(task, attempt):
