@@ -48,9 +48,7 @@ def build_parser():
     r.add_argument("--stats", help="write Table 1 timings and counts to this JSON file")
     i = sub.add_parser("irradiance", help="sky and sun irradiance at points from a CSV")
     _common(i)
-    where = i.add_mutually_exclusive_group(required=True)
-    where.add_argument("--points", help="CSV with header x,y,z,nx,ny,nz (world metres)")
-    where.add_argument("--grid", help="ground:X0,Y0,X1,Y1,NX,NY[,Z] or facade:X0,Y0,X1,Y1,Z0,Z1,NU,NV")
+    _receiver_args(i)
     i.add_argument("--map", help="with --grid: also write a false-colour PNG of the illuminance in lux")
     i.add_argument("-o", "--output", help="output CSV (default: standard output)")
     i.add_argument("--stats", help="write timings and counts to this JSON file")
@@ -72,9 +70,7 @@ def build_parser():
     se.add_argument("--afternoon", action="store_true", help="match the altitude in the afternoon (default: morning)")
     st = sub.add_parser("study", help="shadow-hours, daily irradiation and sky factor over a time window (Dask)")
     _common(st)
-    where = st.add_mutually_exclusive_group(required=True)
-    where.add_argument("--points", help="CSV with header x,y,z,nx,ny,nz (world metres)")
-    where.add_argument("--grid", help="ground:X0,Y0,X1,Y1,NX,NY[,Z] or facade:X0,Y0,X1,Y1,Z0,Z1,NU,NV")
+    _receiver_args(st)
     st.add_argument("--date", help="YYYY-MM-DD (default: the scene's date)")
     st.add_argument("--from", dest="start", default="00:00", help="first time of day HH:MM (default 00:00)")
     st.add_argument("--to", dest="end", default="24:00", help="last time of day HH:MM (default 24:00)")
@@ -212,6 +208,22 @@ def read_points_csv(path):
     return arr[:, :3], arr[:, 3:] / np.linalg.norm(arr[:, 3:], axis=1, keepdims=True)
 
 
+def _receivers(args):
+    """(points, normals, grid or None) from ``--grid`` or ``--points``."""
+    if args.grid:
+        from .maps import parse_grid
+
+        grid = parse_grid(args.grid)
+        return grid.points, grid.normals, grid
+    return (*read_points_csv(args.points), None)
+
+
+def _receiver_args(p):
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--points", help="CSV with header x,y,z,nx,ny,nz (world metres)")
+    where.add_argument("--grid", help="ground:X0,Y0,X1,Y1,NX,NY[,Z] or facade:X0,Y0,X1,Y1,Z0,Z1,NU,NV")
+
+
 def cmd_irradiance(args):
     from .gl import create_context
     from .output import write_csv
@@ -223,13 +235,7 @@ def cmd_irradiance(args):
     if args.map and not args.grid:
         raise InputError("--map needs --grid (a map is drawn on a grid of receivers)")
     scene, box, options = _load(args)
-    if args.grid:
-        from .maps import parse_grid
-
-        grid = parse_grid(args.grid)
-        points, normals = grid.points, grid.normals
-    else:
-        points, normals = read_points_csv(args.points)
+    points, normals, grid = _receivers(args)
     timings = Timings()
     t0 = time.perf_counter()
     with timings("sky_distribution"):
@@ -408,13 +414,7 @@ def cmd_study(args):
     step = parse_step(args.step)
     start, end = parse_clock(args.start, "--from"), parse_clock(args.end, "--to")
     scene, box, options = _load(args)
-    if args.grid:
-        from .maps import parse_grid
-
-        grid = parse_grid(args.grid)
-        points, normals = grid.points, grid.normals
-    else:
-        points, normals = read_points_csv(args.points)
+    points, normals, grid = _receivers(args)
     try:
         date = dt.date.fromisoformat(args.date) if args.date else scene.time.date()
     except ValueError:

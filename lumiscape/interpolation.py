@@ -27,8 +27,6 @@ import numpy as np
 #: rule -> (same object required, largest normal angle deg, irradiance tolerance)
 RULES = {"strict": (True, 2.0, 0.05), "loose": (False, 30.0, 0.20)}
 INTERPOLATION_RULES = tuple(RULES)
-NORMAL_COS = np.cos(np.radians(RULES["strict"][1]))
-IRRADIANCE_TOLERANCE = RULES["strict"][2]
 
 
 def refinement_mask(anchor_ok, same_object, normal_cos, fractions, totals, rule="strict"):
@@ -49,9 +47,9 @@ def sparse_lighting(vis, camera, stride, lighting, scene, sun_term=None, rule="s
     """PointLighting for every visible point of `vis` from anchors every `stride` pixels.
 
     lighting(indices) -> (PointLighting, candidates) lights the given visible points.
-    sun_term(indices, fraction (m,)) -> E_sun (m, 3): the direct irradiance of those points
-    with their own normals, zeroing in place the fraction of those turned from the sun (None:
-    the sun's term is interpolated too).
+    sun_term(indices, fraction (m,)) -> (E_sun (m, 3), fraction (m,)): the direct irradiance
+    of those points with their own normals, and the fraction with 0 where a face is turned
+    from the sun (None: the sun's term is interpolated too).
     """
     from .pipeline import PointLighting
 
@@ -99,9 +97,7 @@ def sparse_lighting(vis, camera, stride, lighting, scene, sun_term=None, rule="s
     E_sun[idx] = np.einsum("nc,nck->nk", wi, E_sun[ci])
     frac[idx] = np.einsum("nc,nc->n", wi, frac[ci])
     if sun_term is not None and len(idx):
-        f = frac[idx]
-        E_sun[idx] = sun_term(idx, f)  # may zero the fraction of faces turned from the sun
-        frac[idx] = f
+        E_sun[idx], frac[idx] = sun_term(idx, frac[idx])
     if spec is not None:
         spec[idx] = np.einsum("nc,nck->nk", wi, spec[ci])
     refine = rest[~interp]

@@ -149,7 +149,7 @@ def map_image(values, shape, cell_px=None, unit="lx", vmax=None, contours=(), ti
         ys, xs = np.nonzero(mask)
         k = len(ys) // 2  # label the line near its middle pixel, kept inside the field
         lx, ly = min(int(xs[k]) + 12, 10 + w - 24), min(max(int(ys[k]) + top - 5, top), top + h - 12)
-        text = f"{level:g}{unit.strip()[:1] if unit.strip().lower() == 'h' else ''}"
+        text = f"{level:g}{'h' if unit == 'h' else ''}"
         canvas[ly - 1:ly + 11, lx - 1:lx + 8 * len(text) + 1] = 1.0
         draw_text(ink, lx, ly, text, 1.0)
     if title:

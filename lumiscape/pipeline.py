@@ -342,11 +342,10 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
             """E_sun with each pixel's own normal; a face turned from the sun gets no sun (and
             its fraction becomes 0, as a computed point's would)."""
             n = vis.normals[sel]
-            facing = n @ illum.sun.direction > SEEN_COSINE
-            fraction *= facing
+            fraction = fraction * (n @ illum.sun.direction > SEEN_COSINE)
             if not plan.runs("direct_light"):
-                return np.zeros((len(sel), 3))
-            return sun_irradiance(illum.direct_normal, illum.sun.direction, n, fraction[:, None])
+                return np.zeros((len(sel), 3)), fraction
+            return sun_irradiance(illum.direct_normal, illum.sun.direction, n, fraction[:, None]), fraction
 
         lit, candidates = sparse_lighting(vis, camera, options.point_stride, lighting, scene, sun_term,
                                           options.interpolation)

@@ -370,7 +370,7 @@ class Study:
                 try:
                     values = (compute_sky_factor(self.scene, self.setup) if task == SKY_FACTOR_STEP
                               else step_function(self.scene, self.setup, self.window.times[task]))
-                except (InputError, KeyboardInterrupt):
+                except InputError:
                     raise
                 except Exception as exc:  # noqa: BLE001 - reported, then retried or named
                     self._report_error(task, attempt, retries, exc, stats)
@@ -396,6 +396,7 @@ class Study:
             stats["executor"] = "dask"
             stats["workers"] = len(client.nthreads())
             scene_f, setup_f = client.scatter([self.scene, self.setup], broadcast=True, hash=False)
+            pending = {}  # future key -> (task, attempt)
 
             def submit(task, attempt):
                 if task == SKY_FACTOR_STEP:
@@ -405,7 +406,6 @@ class Study:
                 pending[fut.key] = (task, attempt)
                 return fut
 
-            pending = {}
             done = as_completed([submit(task, 0) for task in missing])
             for fut in done:
                 task, attempt = pending.pop(fut.key)

@@ -180,14 +180,14 @@ def test_skipped_sun_passes_are_never_wrong(gl, seed):
 
 
 @pytest.mark.gl
-def test_small_node_factor_draws_fewer_triangles_and_one_is_the_paper(gl):
+def test_a_larger_small_node_factor_draws_fewer_triangles_and_never_more_sky(gl):
+    """Boxes contain what they stand for, so drawing more nodes as boxes can only cover more."""
     from lumiscape.scene import load_scene
 
     scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "default.toml", ["generate.polygons=3000"])
     cam = Camera.from_config(scene.section("camera"), 24, 18)
-    base = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1))
-    paper = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1, small_node_factor=1.0))
+    base = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1))  # the paper's factor 1
     coarse = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1, small_node_factor=16.0))
-    assert np.array_equal(base.E_sky, paper.E_sky)
+    assert np.all(coarse.E_sky <= base.E_sky + 1e-9 * base.E_sky.max()) and coarse.E_sky.sum() < base.E_sky.sum()
     assert coarse.stats["counts"]["sky_triangle_tiles"] < base.stats["counts"]["sky_triangle_tiles"]
     assert coarse.stats["counts"]["small_node_elements"] >= base.stats["counts"]["small_node_elements"]

@@ -277,7 +277,7 @@ def test_study_command_writes_csv_and_maps_and_resumes(tmp_path, gl_backend, cap
     assert sorted(p.name for p in maps.iterdir()) == sorted(
         f"{n}.png" for n in ("sun_hours", "shade_hours", "irradiation_total", "irradiation_direct", "irradiation_sky",
                              "sky_factor"))
-    assert "5 computed" not in capsys.readouterr().err
+    assert "5 tasks computed, 0 reused" in capsys.readouterr().err
     assert main(args) == 0
     assert "0 tasks computed, 5 reused" in capsys.readouterr().err
 
