@@ -1,12 +1,14 @@
 """Reproduce the paper's Table 1: the default 27,403-polygon scene, both methods, same image,
 with the paper's 0/1 H_i (supersample 1).
 
-Prints the paper's rows with our two columns, our proposed/conventional ratio and the paper's
-columns beside them, and writes Markdown and JSON to benchmarks/results/. A peer column casts
+Prints the paper's rows with our columns, our proposed/conventional ratios and the paper's
+columns beside them, and writes Markdown and JSON to benchmarks/results/. Two proposed
+columns: the paper's three reductions alone (§4), and our default, which adds near-first
+coverage culling in the skylight passes (exact; `occlusion.DrawRanges`). A peer column casts
 the same element-centre rays with Embree (embreex) for the same points, and checks its H_i
 against the GL coverage except where an element is cut by an edge.
 
-    python benchmarks/table1.py [--width 64 --height 48] [--small] [--gl egl|osmesa]
+    python benchmarks/table1.py [--width 64 --height 48] [--small] [--repeat 3] [--gl egl|osmesa]
 """
 import argparse
 import time
@@ -89,35 +91,50 @@ def main():
     ap.add_argument("--small", action="store_true", help="64 x 48: the conventional column finishes in about a minute")
     ap.add_argument("--gl", default=None)
     ap.add_argument("--no-embree", action="store_true")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="render each column N times, interleaved, and keep each column's fastest total")
     args = ap.parse_args()
     w, h = (64, 48) if args.small or args.width is None else (args.width, args.height or args.width * 3 // 4)
     scene = load_scene(ROOT / "scenes" / "default.toml")
     camera = Camera.from_config(scene.section("camera"), w, h)
     gl = create_context(args.gl)
     stats = {}
-    for method in ("conventional", "proposed"):
-        optical_depth_table.cache_clear()  # each method builds its own tables: a fair first row
-        box, options = options_from_config({**scene.section("render"), "supersample": 1}, method)
-        result = render(gl, scene, camera, box, options)
-        stats[method] = result.stats
-    c, p = stats["conventional"]["timings"], stats["proposed"]["timings"]
+    # one warm-up render, so that no column pays for first-call costs (imports, shader compiles)
+    box, options = options_from_config({**scene.section("render"), "supersample": 1}, "proposed")
+    render(gl, scene, Camera.from_config(scene.section("camera"), 16, 12), box, options)
+    for _ in range(max(args.repeat, 1)):
+        for name, method, extra in (("conventional", "conventional", {}), ("proposed_s4", "proposed", {"near_first": False}),
+                                    ("proposed", "proposed", {})):
+            optical_depth_table.cache_clear()  # each column builds its own tables: a fair first row
+            box, options = options_from_config({**scene.section("render"), "supersample": 1, **extra}, method)
+            result = render(gl, scene, camera, box, options)
+            if name not in stats or result.stats["timings"]["total"] < stats[name]["timings"]["total"]:
+                stats[name] = result.stats
+    c, p4, p = (stats[k]["timings"] for k in ("conventional", "proposed_s4", "proposed"))
+    pct = lambda a, b: "-" if b == 0 else f"{100 * a / b:.1f}%"  # noqa: E731
     rows = []
     for k in TIMING_ROWS:
         pc, pp = PAPER[k]
-        ratio = p[k] / c[k] if c[k] > 0 else float("nan")
-        rows.append([k, f"{c[k]:.3f}", f"{p[k]:.3f}", "-" if c[k] == 0 else f"{100 * ratio:.1f}%",
+        rows.append([k, f"{c[k]:.3f}", f"{p4[k]:.3f}", pct(p4[k], c[k]), f"{p[k]:.3f}", pct(p[k], c[k]),
                      "-" if pc is None else f"{pc:,.1f}", f"{pp:,.1f}", "-" if pc is None else f"{100 * pp / pc:.1f}%"])
     counts = stats["proposed"]["counts"]
-    data = {"image": [w, h], "conventional": stats["conventional"], "proposed": stats["proposed"], "paper": PAPER}
+    data = {"image": [w, h], **stats, "paper": PAPER}
     md = (f"Default scene, {scene.n_polygons} polygons, {w}x{h}, {counts['points']} points, "
           f"{gl.info()['renderer']}\n\n"
-          + markdown(["row", "ours conventional (s)", "ours proposed (s)", "ours ratio",
+          + markdown(["row", "ours conventional (s)", "ours proposed, §4 (s)", "ratio",
+                      "ours proposed + near-first (s)", "ratio",
                       "paper conventional (s)", "paper proposed (s)", "paper ratio"], rows))
-    md += ("\n\nTriangle-tile pairs drawn, skylight: conventional {:,} / proposed {:,} ({:.1f}%); direct: {:,} / {:,} ({:.1f}%)."
-           .format(stats["conventional"]["counts"]["sky_triangle_tiles"], counts["sky_triangle_tiles"],
-                   100 * counts["sky_triangle_tiles"] / stats["conventional"]["counts"]["sky_triangle_tiles"],
-                   stats["conventional"]["counts"]["sun_triangle_tiles"], counts["sun_triangle_tiles"],
-                   100 * counts["sun_triangle_tiles"] / max(stats["conventional"]["counts"]["sun_triangle_tiles"], 1)))
+    cc, c4 = stats["conventional"]["counts"], stats["proposed_s4"]["counts"]
+    md += ("\n\nTriangle-tile pairs drawn, skylight: conventional {:,} / proposed §4 {:,} ({:.1f}%) / + near-first {:,} ({:.1f}%); "
+           "direct: {:,} / {:,} ({:.1f}%)."
+           .format(cc["sky_triangle_tiles"], c4["sky_triangle_tiles"], 100 * c4["sky_triangle_tiles"] / cc["sky_triangle_tiles"],
+                   counts["sky_triangle_tiles"], 100 * counts["sky_triangle_tiles"] / cc["sky_triangle_tiles"],
+                   cc["sun_triangle_tiles"], counts["sun_triangle_tiles"],
+                   100 * counts["sun_triangle_tiles"] / max(cc["sun_triangle_tiles"], 1)))
+    targets = [("total", 5.0), ("occlusion_sky", 9.0), ("occlusion_direct", 3.0)]
+    md += "\n\nTargets (proposed + near-first / conventional): " + "; ".join(
+        f"{k} {100 * p[k] / c[k]:.1f}% (target <= {t:.0f}%: {'met' if 100 * p[k] / c[k] <= t else 'NOT met'})"
+        for k, t in targets) + "."
     if not args.no_embree:
         vis = extract_visible_surfaces(gl, scene, camera)
         from lumiscape.pipeline import moment_illumination

@@ -22,6 +22,12 @@ Three reductions, each exact or conservative, each switchable (`RenderOptions`):
    index is at least p's for every c-plane of that volume. Indices depend only on the sun: they
    are computed once per sun position. Exact (a conservative superset of what the volume sees).
 
+Beyond the paper, near-first coverage culling (``RenderOptions.near_first``, exact): each
+skylight tile's ranges are split by distance; those whose boxes lie `near_distance` or more
+from the point are drawn in a second pass, and only where their box reaches the rectangle of the
+pixels the first pass left open (`occlusion.DrawRanges`). Its distance test reuses the
+traversal's l_OR.
+
 Scene tree (§4.1, Fig. 2): root, then the scene file's group path (district/block/...), or, when
 the file gives none, automatic spatial groups (objects binned on a grid of about sqrt(n) cells
 per level, two levels), then objects, then polygons. Objects of more than `LEAF_TRIANGLES`
@@ -45,7 +51,7 @@ import time
 
 import numpy as np
 
-from .occlusion import lift_offset
+from .occlusion import DrawRanges, lift_offset
 
 LEAF_TRIANGLES = 32
 #: Subtrees of at most this many polygons are drawn whole once they pass the node tests: one
@@ -66,6 +72,50 @@ def box_corners(lo, hi):
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     bits = np.array([[(k >> a) & 1 for a in range(3)] for k in range(8)], dtype=bool)
     return np.where(bits[None], hi[:, None, :], lo[:, None, :])
+
+
+#: c-plane indices are compared four at a time in 16-bit lanes of a uint64; a lane holds 0..2**15-1.
+LANE_LIMIT = 1 << 15
+LANE_HIGH = np.uint64(sum(1 << (16 * k + 15) for k in range(4)))
+
+
+def pack_lanes(values):
+    """(..., 4) integers in [0, 2**15) -> (...) uint64, value k in bits 16k .. 16k + 14."""
+    v = np.asarray(values).astype(np.uint64)
+    return v[..., 0] | (v[..., 1] << np.uint64(16)) | (v[..., 2] << np.uint64(32)) | (v[..., 3] << np.uint64(48))
+
+
+def lanes_at_least(a, b):
+    """Lane-wise a >= b in every one of the four lanes (packed by `pack_lanes`), as bool.
+
+    Setting each lane's top bit before subtracting keeps every lane's difference in
+    [1, 2**16): no borrow crosses into the next lane, and the top bit survives exactly where
+    a_k >= b_k (a SWAR comparison)."""
+    return ((a | LANE_HIGH) - b) & LANE_HIGH == LANE_HIGH
+
+
+def boxes_meet_planes(lo, hi, eyes, planes, owner=None):
+    """(n,) bool: may box n (lo, hi (n, 3), scene frame) reach the front side (normal . x >= 0,
+    x from the eye) of every one of its planes: unit normals planes (m, k, 3) through eyes
+    (m, 3), box n using row owner[n] of both (default: row n)? False only where some plane has
+    the whole box behind it by more than a rounding margin (float32 arithmetic, 1e-5 of the
+    box's reach: conservative)."""
+    lo = np.asarray(lo, np.float64)
+    hi = np.asarray(hi, np.float64)
+    owner = np.arange(len(lo)) if owner is None else np.asarray(owner)
+    # columns (3, n): one-dimensional gathers and arithmetic are what numpy does fastest
+    centre = (0.5 * (lo + hi) - np.asarray(eyes, np.float64)[owner]).T.astype(np.float32)
+    half = (0.5 * (hi - lo)).T.astype(np.float32)
+    margin = -1e-5 * (np.abs(centre).sum(axis=0) + half.sum(axis=0))
+    columns = np.ascontiguousarray(np.asarray(planes, np.float32).transpose(1, 2, 0))  # (k, 3, m)
+    ok = np.ones(len(lo), bool)
+    for plane in columns:
+        reach = margin.copy()
+        for d in range(3):
+            n_d = plane[d][owner]
+            reach -= n_d * centre[d] + np.abs(n_d) * half[d]
+        ok &= reach <= 0.0
+    return ok
 
 
 def small_node_bound(diagonal, distance):
@@ -269,6 +319,12 @@ def default_cplane_spacing(scene_radius):
     return max(float(scene_radius) / 48.0, 1e-6)
 
 
+def default_near_distance(scene_radius):
+    """Scene-scale default for near-first coverage culling: a fifth of the scene radius
+    (measured on the default scene: 60 m there; 30 to 150 m give the same time within 10%)."""
+    return max(float(scene_radius) / 5.0, 1e-6)
+
+
 class CullingIndex:
     """What the candidate tests need that depends only on the scene and the sun (§4.2: "computed
     once per sun position"): the scene tree, the c-plane indices of its boxes, the proxy boxes
@@ -313,11 +369,36 @@ class CullingIndex:
             self.cplanes.node_index[nodes] = self.cplanes._index(corner_proj.max(axis=1))
             for v, planes in enumerate(self.cplanes.volume_planes):  # each volume's own four planes
                 self.node_index_by_volume[v, nodes] = self.cplanes.node_index[nodes][:, planes]
+            self._pack_node_index()
         corners = box_corners(tree.bb_lo, tree.bb_hi)
         self.proxy_vertices = corners.reshape(-1, 3)
         self.diagonal = np.linalg.norm(tree.bb_hi - tree.bb_lo, axis=1)
         self.node_centre = 0.5 * (tree.bb_lo + tree.bb_hi)
+        # float32 boxes rounded outwards, for the near-first test (`occlusion.DrawRanges`)
+        self.box_lo32 = np.nextafter(tree.bb_lo.astype(np.float32), np.float32(-np.inf))
+        self.box_hi32 = np.nextafter(tree.bb_hi.astype(np.float32), np.float32(np.inf))
         self.all_vertices = np.concatenate([np.asarray(scene.vertices, float) - self.origin, self.proxy_vertices])
+
+    def _pack_node_index(self):
+        """Each (volume, node)'s four c-plane indices as one uint64 of four 16-bit lanes, biased
+        per volume and plane (`lane_floor`), so that the traversal tests all four planes with one
+        subtraction (see `lanes_at_least`). Volumes whose indices span 2**15 or more (layer 3's
+        fine cuts, or a very fine user spacing) are not packable and take the plain test."""
+        idx = self.node_index_by_volume  # (V, N, 4)
+        self.lane_floor = idx.min(axis=1) - 1  # (V, 4): below every node's index
+        self.lane_ceil = idx.max(axis=1) + 1  # above every node's index
+        self.packable = ((self.lane_ceil - self.lane_floor) < LANE_LIMIT).all(axis=1)
+        biased = np.where(self.packable[:, None, None], idx - self.lane_floor[:, None, :], 0)
+        self.packed_node_index = pack_lanes(biased).ravel()  # (V * N,)
+
+    def pack_cells(self, volumes, cells):
+        """Points' (or groups') cells `cells` (n, 4) in volumes `volumes` (n,), packed like the
+        nodes'. A cell beyond every node's index is clamped just past it: the comparisons with
+        every node stay the same. None if a volume is not packable."""
+        if not self.packable[volumes].all():
+            return None
+        lo, hi = self.lane_floor[volumes], self.lane_ceil[volumes]
+        return pack_lanes(np.clip(cells, lo, hi) - lo)
 
     def refresh(self, scene, objects) -> float:
         """Re-index after the objects `objects` (indices) moved in `scene.vertices`; seconds."""
@@ -352,6 +433,7 @@ class CandidateSelector:
         self.normals = np.asarray(normals, float)
         self.surface = (np.arange(len(points)) if surface_ids is None else np.asarray(surface_ids, np.int64))
         self.plane_offset = np.einsum("ij,ij->i", self.normals, self.eyes)
+        self.near_distance = options.near_distance or default_near_distance(scene.radius)
         self.point_cells = self.cplanes.point_index(self.eyes) if self.cplanes else None
         self.counts = {"tree_nodes": int(self.tree.n_nodes), "tree_depth": self.tree.depth,
                        "cplanes": 0 if self.cplanes is None else int(len(self.cplanes.normals)),
@@ -372,8 +454,11 @@ class CandidateSelector:
         return len(self.box.volumes) - 2
 
     def sky_lists(self, point_ids, volumes):
-        """Candidate ranges for tiles (point_ids[i], volumes[i]) of the skylight pass."""
-        return self._lists(np.asarray(point_ids), np.asarray(volumes), horizon=True)
+        """Candidate ranges (`occlusion.DrawRanges`) for tiles (point_ids[i], volumes[i]) of the
+        skylight pass; with near-first coverage culling on, ranges whose boxes lie at least
+        `near_distance` from their points are marked for the second pass."""
+        return self._lists(np.asarray(point_ids), np.asarray(volumes), horizon=True,
+                           near_distance=self.near_distance if self.options.near_first else None)
 
     def sun_lists(self, subset):
         """A draw-list callable for the direct-light pass over points `subset`: layer 3 draws
@@ -402,8 +487,9 @@ class CandidateSelector:
         if self.cplanes is None:
             return np.zeros(n, bool), np.zeros(n, bool)
         subset = np.asarray(subset)
-        tile, first, count = self._lists(subset, np.full(n, len(self.box.volumes) - 1),
-                                         horizon=self.sun_clear_of_horizon, small_node=False)
+        lists = self._lists(subset, np.full(n, len(self.box.volumes) - 1),
+                            horizon=self.sun_clear_of_horizon, small_node=False)
+        tile, first, count = lists.tile, lists.first, lists.count
         busy = np.zeros(n, bool)
         hidden = np.zeros(n, bool)
         n_tri = count // 3
@@ -429,7 +515,7 @@ class CandidateSelector:
                 hidden[owner[sel][covers]] = True
         return ~busy, hidden
 
-    def _lists(self, pids, vols, horizon, small_node=None):
+    def _lists(self, pids, vols, horizon, small_node=None, near_distance=None):
         t0 = time.perf_counter()
         key_cols = [vols[:, None], self.surface[pids][:, None]]
         if self.cplanes is not None:
@@ -444,6 +530,7 @@ class CandidateSelector:
         g_normal = self.normals[g_point]
         g_offset = self.plane_offset[g_point]
         g_cells = uniq[:, 2:] if self.cplanes is not None else None
+        g_packed = self.index.pack_cells(g_vol, g_cells) if g_cells is not None else None
         # the group's points' bounding box, for the conservative small-node distance
         g_lo = np.full((G, 3), np.inf)
         g_hi = np.full((G, 3), -np.inf)
@@ -454,20 +541,22 @@ class CandidateSelector:
         parts = []
         for a in range(0, G, TRAVERSAL_GROUPS):
             sl = slice(a, min(G, a + TRAVERSAL_GROUPS))
-            lg, ln, pg, pn = self._traverse(sl.stop - sl.start, g_vol[sl], g_normal[sl], g_offset[sl],
-                                            None if g_cells is None else g_cells[sl],
-                                            g_lo[sl], g_hi[sl], g_horizon[sl],
-                                            self.options.small_node if small_node is None else small_node)
-            parts.append((lg + a, ln, pg + a, pn))
-        leaf_g, leaf_n, proxy_g, proxy_n = (np.concatenate([p[i] for p in parts]) for i in range(4))
+            lg, ln, lf, pg, pn, pf = self._traverse(
+                sl.stop - sl.start, g_vol[sl], g_normal[sl], g_offset[sl], None if g_cells is None else g_cells[sl],
+                None if g_packed is None else g_packed[sl], g_lo[sl], g_hi[sl], g_horizon[sl],
+                self.options.small_node if small_node is None else small_node, near_distance)
+            parts.append((lg + a, ln, lf, pg + a, pn, pf))
+        leaf_g, leaf_n, leaf_far, proxy_g, proxy_n, proxy_far = (np.concatenate([p[i] for p in parts]) for i in range(6))
         # Each group's list is a set of ranges of the static index pool: its passing leaves
         # (consecutive leaves merge into one range) and the 36 indices of each proxy box.
         tree = self.tree
         seg_g = np.concatenate([leaf_g, proxy_g])
         seg_start = np.concatenate([3 * tree.range_start[leaf_n], self.proxy_base + 36 * proxy_n])
         seg_len = np.concatenate([3 * tree.range_count[leaf_n], np.full(len(proxy_n), 36, np.int64)])
-        order = np.lexsort((seg_start, seg_g))
+        order = np.argsort((seg_g << 40) | seg_start)  # by group, then start (starts < 2**40)
         seg_g, seg_start, seg_len = seg_g[order], seg_start[order], seg_len[order]
+        seg_nodes = np.concatenate([leaf_n, proxy_n])[order]
+        seg_far = np.concatenate([leaf_far, proxy_far])[order]  # second-pass ranges (near-first)
         if len(seg_g):
             # ranges of a group that touch (or nearly: MERGE_GAP_TRIANGLES) merge into one command
             # (a group's ranges are disjoint and sorted, so each ends after the one before)
@@ -478,7 +567,13 @@ class CandidateSelector:
             run_start = seg_start[heads]
             run_len = np.maximum.reduceat(seg_end, heads) - run_start
         else:
-            run_g = run_start = run_len = np.zeros(0, np.int64)
+            run_g = run_start = run_len = heads = np.zeros(0, np.int64)
+        if near_distance is not None:
+            # a run waits for the second pass only if all its segments are far; its box holds them all
+            lo32, hi32 = self.index.box_lo32, self.index.box_hi32
+            run_lo = np.minimum.reduceat(lo32[seg_nodes], heads, axis=0) if len(heads) else np.zeros((0, 3), np.float32)
+            run_hi = np.maximum.reduceat(hi32[seg_nodes], heads, axis=0) if len(heads) else np.zeros((0, 3), np.float32)
+            run_far = np.logical_and.reduceat(seg_far, heads) if len(heads) else np.zeros(0, bool)
         # expand group runs to tiles: tile t gets the runs of group inverse[t]
         runs_per_group = np.bincount(run_g, minlength=G)
         group_first_run = np.concatenate([[0], np.cumsum(runs_per_group)[:-1]])
@@ -490,49 +585,69 @@ class CandidateSelector:
         self.counts["candidate_triangles"] += int(run_len.sum() // 3)
         self.counts["proxy_boxes"] += int(len(proxy_n))
         self.seconds += time.perf_counter() - t0
-        return tile, run_start[r], run_len[r]
+        if near_distance is None:
+            return DrawRanges(tile, run_start[r], run_len[r])
+        return DrawRanges(tile, run_start[r], run_len[r], run_far[r], run_lo[r], run_hi[r])
 
-    def _node_passes(self, g, nodes, g_vol, g_normal, g_offset, g_cells, g_horizon):
-        ok = np.ones(len(nodes), bool)
+    def _node_passes(self, g, nodes, g_vol, g_normal, g_offset, g_cells, g_packed, g_horizon):
+        if g_packed is not None:  # c-planes first: the cheapest test (one uint64 per pair)
+            ok = lanes_at_least(self.index.packed_node_index[g_vol[g] * self.tree.n_nodes + nodes], g_packed[g])
+        elif g_cells is not None:
+            ok = (self.node_index_by_volume[g_vol[g], nodes] >= g_cells[g]).all(axis=1)
+        else:
+            ok = np.ones(len(nodes), bool)
         if self.options.behind_surface:
-            ok &= self.tree.bb_hi[nodes, 2] > g_horizon[g]
-            n = g_normal[g]
-            far = np.where(n > 0, self.tree.bb_hi[nodes], self.tree.bb_lo[nodes])  # corner furthest in front
-            ok &= (np.einsum("ij,ij->i", n, far) - g_offset[g] > 0.0) | ~n.any(axis=1)
-        if g_cells is not None:
-            ok &= (self.node_index_by_volume[g_vol[g], nodes] >= g_cells[g]).all(axis=1)
+            # only the pairs still in: the gathers below are what cost
+            sel = np.nonzero(ok)[0]
+            gs, ns = g[sel], nodes[sel]
+            keep = self.tree.bb_hi[ns, 2] > g_horizon[gs]
+            n = g_normal[gs]
+            far = np.where(n > 0, self.tree.bb_hi[ns], self.tree.bb_lo[ns])  # corner furthest in front
+            keep &= (np.einsum("ij,ij->i", n, far) - g_offset[gs] > 0.0) | ~n.any(axis=1)
+            ok[sel] = keep
         return ok
 
-    def _traverse(self, G, g_vol, g_normal, g_offset, g_cells, g_lo, g_hi, g_horizon, small_node):
+    def _traverse(self, G, g_vol, g_normal, g_offset, g_cells, g_packed, g_lo, g_hi, g_horizon, small_node,
+                  near_distance=None):
+        """Top-down walk for G groups: (leaf groups, leaf nodes, leaf far flags, proxy groups,
+        proxy nodes, proxy far flags). A node is far (`near_distance`, near-first culling) when
+        its box lies at least that far from every point of its group: the distance from its
+        centre to the group's box, less half its diagonal, is a lower bound."""
         tree = self.tree
         root_children = tree.child_ids[tree.child_start[0]:tree.child_start[0] + tree.child_count[0]]
         g = np.repeat(np.arange(G), len(root_children))
         nodes = np.tile(root_children, G)
-        out_tg, out_tt, out_pg, out_pn = [], [], [], []
+        out = [[] for _ in range(6)]
         while len(nodes):
-            ok = self._node_passes(g, nodes, g_vol, g_normal, g_offset, g_cells, g_horizon)
+            ok = self._node_passes(g, nodes, g_vol, g_normal, g_offset, g_cells, g_packed, g_horizon)
             g, nodes = g[ok], nodes[ok]
-            if small_node and len(nodes):
+            if not len(nodes):
+                break
+            if small_node or near_distance is not None:
                 centre = self.node_centre[nodes]
-                nearest = np.clip(centre, g_lo[g], g_hi[g])
-                l_or = np.linalg.norm(centre - nearest, axis=1)
+                l_or = np.linalg.norm(centre - np.clip(centre, g_lo[g], g_hi[g]), axis=1)
+            far = (np.zeros(len(nodes), bool) if near_distance is None
+                   else l_or - 0.5 * self.diagonal[nodes] >= near_distance)
+            if small_node:
                 threshold = self.options.small_node_factor * self.corner_element_solid_angle[g_vol[g]]
                 replace = ((threshold > small_node_bound(self.diagonal[nodes], l_or))
                            & (self.subtree_triangles[nodes] > 12))  # a box only where it draws less
-                out_pg.append(g[replace])
-                out_pn.append(nodes[replace])
-                g, nodes = g[~replace], nodes[~replace]
+                out[3].append(g[replace])
+                out[4].append(nodes[replace])
+                out[5].append(far[replace])
+                g, nodes, far = g[~replace], nodes[~replace], far[~replace]
             # a leaf, or a subtree small enough to draw whole (one range, one command)
             leaf = (tree.leaf_start[nodes] >= 0) | (tree.range_count[nodes] <= EMIT_TRIANGLES)
-            out_tg.append(g[leaf])
-            out_tt.append(nodes[leaf])
+            out[0].append(g[leaf])
+            out[1].append(nodes[leaf])
+            out[2].append(far[leaf])
             ig, inodes = g[~leaf], nodes[~leaf]
             cnt = tree.child_count[inodes]
             g = np.repeat(ig, cnt)
             offs = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
             nodes = tree.child_ids[np.repeat(tree.child_start[inodes], cnt) + offs]
-        cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0, np.int64)  # noqa: E731
-        return cat(out_tg), cat(out_tt), cat(out_pg), cat(out_pn)
+        return tuple(np.concatenate(parts) if parts else np.zeros(0, bool if k in (2, 5) else np.int64)
+                     for k, parts in enumerate(out))
 
 
 def _rays_hit(triangles, directions):

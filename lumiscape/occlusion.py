@@ -34,6 +34,9 @@ from .gl.shaders import program
 
 #: Triangle-tile pairs per indirect draw call: keeps calls short (progress, watchdogs).
 WORK_PER_CALL = 40_000_000
+#: Pixels by which the open pixels' rectangle is widened before far ranges are tested against
+#: it: a triangle the rasteriser lets cover a pixel centre reaches within float32 rounding of it.
+OPEN_RECT_MARGIN = 0.01
 
 
 def memory_budget_bytes() -> int:
@@ -68,6 +71,28 @@ class TileLayout:
     sizes: np.ndarray
     block: tuple
     supersample: int
+
+
+@dataclass
+class DrawRanges:
+    """Draw commands of one batch: range k draws ``count[k]`` indices of the index pool from
+    ``first[k]`` into tile ``tile[k]`` (an index into the batch's tiles).
+
+    Near-first coverage culling (optional; `culling.CandidateSelector` fills it): ``far`` marks
+    the ranges drawn in a second pass, and ``lo``/``hi`` (n, 3) are scene-frame boxes holding
+    each range's triangles. The first pass draws the near ranges; from its coverage each tile's
+    still-open pixels (uncovered, and drawable: above the horizon, in front of the receiver)
+    give a window rectangle, widened by half a pixel; a far range whose box lies wholly outside
+    that rectangle's view volume cannot cover an open pixel and is not drawn. Coverage is a
+    union, so the result is exactly that of one pass over all ranges.
+    """
+
+    tile: np.ndarray
+    first: np.ndarray
+    count: np.ndarray
+    far: np.ndarray | None = None
+    lo: np.ndarray | None = None
+    hi: np.ndarray | None = None
 
 
 def make_layout(box, active_volumes, supersample: int) -> TileLayout:
@@ -196,8 +221,23 @@ class OcclusionRenderer:
             self.sliver = np.zeros(0, int)
         self.sun_offsets, sun_slot = offsets(np.full(len(box.sun_cell_i), box.sun_volume), box.sun_cell_i, box.sun_cell_j)
         self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
+        self.draws_sky = bool((self.sky_slot >= 0).any())
+        # unit direction through each coverage pixel's centre, per slot: (h, w, 3), row j col i
+        self.slot_pixel_dirs = []
+        for v in lay.volumes:
+            vol = box.volumes[v]
+            nx, ny = vol.n_i * k, vol.n_j * k
+            x = -vol.half_i + (np.arange(nx) + 0.5) * (2 * vol.half_i / nx)
+            y = -vol.half_j + (np.arange(ny) + 0.5) * (2 * vol.half_j / ny)
+            d = vol.point(x[None, :], y[:, None])
+            self.slot_pixel_dirs.append(d / np.linalg.norm(d, axis=-1, keepdims=True))
+
+    def _rows(self, n_points):
+        return -(-int(n_points) // self.blocks_per_row)
 
     def _framebuffer(self, height):
+        """The target, at least `height` rows tall: sized to the batch (a few rows for a small
+        pass), grown when a batch needs more; tiles map into it by its current height."""
         if self._fbo is None or self._fb_height < height:
             if self._fbo is not None:
                 self._fbo.release()
@@ -226,66 +266,161 @@ class OcclusionRenderer:
         (zeros: no receiver plane); tile_mask (P, n_slots) bool: which (point, volume slot)
         tiles to draw (the others read as unoccluded).
         draw_lists: None (every triangle in every tile: the conventional method) or a callable
-        ``(point_indices, volumes) -> (tile, first, count)``: draw commands as ranges of the
-        index pool given at construction, each for tile ``tile`` (an index into the arguments);
-        a tile may have several ranges or none.
+        ``(point_indices, volumes) -> DrawRanges`` (or a tuple (tile, first, count)): draw
+        commands as ranges of the index pool given at construction, each for tile ``tile`` (an
+        index into the arguments); a tile may have several ranges or none.
         H (b, n_sky): 1 - coverage of every sky element (1 for elements this renderer does not
         draw); sun_visible (b, n_sun): the same for layer-3 elements inside the disc.
         """
         self.gl.make_current()
         eyes = np.asarray(eyes, dtype=np.float64)
         normals = np.asarray(normals, dtype=np.float64)
-        self.stats = {"tiles": 0, "commands": 0, "triangle_tiles": 0, "batches": 0, "proxy_only_elements": 0}
+        self.stats = {"tiles": 0, "commands": 0, "triangle_tiles": 0, "batches": 0, "proxy_only_elements": 0,
+                      "coverage_culled_triangle_tiles": 0}
         for start in range(0, len(eyes), self.points_per_batch):
             stop = min(len(eyes), start + self.points_per_batch)
             h, s, st = self._batch(eyes[start:stop], normals[start:stop], tile_mask[start:stop],
                                    np.arange(start, stop), draw_lists)
-            for key in ("tiles", "commands", "triangle_tiles", "proxy_only_elements"):
+            for key in ("tiles", "commands", "triangle_tiles", "proxy_only_elements", "coverage_culled_triangle_tiles"):
                 self.stats[key] += st[key]
             self.stats["batches"] += 1
             yield slice(start, stop), h, s
 
     def _batch(self, eyes, normals, tile_mask, point_ids, draw_lists):
         lay, n = self.layout, len(eyes)
-        rows = -(-n // self.blocks_per_row)
-        height = rows * lay.block[1]
-        fbo = self._framebuffer(self.max_rows * lay.block[1])
         pi, slot, records = self.instance_records(eyes, normals, tile_mask)
+        height = self._rows(n) * lay.block[1]
+        fbo = self._fbo
         if draw_lists is None:
-            tile = np.arange(len(pi))
-            first = np.zeros(len(pi), dtype=np.int64)
-            count = np.full(len(pi), len(self.full_indices), dtype=np.int64)
+            ranges = DrawRanges(np.arange(len(pi)), np.zeros(len(pi), dtype=np.int64),
+                                np.full(len(pi), len(self.full_indices), dtype=np.int64))
         else:
-            tile, first, count = draw_lists(point_ids[pi], np.asarray(lay.volumes)[slot])
-        keep = count > 0
-        commands = np.zeros((int(keep.sum()), 5), dtype="u4")
-        commands[:, 0] = count[keep]
-        commands[:, 1] = 1
-        commands[:, 2] = first[keep]
-        commands[:, 4] = tile[keep]
-        self._upload(records, commands)
+            ranges = draw_lists(point_ids[pi], np.asarray(lay.volumes)[slot])
+            if not isinstance(ranges, DrawRanges):
+                ranges = DrawRanges(*ranges)
+        keep = ranges.count > 0
+        two_pass = ranges.far is not None and bool((keep & ranges.far).any())
+        first_pass = keep & ~ranges.far if two_pass else keep
 
         fbo.use()
         fbo.viewport = (0, 0, self.fb_width, self._fb_height)
-        fbo.clear(0.0, 0.0, 0.0, 0.0)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, viewport=(0, 0, self.fb_width, height))  # only the rows this batch reads
         self.ctx.disable(self.ctx.DEPTH_TEST | self.ctx.CULL_FACE | self.ctx.BLEND)
         self.gl.enable_clip_distances(5)
         self.prog["near"].value = float(self.near)
+        work = self._draw(records, ranges, first_pass)
+        n_commands = int(first_pass.sum())
+        culled = 0
+        if two_pass:
+            image = self._read(fbo, height)[0]
+            far = np.nonzero(keep & ranges.far)[0]
+            meets = self._far_ranges_meet_open_pixels(image, ranges, far, pi, slot, eyes, normals)
+            culled = int((ranges.count[far[~meets]] // 3).sum())
+            second = np.zeros(len(keep), bool)
+            second[far[meets]] = True
+            fbo.use()
+            work += self._draw(None, ranges, second)  # into the same target: coverage is a union
+            n_commands += int(second.sum())
+        image, only = self._read(fbo, height)
+        local = np.arange(n)
+        base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
+                + (local % self.blocks_per_row) * lay.block[0])
+        proxy_only = 0
+        if not self.draws_sky:  # the direct-light pass: no sky element to read
+            H = np.ones((n, len(self.box.C)), dtype=np.float32)
+        else:
+            H = self._sky_coverage(image, base, normals, tile_mask)
+        if only is not None and self.draws_sky:
+            drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
+            proxy_only = int((only[base[:, None, None] + self.sky_offsets[None]].any(axis=2) & drawn_sky).sum())
+        if self.sun_slot >= 0 and len(self.sun_offsets):
+            sun_cover = image[base[:, None, None] + self.sun_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
+            S = 1.0 - sun_cover
+            S[~tile_mask[:, self.sun_slot]] = 1.0
+        else:
+            S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
+        return H, S, {"tiles": int(len(pi)), "commands": n_commands, "triangle_tiles": int(work),
+                      "proxy_only_elements": proxy_only, "coverage_culled_triangle_tiles": culled}
+
+    def _draw(self, records, ranges, which) -> int:
+        """Upload the commands of ranges `which` (and `records`, unless None) and draw them;
+        returns the triangle-tile pairs drawn."""
+        commands = np.zeros((int(which.sum()), 5), dtype="u4")
+        commands[:, 0] = ranges.count[which]
+        commands[:, 1] = 1
+        commands[:, 2] = ranges.first[which]
+        commands[:, 4] = ranges.tile[which]
+        self._upload(records, commands)
         work = commands[:, 0].astype(np.int64) // 3
         bounds = _split_by_work(work, WORK_PER_CALL)
         for a, b in zip(bounds[:-1], bounds[1:]):
             self.vao.render_indirect(self.indirect, mode=self.ctx.TRIANGLES, count=int(b - a), first=int(a))
+        return int(work.sum())
+
+    def _read(self, fbo, height):
+        """(coverage (pixels,) uint8, proxy-only mask or None) of the batch's rows."""
         raw = fbo.read(viewport=(0, 0, self.fb_width, height), components=self.channels, dtype="f1")
         image = np.frombuffer(raw, dtype=np.uint8).reshape(-1, self.channels)
-        proxy_only = 0
         if self.channels == 2:
-            only = (image[:, 1] > 0) & (image[:, 0] == 0)
-            image = image.max(axis=1)
-        else:
-            image = image[:, 0]
-        local = np.arange(n)
-        base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
-                + (local % self.blocks_per_row) * lay.block[0])
+            return image.max(axis=1), (image[:, 1] > 0) & (image[:, 0] == 0)
+        return image[:, 0], None
+
+    def _far_ranges_meet_open_pixels(self, image, ranges, far, pi, slot, eyes, normals):
+        """bool over `far` (indices of ranges): may the range's box cover an open pixel of its
+        tile? See `DrawRanges`. Conservative: margins keep every doubtful pixel open and every
+        doubtful box in."""
+        from .culling import boxes_meet_planes
+
+        lay = self.layout
+        tiles = len(pi)
+        planes = np.zeros((tiles, 4, 3))
+        has_open = np.zeros(tiles, bool)
+        tile_x = (pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0]
+        tile_y = (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1]
+        for s_index, v in enumerate(lay.volumes):
+            t = np.nonzero(slot == s_index)[0]
+            if not len(t):
+                continue
+            dirs = self.slot_pixel_dirs[s_index]  # (h, w, 3)
+            h, w = dirs.shape[:2]
+            rows = tile_y[t][:, None, None] + np.arange(h)[None, :, None]
+            cols = tile_x[t][:, None, None] + np.arange(w)[None, None, :]
+            uncovered = image[rows * self.fb_width + cols] == 0  # (t, h, w)
+            # drawable: the shader can write there (margins: doubtful pixels count as drawable)
+            nrm = normals[pi[t]]
+            facing = np.einsum("tk,hwk->thw", nrm, dirs) > -1e-4
+            facing |= ~nrm.any(axis=1)[:, None, None]
+            open_ = uncovered & facing
+            if self.horizon:
+                open_ &= (dirs[..., 2] > -1e-4)[None]
+            row_any, col_any = open_.any(axis=2), open_.any(axis=1)
+            has_open[t] = row_any.any(axis=1)
+            j0 = np.argmax(row_any, axis=1)
+            j1 = h - 1 - np.argmax(row_any[:, ::-1], axis=1)
+            i0 = np.argmax(col_any, axis=1)
+            i1 = w - 1 - np.argmax(col_any[:, ::-1], axis=1)
+            vol = self.box.volumes[v]
+            px, py = 2 * vol.half_i / w, 2 * vol.half_j / h
+            # the open pixels' rectangle, widened by OPEN_RECT_MARGIN pixels (rasterisation ties)
+            m = OPEN_RECT_MARGIN
+            x0 = np.maximum(-vol.half_i + (i0 - m) * px, -vol.half_i)
+            x1 = np.minimum(-vol.half_i + (i1 + 1 + m) * px, vol.half_i)
+            y0 = np.maximum(-vol.half_j + (j0 - m) * py, -vol.half_j)
+            y1 = np.minimum(-vol.half_j + (j1 + 1 + m) * py, vol.half_j)
+            corners = np.stack([vol.point(x0, y0), vol.point(x1, y0), vol.point(x1, y1), vol.point(x0, y1)], axis=1)
+            mid = corners.mean(axis=1)
+            for k in range(4):
+                plane = np.cross(corners[:, k], corners[:, (k + 1) % 4])
+                plane /= np.linalg.norm(plane, axis=1, keepdims=True)
+                planes[t, k] = plane * np.sign(np.einsum("tk,tk->t", plane, mid))[:, None]
+        owner = ranges.tile[far]
+        meets = has_open[owner]
+        far, owner = far[meets], owner[meets]
+        meets[meets] = boxes_meet_planes(ranges.lo[far], ranges.hi[far], eyes[pi], planes, owner)
+        return meets
+
+    def _sky_coverage(self, image, base, normals, tile_mask):
+        """H (b, n_sky) of one batch from its coverage image (see `render_batches`)."""
         covered = image[base[:, None, None] + self.sky_offsets[None]].sum(axis=2, dtype=np.float32) / 255.0
         if self.k > 1 and np.any(normals):
             # judge each element by its samples that the shader can draw: above the horizon (in
@@ -304,16 +439,7 @@ class OcclusionRenderer:
         H[~drawn_sky] = 1.0
         if len(self.sliver):
             H[:, self.sliver] = H[:, self.sliver_donor]
-        if self.channels == 2:
-            proxy_only = int((only[base[:, None, None] + self.sky_offsets[None]].any(axis=2) & drawn_sky).sum())
-        if self.sun_slot >= 0 and len(self.sun_offsets):
-            sun_cover = image[base[:, None, None] + self.sun_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
-            S = 1.0 - sun_cover
-            S[~tile_mask[:, self.sun_slot]] = 1.0
-        else:
-            S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
-        return H, S, {"tiles": int(len(pi)), "commands": int(len(commands)), "triangle_tiles": int(work.sum()),
-                      "proxy_only_elements": proxy_only}
+        return H
 
     def instance_records(self, eyes, normals, tile_mask):
         """(point index, volume slot, records (n, 12) float32) of the tiles of one batch.
@@ -322,7 +448,7 @@ class OcclusionRenderer:
         size in the framebuffer's NDC, and the receiver normal.
         """
         lay = self.layout
-        self._framebuffer(self.max_rows * lay.block[1])
+        self._framebuffer(self._rows(len(eyes)) * lay.block[1])
         pi, slot = np.nonzero(tile_mask)
         tile_x = (pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0]
         tile_y = (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1]
@@ -343,6 +469,8 @@ class OcclusionRenderer:
 
     def _upload(self, records, commands):
         for name, array in (("instance", records), ("indirect", commands)):
+            if array is None:
+                continue
             data = array.tobytes()
             buf = getattr(self, name)
             if len(data) > buf.size:

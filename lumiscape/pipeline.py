@@ -42,6 +42,9 @@ class RenderOptions:
     draft preset's 32 draws many more nodes as their boxes: faster, darker skylight).
     point_stride, interpolation: sparse calculation points and their rule (`interpolation`).
     cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
+    near_first: near-first coverage culling in the skylight passes (ours, not the paper's; exact:
+    `occlusion.DrawRanges`); near_distance: metres from a point beyond which candidates wait for
+    the second pass (0 = scene-scale default, `culling.default_near_distance`).
     """
 
     method: str = "proposed"
@@ -57,6 +60,8 @@ class RenderOptions:
     point_stride: int = 1
     interpolation: str = "strict"
     small_node_factor: float = 1.0
+    near_first: bool = True
+    near_distance: float = 0.0
 
 
 #: Named settings taken from the accuracy benchmark's Pareto front (benchmarks/accuracy.py);
@@ -104,7 +109,9 @@ def options_from_config(cfg: dict, method=None):
         forced_effects=parse_forced(cfg),
         point_stride=require_range("render.point_stride", cfg.get("point_stride", 1), 1, 16, integer=True),
         interpolation=_choice(cfg, "interpolation", "strict", INTERPOLATION_RULES),
-        small_node_factor=require_range("render.small_node_factor", cfg.get("small_node_factor", 1.0), 1.0, 1e4))
+        small_node_factor=require_range("render.small_node_factor", cfg.get("small_node_factor", 1.0), 1.0, 1e4),
+        near_first=_flag(cfg, "near_first", True),
+        near_distance=require_range("render.near_distance", cfg.get("near_distance", 0.0), 0.0, 1e7))
     return box, opts
 
 
@@ -230,6 +237,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
             counts[f"{prefix}_{key}"] = renderer.stats[key]
         if row == "sky":
             counts["small_node_elements"] = renderer.stats["proxy_only_elements"]
+            counts["sky_coverage_culled_triangle_tiles"] = renderer.stats["coverage_culled_triangle_tiles"]
         renderer.release()
         _move_candidate_time(timings, candidates, f"occlusion_{row}")
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lumiscape.camera import Camera
-from lumiscape.culling import CandidateSelector, SceneTree, box_corners, small_node_bound
+from lumiscape.culling import CandidateSelector, SceneTree, box_corners, boxes_meet_planes, small_node_bound
 from lumiscape.lighting import build_illumination
 from lumiscape.output import display_image
 from lumiscape.parallelepiped import BoxSettings
@@ -62,6 +62,40 @@ def test_exact_without_small_node(gl, town):
 
 
 @pytest.mark.gl
+@pytest.mark.parametrize("supersample", [1, 2])
+def test_near_first_coverage_culling_is_exact(gl, town, supersample):
+    # a short near distance sends most ranges to the second pass, so the culling has work to do
+    common = dict(method="proposed", small_node=False, supersample=supersample)
+    one_pass = _lighting(gl, town, RenderOptions(near_first=False, **common))
+    two_pass = _lighting(gl, town, RenderOptions(near_first=True, near_distance=8.0, **common))
+    assert np.array_equal(one_pass.E_sky, two_pass.E_sky)
+    assert np.array_equal(one_pass.sun_fraction, two_pass.sun_fraction)
+    culled = two_pass.counts["sky_coverage_culled_triangle_tiles"]
+    assert culled > 0 and one_pass.counts["sky_coverage_culled_triangle_tiles"] == 0
+    assert two_pass.counts["sky_triangle_tiles"] == one_pass.counts["sky_triangle_tiles"] - culled
+
+
+def test_boxes_meet_planes_is_conservative():
+    rng = np.random.default_rng(5)
+    n = 4000
+    lo = rng.uniform(-50, 50, (n, 3))
+    hi = lo + rng.uniform(0.01, 20, (n, 3))
+    eyes = rng.uniform(-30, 30, (n, 3))
+    planes = rng.normal(size=(n, 4, 3))
+    planes /= np.linalg.norm(planes, axis=2, keepdims=True)
+    got = boxes_meet_planes(lo, hi, eyes, planes)
+    # brute force: every plane has some corner on (or in front of) it
+    reach = np.einsum("nkd,ncd->nkc", planes, box_corners(lo, hi) - eyes[:, None, :]).max(axis=2)
+    assert np.all(got[(reach >= 0).all(axis=1)])  # never drops a box that meets every plane
+    assert not np.any(got[(reach < -1e-2).any(axis=1)])  # drops those clearly behind one
+    assert 0.05 < got.mean() < 0.95
+    # shared planes through `owner` rows give the same answers
+    owner = rng.integers(0, 50, n)
+    assert np.array_equal(boxes_meet_planes(lo, hi, eyes[:50], planes[:50], owner),
+                          boxes_meet_planes(lo, hi, eyes[owner], planes[owner]))
+
+
+@pytest.mark.gl
 def test_small_node_changes_png_by_at_most_3_levels(gl, town):
     cam = Camera.from_config({**CAMERA, "width": 48, "height": 36})
     results = {}
@@ -107,7 +141,8 @@ def test_cplanes_never_drop_a_polygon_in_the_volume(seed):
     vols = list(range(len(box.volumes) - 1))
     pid = np.repeat(np.arange(len(pts)), len(vols))
     vid = np.tile(vols, len(pts))
-    tile, first, count = sel.sky_lists(pid, vid)
+    lists = sel.sky_lists(pid, vid)
+    tile, first, count = lists.tile, lists.first, lists.count
     kept = [set() for _ in range(len(pid))]
     for t, f, c in zip(tile, first, count):
         idx = sel.index_pool[f:f + c].reshape(-1, 3)
