@@ -29,6 +29,10 @@ def main():
     ap.add_argument("--counts", type=int, nargs="*", default=list(COUNTS))
     args = ap.parse_args()
     gl = create_context(args.gl)
+    # one warm-up render, so that the first point of the fit pays no first-call costs
+    warm = load_scene(ROOT / "scenes" / "default.toml", ["generate.polygons=1000"])
+    box, options = options_from_config({**warm.section("render"), "supersample": 1}, "proposed")
+    render(gl, warm, Camera.from_config(warm.section("camera"), 16, 12), box, options)
     times = {"conventional": {}, "proposed": {}}
     occlusion = {"conventional": {}, "proposed": {}}
     for n in args.counts:

@@ -148,7 +148,7 @@ def main():
                f"H_i agreement with GL coverage on elements not cut by an edge: {agree}/{total} ({100 * agree / max(total, 1):.2f}%).")
         data["embree"] = {"seconds": seconds, "agree": agree, "checked": total}
     print(md)
-    save("table1", md, data)
+    save("table1" if (w, h) == (64, 48) else f"table1_{w}x{h}", md, data)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,10 @@ a tile of one framebuffer, the candidate triangles are drawn and the coverage is
 the tile's candidate list (every triangle for the conventional method). Python loops over
 batches only.
 
+Near-first coverage culling (ours, exact; `DrawRanges`): with candidate lists that mark far
+ranges, a batch is drawn in two passes into the same target, the second only with the far ranges
+whose boxes reach the pixels the first left open.
+
 Frames and units: positions are metres in the scene frame (world minus the scene origin,
 see `scene.Scene.origin`), float32 on the GPU; directions are world unit vectors.
 
@@ -377,10 +381,13 @@ class OcclusionRenderer:
         has_open = np.zeros(tiles, bool)
         tile_x = (pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0]
         tile_y = (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1]
-        for s_index, v in enumerate(lay.volumes):
-            t = np.nonzero(slot == s_index)[0]
-            if not len(t):
-                continue
+        chunks = []  # (slot, tiles): about 4M pixels at a time bounds the temporaries
+        for s_index in range(len(lay.volumes)):
+            t_all = np.nonzero(slot == s_index)[0]
+            step = max(1, (1 << 22) // self.slot_pixel_dirs[s_index][..., 0].size)
+            chunks += [(s_index, t_all[a:a + step]) for a in range(0, len(t_all), step)]
+        for s_index, t in chunks:
+            v = lay.volumes[s_index]
             dirs = self.slot_pixel_dirs[s_index]  # (h, w, 3)
             h, w = dirs.shape[:2]
             rows = tile_y[t][:, None, None] + np.arange(h)[None, :, None]
