@@ -319,6 +319,12 @@ def default_cplane_spacing(scene_radius):
     return max(float(scene_radius) / 48.0, 1e-6)
 
 
+#: Near-first pass boundaries, in units of `near_distance`: (1,) draws two passes. Measured on
+#: the default view (64 x 48): three passes at (0.5, 1.5) draw 8.5% fewer pairs but save only
+#: 1-4% of the skylight occlusion time (a readback and an open-pixel test more per batch).
+NEAR_BANDS = np.array([1.0])
+
+
 def default_near_distance(scene_radius):
     """Scene-scale default for near-first coverage culling: a fifth of the scene radius
     (measured on the default scene: 60 m there; 30 to 150 m give the same time within 10%)."""
@@ -458,7 +464,7 @@ class CandidateSelector:
         skylight pass; with near-first coverage culling on, ranges whose boxes lie at least
         `near_distance` from their points are marked for the second pass."""
         return self._lists(np.asarray(point_ids), np.asarray(volumes), horizon=True,
-                           near_distance=self.near_distance if self.options.near_first else None)
+                           band_edges=self.near_distance * NEAR_BANDS if self.options.near_first else None)
 
     def sun_lists(self, subset):
         """A draw-list callable for the direct-light pass over points `subset`: layer 3 draws
@@ -515,7 +521,7 @@ class CandidateSelector:
                 hidden[owner[sel][covers]] = True
         return ~busy, hidden
 
-    def _lists(self, pids, vols, horizon, small_node=None, near_distance=None):
+    def _lists(self, pids, vols, horizon, small_node=None, band_edges=None):
         t0 = time.perf_counter()
         key_cols = [vols[:, None], self.surface[pids][:, None]]
         if self.cplanes is not None:
@@ -544,9 +550,9 @@ class CandidateSelector:
             lg, ln, lf, pg, pn, pf = self._traverse(
                 sl.stop - sl.start, g_vol[sl], g_normal[sl], g_offset[sl], None if g_cells is None else g_cells[sl],
                 None if g_packed is None else g_packed[sl], g_lo[sl], g_hi[sl], g_horizon[sl],
-                self.options.small_node if small_node is None else small_node, near_distance)
+                self.options.small_node if small_node is None else small_node, band_edges)
             parts.append((lg + a, ln, lf, pg + a, pn, pf))
-        leaf_g, leaf_n, leaf_far, proxy_g, proxy_n, proxy_far = (np.concatenate([p[i] for p in parts]) for i in range(6))
+        leaf_g, leaf_n, leaf_band, proxy_g, proxy_n, proxy_band = (np.concatenate([p[i] for p in parts]) for i in range(6))
         # Each group's list is a set of ranges of the static index pool: its passing leaves
         # (consecutive leaves merge into one range) and the 36 indices of each proxy box.
         tree = self.tree
@@ -556,7 +562,7 @@ class CandidateSelector:
         order = np.argsort((seg_g << 40) | seg_start)  # by group, then start (starts < 2**40)
         seg_g, seg_start, seg_len = seg_g[order], seg_start[order], seg_len[order]
         seg_nodes = np.concatenate([leaf_n, proxy_n])[order]
-        seg_far = np.concatenate([leaf_far, proxy_far])[order]  # second-pass ranges (near-first)
+        seg_band = np.concatenate([leaf_band, proxy_band])[order]  # pass of each range (near-first)
         if len(seg_g):
             # ranges of a group that touch (or nearly: MERGE_GAP_TRIANGLES) merge into one command
             # (a group's ranges are disjoint and sorted, so each ends after the one before)
@@ -568,12 +574,12 @@ class CandidateSelector:
             run_len = np.maximum.reduceat(seg_end, heads) - run_start
         else:
             run_g = run_start = run_len = heads = np.zeros(0, np.int64)
-        if near_distance is not None:
-            # a run waits for the second pass only if all its segments are far; its box holds them all
+        if band_edges is not None:
+            # a run is drawn in the earliest pass of its segments; its box holds them all
             lo32, hi32 = self.index.box_lo32, self.index.box_hi32
             run_lo = np.minimum.reduceat(lo32[seg_nodes], heads, axis=0) if len(heads) else np.zeros((0, 3), np.float32)
             run_hi = np.maximum.reduceat(hi32[seg_nodes], heads, axis=0) if len(heads) else np.zeros((0, 3), np.float32)
-            run_far = np.logical_and.reduceat(seg_far, heads) if len(heads) else np.zeros(0, bool)
+            run_band = np.minimum.reduceat(seg_band, heads) if len(heads) else np.zeros(0, np.int8)
         # expand group runs to tiles: tile t gets the runs of group inverse[t]
         runs_per_group = np.bincount(run_g, minlength=G)
         group_first_run = np.concatenate([[0], np.cumsum(runs_per_group)[:-1]])
@@ -585,9 +591,9 @@ class CandidateSelector:
         self.counts["candidate_triangles"] += int(run_len.sum() // 3)
         self.counts["proxy_boxes"] += int(len(proxy_n))
         self.seconds += time.perf_counter() - t0
-        if near_distance is None:
+        if band_edges is None:
             return DrawRanges(tile, run_start[r], run_len[r])
-        return DrawRanges(tile, run_start[r], run_len[r], run_far[r], run_lo[r], run_hi[r])
+        return DrawRanges(tile, run_start[r], run_len[r], run_band[r], run_lo[r], run_hi[r])
 
     def _node_passes(self, g, nodes, g_vol, g_normal, g_offset, g_cells, g_packed, g_horizon):
         if g_packed is not None:  # c-planes first: the cheapest test (one uint64 per pair)
@@ -608,11 +614,11 @@ class CandidateSelector:
         return ok
 
     def _traverse(self, G, g_vol, g_normal, g_offset, g_cells, g_packed, g_lo, g_hi, g_horizon, small_node,
-                  near_distance=None):
-        """Top-down walk for G groups: (leaf groups, leaf nodes, leaf far flags, proxy groups,
-        proxy nodes, proxy far flags). A node is far (`near_distance`, near-first culling) when
-        its box lies at least that far from every point of its group: the distance from its
-        centre to the group's box, less half its diagonal, is a lower bound."""
+                  band_edges=None):
+        """Top-down walk for G groups: (leaf groups, leaf nodes, leaf passes, proxy groups,
+        proxy nodes, proxy passes). A node's pass (near-first culling) is the number of
+        `band_edges` (metres, increasing) that its box lies beyond for every point of its group:
+        the distance from its centre to the group's box, less half its diagonal, bounds that."""
         tree = self.tree
         root_children = tree.child_ids[tree.child_start[0]:tree.child_start[0] + tree.child_count[0]]
         g = np.repeat(np.arange(G), len(root_children))
@@ -623,30 +629,30 @@ class CandidateSelector:
             g, nodes = g[ok], nodes[ok]
             if not len(nodes):
                 break
-            if small_node or near_distance is not None:
+            if small_node or band_edges is not None:
                 centre = self.node_centre[nodes]
                 l_or = np.linalg.norm(centre - np.clip(centre, g_lo[g], g_hi[g]), axis=1)
-            far = (np.zeros(len(nodes), bool) if near_distance is None
-                   else l_or - 0.5 * self.diagonal[nodes] >= near_distance)
+            band = (np.zeros(len(nodes), np.int8) if band_edges is None else
+                   np.searchsorted(band_edges, l_or - 0.5 * self.diagonal[nodes], side="right").astype(np.int8))
             if small_node:
                 threshold = self.options.small_node_factor * self.corner_element_solid_angle[g_vol[g]]
                 replace = ((threshold > small_node_bound(self.diagonal[nodes], l_or))
                            & (self.subtree_triangles[nodes] > 12))  # a box only where it draws less
                 out[3].append(g[replace])
                 out[4].append(nodes[replace])
-                out[5].append(far[replace])
-                g, nodes, far = g[~replace], nodes[~replace], far[~replace]
+                out[5].append(band[replace])
+                g, nodes, band = g[~replace], nodes[~replace], band[~replace]
             # a leaf, or a subtree small enough to draw whole (one range, one command)
             leaf = (tree.leaf_start[nodes] >= 0) | (tree.range_count[nodes] <= EMIT_TRIANGLES)
             out[0].append(g[leaf])
             out[1].append(nodes[leaf])
-            out[2].append(far[leaf])
+            out[2].append(band[leaf])
             ig, inodes = g[~leaf], nodes[~leaf]
             cnt = tree.child_count[inodes]
             g = np.repeat(ig, cnt)
             offs = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
             nodes = tree.child_ids[np.repeat(tree.child_start[inodes], cnt) + offs]
-        return tuple(np.concatenate(parts) if parts else np.zeros(0, bool if k in (2, 5) else np.int64)
+        return tuple(np.concatenate(parts) if parts else np.zeros(0, np.int8 if k in (2, 5) else np.int64)
                      for k, parts in enumerate(out))
 
 

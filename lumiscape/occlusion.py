@@ -10,9 +10,9 @@ a tile of one framebuffer, the candidate triangles are drawn and the coverage is
 the tile's candidate list (every triangle for the conventional method). Python loops over
 batches only.
 
-Near-first coverage culling (ours, exact; `DrawRanges`): with candidate lists that mark far
-ranges, a batch is drawn in two passes into the same target, the second only with the far ranges
-whose boxes reach the pixels the first left open.
+Near-first coverage culling (ours, exact; `DrawRanges`): with candidate lists that give each
+range a pass, a batch is drawn in passes into the same target, each later pass only with the
+ranges whose boxes reach the pixels the passes before it left open.
 
 Frames and units: positions are metres in the scene frame (world minus the scene origin,
 see `scene.Scene.origin`), float32 on the GPU; directions are world unit vectors.
@@ -82,19 +82,20 @@ class DrawRanges:
     """Draw commands of one batch: range k draws ``count[k]`` indices of the index pool from
     ``first[k]`` into tile ``tile[k]`` (an index into the batch's tiles).
 
-    Near-first coverage culling (optional; `culling.CandidateSelector` fills it): ``far`` marks
-    the ranges drawn in a second pass, and ``lo``/``hi`` (n, 3) are scene-frame boxes holding
-    each range's triangles. The first pass draws the near ranges; from its coverage each tile's
-    still-open pixels (uncovered, and drawable: above the horizon, in front of the receiver)
-    give a window rectangle, widened by half a pixel; a far range whose box lies wholly outside
-    that rectangle's view volume cannot cover an open pixel and is not drawn. Coverage is a
-    union, so the result is exactly that of one pass over all ranges.
+    Near-first coverage culling (optional; `culling.CandidateSelector` fills it): ``band`` (n,)
+    is the pass that draws each range (0 first), and ``lo``/``hi`` (n, 3) are scene-frame boxes
+    holding each range's triangles. Pass 0 draws its ranges; before each later pass, the
+    coverage so far is read back and each tile's still-open pixels (uncovered, and drawable:
+    above the horizon, in front of the receiver) give a window rectangle, widened by
+    OPEN_RECT_MARGIN pixels; a range whose box lies wholly outside that rectangle's view volume
+    cannot cover an open pixel and is not drawn. Coverage is a union, so the result is exactly
+    that of one pass over all ranges.
     """
 
     tile: np.ndarray
     first: np.ndarray
     count: np.ndarray
-    far: np.ndarray | None = None
+    band: np.ndarray | None = None
     lo: np.ndarray | None = None
     hi: np.ndarray | None = None
 
@@ -303,8 +304,8 @@ class OcclusionRenderer:
             if not isinstance(ranges, DrawRanges):
                 ranges = DrawRanges(*ranges)
         keep = ranges.count > 0
-        two_pass = ranges.far is not None and bool((keep & ranges.far).any())
-        first_pass = keep & ~ranges.far if two_pass else keep
+        passes = int(ranges.band[keep].max()) + 1 if ranges.band is not None and keep.any() else 1
+        first_pass = keep & (ranges.band == 0) if passes > 1 else keep
 
         fbo.use()
         fbo.viewport = (0, 0, self.fb_width, self._fb_height)
@@ -315,16 +316,18 @@ class OcclusionRenderer:
         work = self._draw(records, ranges, first_pass)
         n_commands = int(first_pass.sum())
         culled = 0
-        if two_pass:
+        for band in range(1, passes):
             image = self._read(fbo, height)[0]
-            far = np.nonzero(keep & ranges.far)[0]
+            far = np.nonzero(keep & (ranges.band == band))[0]
+            if not len(far):
+                continue
             meets = self._far_ranges_meet_open_pixels(image, ranges, far, pi, slot, eyes, normals)
-            culled = int((ranges.count[far[~meets]] // 3).sum())
-            second = np.zeros(len(keep), bool)
-            second[far[meets]] = True
+            culled += int((ranges.count[far[~meets]] // 3).sum())
+            later = np.zeros(len(keep), bool)
+            later[far[meets]] = True
             fbo.use()
-            work += self._draw(None, ranges, second)  # into the same target: coverage is a union
-            n_commands += int(second.sum())
+            work += self._draw(None, ranges, later)  # into the same target: coverage is a union
+            n_commands += int(later.sum())
         image, only = self._read(fbo, height)
         local = np.arange(n)
         base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
@@ -370,8 +373,8 @@ class OcclusionRenderer:
         return image[:, 0], None
 
     def _far_ranges_meet_open_pixels(self, image, ranges, far, pi, slot, eyes, normals):
-        """bool over `far` (indices of ranges): may the range's box cover an open pixel of its
-        tile? See `DrawRanges`. Conservative: margins keep every doubtful pixel open and every
+        """bool over `far` (indices of ranges of a later pass): may the range's box cover an
+        open pixel of its tile? See `DrawRanges`. Conservative: margins keep every doubtful pixel open and every
         doubtful box in."""
         from .culling import boxes_meet_planes
 

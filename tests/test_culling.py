@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from lumiscape.camera import Camera
+from lumiscape import culling
 from lumiscape.culling import CandidateSelector, SceneTree, box_corners, boxes_meet_planes, small_node_bound
 from lumiscape.lighting import build_illumination
 from lumiscape.output import display_image
@@ -62,9 +63,10 @@ def test_exact_without_small_node(gl, town):
 
 
 @pytest.mark.gl
-@pytest.mark.parametrize("supersample", [1, 2])
-def test_near_first_coverage_culling_is_exact(gl, town, supersample):
-    # a short near distance sends most ranges to the second pass, so the culling has work to do
+@pytest.mark.parametrize("supersample,bands", [(1, (1.0,)), (2, (1.0,)), (2, (0.5, 1.0, 2.0))])
+def test_near_first_coverage_culling_is_exact(gl, town, supersample, bands, monkeypatch):
+    # a short near distance sends most ranges to later passes, so the culling has work to do
+    monkeypatch.setattr(culling, "NEAR_BANDS", np.array(bands))
     common = dict(method="proposed", small_node=False, supersample=supersample)
     one_pass = _lighting(gl, town, RenderOptions(near_first=False, **common))
     two_pass = _lighting(gl, town, RenderOptions(near_first=True, near_distance=8.0, **common))
