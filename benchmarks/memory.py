@@ -21,7 +21,7 @@ from lumiscape.gl import create_context
 from lumiscape.pipeline import options_from_config, render
 from lumiscape.scene import load_scene
 scene = load_scene({scene!r}, ["generate.polygons={n}"])
-box, options = options_from_config({**scene.section("render"), "supersample": 1})
+box, options = options_from_config({{**scene.section("render"), "supersample": 1}})
 cam = Camera.from_config(scene.section("camera"), {w}, {h})
 t0 = time.perf_counter()
 res = render(create_context(), scene, cam, box, options)
