@@ -11,6 +11,7 @@ import numpy as np
 from _common import ROOT, image_parser, markdown, save
 from lumiscape.camera import Camera
 from lumiscape.gl import create_context
+from lumiscape.output import display_image
 from lumiscape.pipeline import options_from_config, render
 from lumiscape.scene import load_scene
 
@@ -44,8 +45,13 @@ def main():
         t_off, r_off = timed(gl, scene, cam, off)
         t_on, r_on = timed(gl, scene, cam, on)
         same = bool(np.allclose(r_off.radiance, r_on.radiance, rtol=0, atol=1e-9 * max(r_off.radiance.max(), 1e-30)))
-        rows.append([name, effect, f"{t_off:.2f}", f"{t_on:.2f}", f"{t_off / t_on:.2f}x", "yes" if same else "NO"])
-        data[name] = {"effect": effect, "forced_off_s": t_off, "auto_s": t_on, "speedup": t_off / t_on, "identical": same}
+        differ = int((~np.isclose(r_off.radiance, r_on.radiance, rtol=0, atol=1e-9 * max(r_off.radiance.max(), 1e-30))).any(axis=2).sum())
+        png = [display_image(r.radiance, r_off.white_radiance).astype(int) for r in (r_off, r_on)]
+        levels = int(np.abs(png[0] - png[1]).max())
+        verdict = "yes" if same else f"NO: {differ} px, PNG max {levels} levels"
+        rows.append([name, effect, f"{t_off:.2f}", f"{t_on:.2f}", f"{t_off / t_on:.2f}x", verdict])
+        data[name] = {"effect": effect, "forced_off_s": t_off, "auto_s": t_on, "speedup": t_off / t_on, "identical": same,
+                      "pixels_differing": differ, "png_max_levels": levels}
         print(rows[-1], flush=True)
     md = (f"{args.width}x{args.height}, {gl.info()['renderer']}\n\n"
           + markdown(["scene", "shortcut", "without it (s)", "with it (s)", "speed-up", "same image"], rows))

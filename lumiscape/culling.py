@@ -435,6 +435,7 @@ class CandidateSelector:
                      "corner_element_solid_angle", "sun_clear_of_horizon"):
             setattr(self, name, getattr(self.index, name))
         lift = lift_offset(scene.radius)
+        self.plane_margin = 0.25 * lift  # see `_node_passes`
         self.eyes = np.asarray(points, float) + lift * np.asarray(normals, float) - self.origin
         self.normals = np.asarray(normals, float)
         self.surface = (np.arange(len(points)) if surface_ids is None else np.asarray(surface_ids, np.int64))
@@ -606,10 +607,13 @@ class CandidateSelector:
             # only the pairs still in: the gathers below are what cost
             sel = np.nonzero(ok)[0]
             gs, ns = g[sel], nodes[sel]
-            keep = self.tree.bb_hi[ns, 2] > g_horizon[gs]
+            # A margin of a quarter of the lift: the shader sees positions rounded to float32, so
+            # a polygon that touches a plane to within rounding may still leave a fragment.
+            m = self.plane_margin
+            keep = self.tree.bb_hi[ns, 2] > g_horizon[gs] - m
             n = g_normal[gs]
             far = np.where(n > 0, self.tree.bb_hi[ns], self.tree.bb_lo[ns])  # corner furthest in front
-            keep &= (np.einsum("ij,ij->i", n, far) - g_offset[gs] > 0.0) | ~n.any(axis=1)
+            keep &= (np.einsum("ij,ij->i", n, far) - g_offset[gs] > -m) | ~n.any(axis=1)
             ok[sel] = keep
         return ok
 
