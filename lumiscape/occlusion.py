@@ -100,6 +100,21 @@ class DrawRanges:
     hi: np.ndarray | None = None
 
 
+def pixel_centre_points(vol, supersample: int) -> np.ndarray:
+    """(n_j k, n_i k, 3) window points (world vectors from the eye, not unit) through the centre
+    of every coverage pixel of view volume `vol`, row j (window y) and column i (window x)."""
+    k = supersample
+    xs, ys = vol.cell_edges()
+    i, j = np.arange(vol.n_i * k), np.arange(vol.n_j * k)
+    x = xs[i // k] + (i % k + 0.5) * ((xs[1] - xs[0]) / k)
+    y = ys[j // k] + (j % k + 0.5) * ((ys[1] - ys[0]) / k)
+    return vol.point(x[None, :], y[:, None])
+
+
+def _unit(d):
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
 def make_layout(box, active_volumes, supersample: int) -> TileLayout:
     """Lay the active volumes of one point side by side in a row (one block per point)."""
     k = supersample
@@ -203,13 +218,9 @@ class OcclusionRenderer:
         self.sample_dirs = np.zeros(self.sky_offsets.shape + (3,), np.float32)
         for v in set(box.volume_index.tolist()):
             sel = np.nonzero(box.volume_index == v)[0]
-            vol = box.volumes[v]
-            xs, ys = vol.cell_edges()
-            step_x, step_y = (xs[1] - xs[0]) / k, (ys[1] - ys[0]) / k
-            x = xs[box.cell_i[sel]][:, None] + (dx[None, :] + 0.5) * step_x
-            y = ys[box.cell_j[sel]][:, None] + (dy[None, :] + 0.5) * step_y
-            d = vol.point(x, y)
-            self.sample_dirs[sel] = d / np.linalg.norm(d, axis=-1, keepdims=True)
+            grid = pixel_centre_points(box.volumes[v], k)
+            d = grid[box.cell_j[sel][:, None] * k + dy[None, :], box.cell_i[sel][:, None] * k + dx[None, :]]
+            self.sample_dirs[sel] = _unit(d)
             above[sel] = d[..., 2] >= 0.0
         self.sample_above = above
         n_above = above.sum(axis=1)
@@ -228,14 +239,13 @@ class OcclusionRenderer:
         self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
         self.draws_sky = bool((self.sky_slot >= 0).any())
         # unit direction through each coverage pixel's centre, per slot: (h, w, 3), row j col i
-        self.slot_pixel_dirs = []
-        for v in lay.volumes:
-            vol = box.volumes[v]
-            nx, ny = vol.n_i * k, vol.n_j * k
-            x = -vol.half_i + (np.arange(nx) + 0.5) * (2 * vol.half_i / nx)
-            y = -vol.half_j + (np.arange(ny) + 0.5) * (2 * vol.half_j / ny)
-            d = vol.point(x[None, :], y[:, None])
-            self.slot_pixel_dirs.append(d / np.linalg.norm(d, axis=-1, keepdims=True))
+        self.slot_pixel_dirs = [_unit(pixel_centre_points(box.volumes[v], k)) for v in lay.volumes]
+
+    def _tile_origins(self, pi, slot):
+        """Pixel (x, y) of the lower-left corner of tile (point pi, volume slot) in the target."""
+        lay = self.layout
+        return ((pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0],
+                (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1])
 
     def _rows(self, n_points):
         return -(-int(n_points) // self.blocks_per_row)
@@ -374,16 +384,15 @@ class OcclusionRenderer:
 
     def _far_ranges_meet_open_pixels(self, image, ranges, far, pi, slot, eyes, normals):
         """bool over `far` (indices of ranges of a later pass): may the range's box cover an
-        open pixel of its tile? See `DrawRanges`. Conservative: margins keep every doubtful pixel open and every
-        doubtful box in."""
+        open pixel of its tile? See `DrawRanges`. Conservative: margins keep every doubtful
+        pixel open and every doubtful box in."""
         from .culling import boxes_meet_planes
 
         lay = self.layout
         tiles = len(pi)
         planes = np.zeros((tiles, 4, 3))
         has_open = np.zeros(tiles, bool)
-        tile_x = (pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0]
-        tile_y = (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1]
+        tile_x, tile_y = self._tile_origins(pi, slot)
         chunks = []  # (slot, tiles): about 4M pixels at a time bounds the temporaries
         for s_index in range(len(lay.volumes)):
             t_all = np.nonzero(slot == s_index)[0]
@@ -460,8 +469,7 @@ class OcclusionRenderer:
         lay = self.layout
         self._framebuffer(self._rows(len(eyes)) * lay.block[1])
         pi, slot = np.nonzero(tile_mask)
-        tile_x = (pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0]
-        tile_y = (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1]
+        tile_x, tile_y = self._tile_origins(pi, slot)
         W, Hf = float(self.fb_width), float(self._fb_height)
         records = np.zeros((len(pi), 12), dtype="f4")
         records[:, 0:3] = eyes[pi]
