@@ -2,9 +2,10 @@
 with the paper's 0/1 H_i (supersample 1).
 
 Prints the paper's rows with our columns, our proposed/conventional ratios and the paper's
-columns beside them, and writes Markdown and JSON to benchmarks/results/. Two proposed
-columns: the paper's three reductions alone (§4), and our default, which adds near-first
-coverage culling in the skylight passes (exact; `occlusion.DrawRanges`). A peer column casts
+columns beside them, and writes Markdown and JSON to benchmarks/results/. Three proposed
+columns: the paper's three reductions alone (§4); plus near-first coverage culling in the
+skylight passes (exact; `occlusion.DrawRanges`); plus triangle culling on the device (exact;
+`occlusion.OcclusionRenderer`), our default. A peer column casts
 the same element-centre rays with Embree (embreex) for the same points, and checks its H_i
 against the GL coverage except where an element is cut by an edge.
 
@@ -102,37 +103,46 @@ def main():
     # one warm-up render, so that no column pays for first-call costs (imports, shader compiles)
     box, options = options_from_config({**scene.section("render"), "supersample": 1}, "proposed")
     render(gl, scene, Camera.from_config(scene.section("camera"), 16, 12), box, options)
+    columns = [("conventional", "conventional", {}, "ours conventional"),
+               ("proposed_s4", "proposed", {"near_first": False, "triangle_cull": False}, "ours proposed, §4"),
+               ("proposed_nf", "proposed", {"triangle_cull": False}, "+ near-first"),
+               ("proposed", "proposed", {}, "+ triangle culling (default)")]
     for _ in range(max(args.repeat, 1)):
-        for name, method, extra in (("conventional", "conventional", {}), ("proposed_s4", "proposed", {"near_first": False}),
-                                    ("proposed", "proposed", {})):
+        for name, method, extra, _label in columns:
             optical_depth_table.cache_clear()  # each column builds its own tables: a fair first row
             box, options = options_from_config({**scene.section("render"), "supersample": 1, **extra}, method)
             result = render(gl, scene, camera, box, options)
             if name not in stats or result.stats["timings"]["total"] < stats[name]["timings"]["total"]:
                 stats[name] = result.stats
-    c, p4, p = (stats[k]["timings"] for k in ("conventional", "proposed_s4", "proposed"))
+    times = {name: stats[name]["timings"] for name, *_ in columns}
+    c, p = times["conventional"], times["proposed"]
     pct = lambda a, b: "-" if b == 0 else f"{100 * a / b:.1f}%"  # noqa: E731
     rows = []
     for k in TIMING_ROWS:
         pc, pp = PAPER[k]
-        rows.append([k, f"{c[k]:.3f}", f"{p4[k]:.3f}", pct(p4[k], c[k]), f"{p[k]:.3f}", pct(p[k], c[k]),
-                     "-" if pc is None else f"{pc:,.1f}", f"{pp:,.1f}", "-" if pc is None else f"{100 * pp / pc:.1f}%"])
+        row = [k, f"{c[k]:.3f}"]
+        for name, *_ in columns[1:]:
+            row += [f"{times[name][k]:.3f}", pct(times[name][k], c[k])]
+        rows.append(row + ["-" if pc is None else f"{pc:,.1f}", f"{pp:,.1f}", "-" if pc is None else f"{100 * pp / pc:.1f}%"])
     counts = stats["proposed"]["counts"]
     data = {"image": [w, h], **stats, "paper": PAPER}
+    header = ["row", columns[0][3] + " (s)"]
+    for *_, label in columns[1:]:
+        header += [label + " (s)", "ratio"]
     md = (f"Default scene, {scene.n_polygons} polygons, {w}x{h}, {counts['points']} points, "
           f"{gl.info()['renderer']}\n\n"
-          + markdown(["row", "ours conventional (s)", "ours proposed, §4 (s)", "ratio",
-                      "ours proposed + near-first (s)", "ratio",
-                      "paper conventional (s)", "paper proposed (s)", "paper ratio"], rows))
-    cc, c4 = stats["conventional"]["counts"], stats["proposed_s4"]["counts"]
-    md += ("\n\nTriangle-tile pairs drawn, skylight: conventional {:,} / proposed §4 {:,} ({:.1f}%) / + near-first {:,} ({:.1f}%); "
-           "direct: {:,} / {:,} ({:.1f}%)."
-           .format(cc["sky_triangle_tiles"], c4["sky_triangle_tiles"], 100 * c4["sky_triangle_tiles"] / cc["sky_triangle_tiles"],
-                   counts["sky_triangle_tiles"], 100 * counts["sky_triangle_tiles"] / cc["sky_triangle_tiles"],
-                   cc["sun_triangle_tiles"], counts["sun_triangle_tiles"],
-                   100 * counts["sun_triangle_tiles"] / max(cc["sun_triangle_tiles"], 1)))
+          + markdown(header + ["paper conventional (s)", "paper proposed (s)", "paper ratio"], rows))
+    cc = stats["conventional"]["counts"]
+    md += "\n\nTriangle-tile pairs drawn, skylight: " + " / ".join(
+        f"{label} {stats[name]['counts']['sky_triangle_tiles']:,}"
+        + ("" if name == "conventional" else f" ({100 * stats[name]['counts']['sky_triangle_tiles'] / cc['sky_triangle_tiles']:.2f}%)")
+        for name, _m, _e, label in columns)
+    md += "; direct light: " + " / ".join(
+        f"{label} {stats[name]['counts']['sun_triangle_tiles']:,}" for name, _m, _e, label in columns)
+    md += (f". Triangle culling tested {counts['sky_triangle_tiles'] + counts['sky_triangle_culled_triangle_tiles']:,} "
+           f"skylight pairs on the device and kept {counts['sky_triangle_tiles']:,}.")
     targets = [("total", 5.0), ("occlusion_sky", 9.0), ("occlusion_direct", 3.0)]
-    md += "\n\nTargets (proposed + near-first / conventional): " + "; ".join(
+    md += "\n\nTargets (proposed, default / conventional): " + "; ".join(
         f"{k} {100 * p[k] / c[k]:.1f}% (target <= {t:.0f}%: {'met' if 100 * p[k] / c[k] <= t else 'NOT met'})"
         for k, t in targets) + "."
     if not args.no_embree:

@@ -14,6 +14,21 @@ Near-first coverage culling (ours, exact; `DrawRanges`): with candidate lists th
 range a pass, a batch is drawn in passes into the same target, each later pass only with the
 ranges whose boxes reach the pixels the passes before it left open.
 
+Triangle culling (ours, exact; ``triangle_cull``): the candidate ranges of a call are not drawn
+as they are. Two compute passes on the GL device test them first, all (tile, triangle) pairs
+at once: ``block_cull.comp`` tests the bounding box of each aligned block of
+TRIANGLE_CULL_BLOCK triangles of the index pool, ``triangle_cull.comp`` each triangle of the
+blocks left, and the survivors are appended to one index list per tile, which one indirect
+command per tile draws. A triangle is dropped only where it cannot produce a fragment that
+the fragment shader keeps: wholly below the horizon or behind the receiver's plane, outside
+the planes through the eye that bound the tile's pixel centres, or with no pixel centre
+within PIXEL_CENTRE_MARGIN of its projection (the rasteriser covers centres only; the few
+centres in a small triangle's bounds are tested one by one, with their directions). The
+candidate lists of the paper's §4 hold every polygon whose node reaches a volume; on the
+default view about 4% of those pairs survive, and those are the pairs that cost the rasteriser.
+Each coverage channel is written with MAX blending, so that the result, real polygons and
+small-node boxes apart, is a union whatever the order of the triangles.
+
 Frames and units: positions are metres in the scene frame (world minus the scene origin,
 see `scene.Scene.origin`), float32 on the GPU; directions are world unit vectors.
 
@@ -34,13 +49,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .gl.shaders import program
+from .gl.shaders import compute, program
 
 #: Triangle-tile pairs per indirect draw call: keeps calls short (progress, watchdogs).
 WORK_PER_CALL = 40_000_000
 #: Pixels by which the open pixels' rectangle is widened before far ranges are tested against
 #: it: a triangle the rasteriser lets cover a pixel centre reaches within float32 rounding of it.
 OPEN_RECT_MARGIN = 0.01
+#: Pixels by which projections (triangles and block boxes in triangle culling, range boxes in
+#: the open-pixel test) are widened before they are tested for pixel centres. The culling
+#: shaders project as the vertex shader does (float32: some 1e-3 px apart at most in a
+#: 16384-pixel target) and the rasteriser snaps vertices to 1/256 px (llvmpipe, NVIDIA): 1/16 px
+#: covers both with room (tests/test_occlusion.py fails at 0).
+PIXEL_CENTRE_MARGIN = 1.0 / 16.0
+#: Triangle-tile pairs (plus 4 per unit) per culled draw call: bounds the output index list
+#: (12 bytes a pair, 48 MiB; llvmpipe's shader storage blocks hold 128 MiB) and the second
+#: level's dispatch (16 units a work group: 62,500 groups at most, under GL's 65,535).
+TRIANGLE_CULL_PAIRS_PER_CALL = 4_000_000
+#: Triangles per block of the index pool (block_cull.comp tests each block's box first; the
+#: shaders hard-code it). Measured on the default view (64 x 48): boxes of 8, 16, 32 and 64
+#: triangles would drop 52%, 41%, 27% and 15% of the pairs before the triangle test.
+TRIANGLE_CULL_BLOCK = 16
 
 
 def memory_budget_bytes() -> int:
@@ -132,11 +161,16 @@ class OcclusionRenderer:
     gl: a `GLContext`; box: a `ReceivingBox`; vertices (V, 3) scene-frame metres; triangles
     (T, 3) vertex indices; volumes: indices into box.volumes drawn by this renderer (the sky's
     volumes for the skylight pass, layer 3 for the direct-light pass). supersample: each
-    element drawn as k x k pixels (H fractional).
+    element drawn as k x k pixels (H fractional). index_pool: the index list that draw ranges
+    point into (default: `triangles`). triangle_cull: test every (tile, triangle) pair of the
+    draw ranges on the device before drawing (module docstring); plane_margin: metres by which
+    a triangle must lie below the horizon or behind the receiver plane to be dropped (the
+    proposed method uses a quarter of the lift, as its node tests do).
     """
 
     def __init__(self, gl, box, vertices, triangles, volumes, supersample=1, framebuffer_size=None,
-                 near=0.0, proxy_vertices=None, max_points=None, horizon=True, index_pool=None):
+                 near=0.0, proxy_vertices=None, max_points=None, horizon=True, index_pool=None,
+                 triangle_cull=False, plane_margin=0.0):
         self.gl, self.ctx, self.box = gl, gl.ctx, box
         gl.make_current()
         self.near = float(near)
@@ -185,12 +219,68 @@ class OcclusionRenderer:
         self._element_offsets()
         self._fbo = None
         self._fb_height = 0
+        self.triangle_cull = bool(triangle_cull)
+        self.cull_vao = None
+        if self.triangle_cull:
+            self._init_triangle_cull(proj, float(plane_margin))
 
     def _make_vao(self):
         self.vao = self.ctx.vertex_array(
             self.prog, [(self.vbo, "4f", "in_position"),
                         (self.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
             index_buffer=self.ibo, index_element_size=4)
+
+    def _init_triangle_cull(self, projections, plane_margin):
+        """Shaders, uniforms and buffers of triangle culling; the index pool's block boxes."""
+        self.cull_blocks_pass = compute(self.ctx, "block_cull")
+        self.cull = compute(self.ctx, "triangle_cull")
+        pixels = np.zeros((8, 2), dtype="f4")
+        pixels[:len(self.layout.volumes)] = self.layout.sizes
+        # direction through tile pixel coordinates (x, y): origin + x dx + y dy, per slot
+        origin, dx, dy = (np.zeros((8, 3), dtype="f4") for _ in range(3))
+        for slot_index, v in enumerate(self.layout.volumes):
+            vol = self.box.volumes[v]
+            w, h = self.layout.sizes[slot_index]
+            origin[slot_index] = vol.point(-vol.half_i, -vol.half_j)
+            dx[slot_index] = (2.0 * vol.half_i / w) * vol.e_i
+            dy[slot_index] = (2.0 * vol.half_j / h) * vol.e_j
+        for name, value in (("window_origin", origin), ("window_dx", dx), ("window_dy", dy)):
+            self.cull[name].write(value.tobytes())
+        for shader in (self.cull_blocks_pass, self.cull):
+            shader["projections"].write(projections.tobytes())
+            shader["tile_pixels"].write(pixels.tobytes())
+            shader["near"].value = self.near
+            shader["plane_margin"].value = plane_margin
+            shader["pixel_margin"].value = PIXEL_CENTRE_MARGIN
+            shader["horizon"].value = self.horizon
+        # bounding boxes of the index pool's aligned blocks of TRIANGLE_CULL_BLOCK triangles, from
+        # the float32 positions the GL draws (exact)
+        positions = np.frombuffer(self.vbo.read(), dtype="f4").reshape(-1, 4)[:, :3]
+        pool = np.frombuffer(self.ibo.read(), dtype="u4")
+        B = 3 * TRIANGLE_CULL_BLOCK
+        n_blocks = max(1, -(-len(pool) // B))
+        padded = np.concatenate([pool, np.repeat(pool[-1:], n_blocks * B - len(pool))]) if len(pool) else np.zeros(B, "u4")
+        # (a pool may hold entries no range draws, e.g. small-node boxes when they are off: any
+        # vertex stands in for them; a larger box is still a bound)
+        corners = positions[np.minimum(padded, len(positions) - 1)].reshape(n_blocks, B, 3)
+        boxes = np.zeros((n_blocks, 2, 4), dtype="f4")
+        boxes[:, 0, :3] = corners.min(axis=1)
+        boxes[:, 1, :3] = corners.max(axis=1)
+        self.cull_block_boxes = self.ctx.buffer(boxes.tobytes())
+        self.cull_units = self.ctx.buffer(reserve=16 * 64, dynamic=True)
+        self.cull_survivors = self.ctx.buffer(reserve=16 * 64)
+        self.cull_dispatch = self.ctx.buffer(reserve=16, dynamic=True)
+        self.cull_indirect = self.ctx.buffer(reserve=20 * 64, dynamic=True)
+        self.cull_kept = self.ctx.buffer(reserve=12 * 64)
+        self._make_cull_vao()
+
+    def _make_cull_vao(self):
+        if self.cull_vao is not None:
+            self.cull_vao.release()
+        self.cull_vao = self.ctx.vertex_array(
+            self.prog, [(self.vbo, "4f", "in_position"),
+                        (self.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
+            index_buffer=self.cull_kept, index_element_size=4)
 
     def _element_offsets(self):
         """Pixel offsets (relative to a block's origin, as dy * fb_width + dx) of every element."""
@@ -291,18 +381,20 @@ class OcclusionRenderer:
         eyes = np.asarray(eyes, dtype=np.float64)
         normals = np.asarray(normals, dtype=np.float64)
         self.stats = {"tiles": 0, "commands": 0, "triangle_tiles": 0, "batches": 0, "proxy_only_elements": 0,
-                      "coverage_culled_triangle_tiles": 0}
+                      "coverage_culled_triangle_tiles": 0, "triangle_culled_triangle_tiles": 0}
         for start in range(0, len(eyes), self.points_per_batch):
             stop = min(len(eyes), start + self.points_per_batch)
             h, s, st = self._batch(eyes[start:stop], normals[start:stop], tile_mask[start:stop],
                                    np.arange(start, stop), draw_lists)
-            for key in ("tiles", "commands", "triangle_tiles", "proxy_only_elements", "coverage_culled_triangle_tiles"):
+            for key in ("tiles", "commands", "triangle_tiles", "proxy_only_elements", "coverage_culled_triangle_tiles",
+                        "triangle_culled_triangle_tiles"):
                 self.stats[key] += st[key]
             self.stats["batches"] += 1
             yield slice(start, stop), h, s
 
     def _batch(self, eyes, normals, tile_mask, point_ids, draw_lists):
         lay, n = self.layout, len(eyes)
+        self._triangle_culled = 0
         pi, slot, records = self.instance_records(eyes, normals, tile_mask)
         height = self._rows(n) * lay.block[1]
         fbo = self._fbo
@@ -315,23 +407,35 @@ class OcclusionRenderer:
                 ranges = DrawRanges(*ranges)
         keep = ranges.count > 0
         passes = int(ranges.band[keep].max()) + 1 if ranges.band is not None and keep.any() else 1
-        first_pass = keep & (ranges.band == 0) if passes > 1 else keep
+        first_pass = keep & (ranges.band == 0) if passes > 1 else keep.copy()
+        culled = 0
+        if ranges.lo is not None and not self.triangle_cull:
+            # boxes given: drop the ranges that cannot reach a drawable pixel (triangle culling
+            # does this and more on the device)
+            cand = np.nonzero(first_pass)[0]
+            meets = self._ranges_meet_open_pixels(None, ranges, cand, pi, slot, eyes, normals)
+            culled += int((ranges.count[cand[~meets]] // 3).sum())
+            first_pass[cand[~meets]] = False
 
         fbo.use()
         fbo.viewport = (0, 0, self.fb_width, self._fb_height)
         fbo.clear(0.0, 0.0, 0.0, 0.0, viewport=(0, 0, self.fb_width, height))  # only the rows this batch reads
         self.ctx.disable(self.ctx.DEPTH_TEST | self.ctx.CULL_FACE | self.ctx.BLEND)
+        if self.channels == 2:
+            # each channel the union of its own polygons (real, small-node boxes), whatever the
+            # draw order: the proxy-only count in the stats must not depend on it
+            self.ctx.enable(self.ctx.BLEND)
+            self.ctx.blend_equation = self.ctx.MAX
         self.gl.enable_clip_distances(5)
         self.prog["near"].value = float(self.near)
         work = self._draw(records, ranges, first_pass)
         n_commands = int(first_pass.sum())
-        culled = 0
         for band in range(1, passes):
             image = self._read(fbo, height)[0]
             far = np.nonzero(keep & (ranges.band == band))[0]
             if not len(far):
                 continue
-            meets = self._far_ranges_meet_open_pixels(image, ranges, far, pi, slot, eyes, normals)
+            meets = self._ranges_meet_open_pixels(image, ranges, far, pi, slot, eyes, normals)
             culled += int((ranges.count[far[~meets]] // 3).sum())
             later = np.zeros(len(keep), bool)
             later[far[meets]] = True
@@ -339,6 +443,9 @@ class OcclusionRenderer:
             work += self._draw(None, ranges, later)  # into the same target: coverage is a union
             n_commands += int(later.sum())
         image, only = self._read(fbo, height)
+        if self.channels == 2:
+            self.ctx.blend_equation = self.ctx.FUNC_ADD
+            self.ctx.disable(self.ctx.BLEND)
         local = np.arange(n)
         base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
                 + (local % self.blocks_per_row) * lay.block[0])
@@ -357,7 +464,8 @@ class OcclusionRenderer:
         else:
             S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
         return H, S, {"tiles": int(len(pi)), "commands": n_commands, "triangle_tiles": int(work),
-                      "proxy_only_elements": proxy_only, "coverage_culled_triangle_tiles": culled}
+                      "proxy_only_elements": proxy_only, "coverage_culled_triangle_tiles": culled,
+                "triangle_culled_triangle_tiles": self._triangle_culled}
 
     def _draw(self, records, ranges, which) -> int:
         """Upload the commands of ranges `which` (and `records`, unless None) and draw them;
@@ -367,12 +475,72 @@ class OcclusionRenderer:
         commands[:, 1] = 1
         commands[:, 2] = ranges.first[which]
         commands[:, 4] = ranges.tile[which]
-        self._upload(records, commands)
         work = commands[:, 0].astype(np.int64) // 3
+        if self.triangle_cull:
+            self._upload(records, None)
+            return self._draw_culled(commands, work)
+        self._upload(records, commands)
         bounds = _split_by_work(work, WORK_PER_CALL)
         for a, b in zip(bounds[:-1], bounds[1:]):
             self.vao.render_indirect(self.indirect, mode=self.ctx.TRIANGLES, count=int(b - a), first=int(a))
         return int(work.sum())
+
+    def _draw_culled(self, commands, work) -> int:
+        """Draw `commands` through triangle culling (block_cull.comp, then triangle_cull.comp),
+        call by call; returns the triangle-tile pairs drawn (the culled ones go to stats)."""
+        B = TRIANGLE_CULL_BLOCK
+        first_tri = commands[:, 2].astype(np.int64) // 3
+        n_units = np.where(work > 0, (first_tri + work - 1) // B - first_tri // B + 1, 0)
+        drawn = 0
+        # calls of at most TRIANGLE_CULL_PAIRS_PER_CALL pairs and a quarter as many units
+        bounds = _split_by_work(work + 4 * n_units, TRIANGLE_CULL_PAIRS_PER_CALL)
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            w = work[a:b]
+            total = int(w.sum())
+            if total == 0:
+                continue
+            # one draw command per tile: the kept triangles of all its ranges share one slice of
+            # the output list (coverage is a union; llvmpipe pays about 1 us a command)
+            tiles, which_tile = np.unique(commands[a:b, 4], return_inverse=True)
+            per_tile = np.bincount(which_tile, weights=w, minlength=len(tiles)).astype(np.int64)
+            indirect = np.zeros((len(tiles), 5), dtype="u4")
+            indirect[:, 1] = 1
+            indirect[1:, 2] = 3 * np.cumsum(per_tile[:-1])
+            indirect[:, 4] = tiles
+            # units: a range's triangles cut at the pool's block boundaries
+            nu = n_units[a:b]
+            command = np.repeat(np.arange(len(w)), nu)
+            k = np.arange(int(nu.sum())) - np.repeat(np.cumsum(nu) - nu, nu)
+            start = np.maximum(first_tri[a:b][command], (first_tri[a:b][command] // B + k) * B)
+            stop = np.minimum(first_tri[a:b][command] + w[command], (first_tri[a:b][command] // B + k + 1) * B)
+            units = np.empty((len(command), 4), dtype="u4")
+            units[:, 0] = 3 * start
+            units[:, 1] = commands[a:b, 4][command]
+            units[:, 2] = which_tile[command]
+            units[:, 3] = stop - start
+            self._ensure(("cull_units", units), ("cull_indirect", indirect),
+                         ("cull_dispatch", np.array([0, 1, 1, 0], dtype="u4")))
+            if self.cull_survivors.size < units.nbytes:
+                self.cull_survivors.release()
+                self.cull_survivors = self.ctx.buffer(reserve=int(units.nbytes * 1.25) + 64)
+            if self.cull_kept.size < 12 * total:
+                self.cull_kept.release()
+                self.cull_kept = self.ctx.buffer(reserve=int(12 * total * 1.25) + 64)
+                self._make_cull_vao()
+            for binding, buf in enumerate((self.vbo, self.ibo, self.instance, self.cull_units, self.cull_indirect,
+                                           self.cull_kept, self.cull_survivors, self.cull_dispatch,
+                                           self.cull_block_boxes)):
+                buf.bind_to_storage_buffer(binding)
+            self.cull_blocks_pass["n_units"].value = len(units)
+            self.cull_blocks_pass.run(group_x=-(-len(units) // 64))
+            self.ctx.memory_barrier()
+            self.cull.run_indirect(self.cull_dispatch)
+            self.ctx.memory_barrier()
+            self.cull_vao.render_indirect(self.cull_indirect, mode=self.ctx.TRIANGLES, count=len(tiles))
+            kept = np.frombuffer(self.cull_indirect.read(20 * len(tiles)), dtype="u4").reshape(-1, 5)[:, 0]
+            drawn += int(kept.sum()) // 3
+        self._triangle_culled += int(work.sum()) - drawn
+        return drawn
 
     def _read(self, fbo, height):
         """(coverage (pixels,) uint8, proxy-only mask or None) of the batch's rows."""
@@ -382,36 +550,45 @@ class OcclusionRenderer:
             return image.max(axis=1), (image[:, 1] > 0) & (image[:, 0] == 0)
         return image[:, 0], None
 
-    def _far_ranges_meet_open_pixels(self, image, ranges, far, pi, slot, eyes, normals):
-        """bool over `far` (indices of ranges of a later pass): may the range's box cover an
-        open pixel of its tile? See `DrawRanges`. Conservative: margins keep every doubtful
-        pixel open and every doubtful box in."""
+    def _ranges_meet_open_pixels(self, image, ranges, sel, pi, slot, eyes, normals):
+        """bool over `sel` (indices of ranges with boxes): may the range's box cover an open
+        pixel of its tile? Open: drawable (above the horizon in skylight passes, in front of the
+        receiver) and, with `image` (the coverage so far) given, not yet covered. See
+        `DrawRanges`. Two conservative tests, both must pass: the box reaches the view volume of
+        the open pixels' rectangle (widened OPEN_RECT_MARGIN px; any box), and, for a box wholly
+        beyond the near plane, the bounds of its corners' projections (widened
+        PIXEL_CENTRE_MARGIN px) hold the centre of an open pixel (the rasteriser covers centres
+        only)."""
         from .culling import boxes_meet_planes
 
         lay = self.layout
         tiles = len(pi)
         planes = np.zeros((tiles, 4, 3))
         has_open = np.zeros(tiles, bool)
+        centre_ok = np.ones(len(sel), bool)
+        owner = ranges.tile[sel]
+        owner_slot = slot[owner]
         tile_x, tile_y = self._tile_origins(pi, slot)
         chunks = []  # (slot, tiles): about 4M pixels at a time bounds the temporaries
         for s_index in range(len(lay.volumes)):
             t_all = np.nonzero(slot == s_index)[0]
             step = max(1, (1 << 22) // self.slot_pixel_dirs[s_index][..., 0].size)
             chunks += [(s_index, t_all[a:a + step]) for a in range(0, len(t_all), step)]
+        position = np.full(tiles, -1, np.int64)
         for s_index, t in chunks:
             v = lay.volumes[s_index]
             dirs = self.slot_pixel_dirs[s_index]  # (h, w, 3)
             h, w = dirs.shape[:2]
-            rows = tile_y[t][:, None, None] + np.arange(h)[None, :, None]
-            cols = tile_x[t][:, None, None] + np.arange(w)[None, None, :]
-            uncovered = image[rows * self.fb_width + cols] == 0  # (t, h, w)
             # drawable: the shader can write there (margins: doubtful pixels count as drawable)
             nrm = normals[pi[t]]
-            facing = np.einsum("tk,hwk->thw", nrm, dirs) > -1e-4
-            facing |= ~nrm.any(axis=1)[:, None, None]
-            open_ = uncovered & facing
+            open_ = np.einsum("tk,hwk->thw", nrm, dirs) > -1e-4
+            open_ |= ~nrm.any(axis=1)[:, None, None]
             if self.horizon:
                 open_ &= (dirs[..., 2] > -1e-4)[None]
+            if image is not None:
+                rows = tile_y[t][:, None, None] + np.arange(h)[None, :, None]
+                cols = tile_x[t][:, None, None] + np.arange(w)[None, None, :]
+                open_ &= image[rows * self.fb_width + cols] == 0  # (t, h, w)
             row_any, col_any = open_.any(axis=2), open_.any(axis=1)
             has_open[t] = row_any.any(axis=1)
             j0 = np.argmax(row_any, axis=1)
@@ -432,10 +609,22 @@ class OcclusionRenderer:
                 plane = np.cross(corners[:, k], corners[:, (k + 1) % 4])
                 plane /= np.linalg.norm(plane, axis=1, keepdims=True)
                 planes[t, k] = plane * np.sign(np.einsum("tk,tk->t", plane, mid))[:, None]
-        owner = ranges.tile[far]
-        meets = has_open[owner]
-        far, owner = far[meets], owner[meets]
-        meets[meets] = boxes_meet_planes(ranges.lo[far], ranges.hi[far], eyes[pi], planes, owner)
+            # the boxes of this chunk's ranges: does their projection hold an open pixel centre?
+            position[t] = np.arange(len(t))
+            mine = np.nonzero((owner_slot == s_index) & (position[owner] >= 0))[0]
+            position[t] = -1
+            if not len(mine):
+                continue
+            local = np.searchsorted(t, owner[mine])
+            sat = np.zeros((len(t), h + 1, w + 1), np.int32)  # open pixels at or below-left
+            np.cumsum(np.cumsum(open_, axis=1, dtype=np.int32), axis=2, out=sat[:, 1:, 1:])
+            centre_ok[mine] = _box_holds_open_centre(
+                ranges.lo[sel[mine]], ranges.hi[sel[mine]], eyes[pi[owner[mine]]], vol.projection(),
+                self.near, w, h, sat, local)
+        meets = has_open[owner] & centre_ok
+        if image is not None:  # (before any coverage, the open rectangle adds little to the centre test)
+            idx = np.nonzero(meets)[0]
+            meets[idx] = boxes_meet_planes(ranges.lo[sel[idx]], ranges.hi[sel[idx]], eyes[pi], planes, owner[idx])
         return meets
 
     def _sky_coverage(self, image, base, normals, tile_mask):
@@ -485,6 +674,17 @@ class OcclusionRenderer:
         self.vao.release()
         self._make_vao()
 
+    def _ensure(self, *named):
+        """Write each (buffer attribute name, array), growing the buffer when it is too small."""
+        for name, array in named:
+            data = array.tobytes()
+            buf = getattr(self, name)
+            if len(data) > buf.size:
+                buf.release()
+                buf = self.ctx.buffer(reserve=int(len(data) * 1.25) + 64, dynamic=True)
+                setattr(self, name, buf)
+            buf.write(data)
+
     def _upload(self, records, commands):
         for name, array in (("instance", records), ("indirect", commands)):
             if array is None:
@@ -497,6 +697,8 @@ class OcclusionRenderer:
                 setattr(self, name, buf)
                 if name == "instance":
                     self._rebuild_vao()
+                    if self.cull_vao is not None:
+                        self._make_cull_vao()
             if data:
                 buf.write(data)
 
@@ -504,6 +706,52 @@ class OcclusionRenderer:
         for obj in (self.vao, self.vbo, self.ibo, self.instance, self.indirect, self._fbo):
             if obj is not None:
                 obj.release()
+        if self.triangle_cull:
+            for obj in (self.cull_vao, self.cull_units, self.cull_survivors, self.cull_dispatch, self.cull_block_boxes,
+                        self.cull_indirect, self.cull_kept, self.cull, self.cull_blocks_pass):
+                obj.release()
+
+
+def _box_holds_open_centre(lo, hi, eyes, projection, near, w, h, sat, tile):
+    """(n,) bool: may box n (lo, hi (n, 3), scene frame) cover an open pixel centre of its tile?
+    eyes (n, 3); projection: the view volume's 3x3 window projection; w, h: tile pixels;
+    sat (t, h + 1, w + 1): summed open-pixel counts of the tiles, box n in tile[n]. A box with a
+    corner at or before the near plane passes (the clipper may make anything of it)."""
+    n = len(lo)
+    if n == 0:
+        return np.zeros(0, bool)
+    # columns, float32 (the margin is thousands of times float32's rounding here); the corners
+    # in Gray-code order, each one edge from the one before
+    P = np.asarray(projection, np.float32)
+    c = P @ (np.asarray(lo, np.float32) - np.asarray(eyes, np.float32)).T  # (3, n): corner lo
+    edge = [P[:, d:d + 1] * (np.asarray(hi[:, d], np.float32) - np.asarray(lo[:, d], np.float32))[None] for d in range(3)]
+    beyond = np.ones(n, bool)
+    x0 = np.full(n, np.inf, np.float32)
+    x1 = np.full(n, -np.inf, np.float32)
+    y0, y1 = x0.copy(), x1.copy()
+    for k in range(8):
+        if k:
+            d = (k & -k).bit_length() - 1  # the bit that flips from Gray code k - 1 to k
+            c = c + edge[d] if (k ^ (k >> 1)) >> d & 1 else c - edge[d]
+        beyond &= c[2] > near
+        z = np.where(c[2] > near, c[2], np.float32(1.0))
+        x, y = c[0] / z, c[1] / z
+        np.minimum(x0, x, out=x0)
+        np.maximum(x1, x, out=x1)
+        np.minimum(y0, y, out=y0)
+        np.maximum(y1, y, out=y1)
+    m = PIXEL_CENTRE_MARGIN
+    # pixel centres k + 0.5 within [min - m, max + m]: k from ceil(min - m - 0.5) to floor(max + m - 0.5)
+    with np.errstate(invalid="ignore"):
+        i0 = np.clip(np.ceil((x0 + 1.0) * (0.5 * w) - m - 0.5), 0, w).astype(np.int64)
+        i1 = np.clip(np.floor((x1 + 1.0) * (0.5 * w) + m - 0.5), -1, w - 1).astype(np.int64)
+        j0 = np.clip(np.ceil((y0 + 1.0) * (0.5 * h) - m - 0.5), 0, h).astype(np.int64)
+        j1 = np.clip(np.floor((y1 + 1.0) * (0.5 * h) + m - 0.5), -1, h - 1).astype(np.int64)
+    some = (i0 <= i1) & (j0 <= j1)
+    i0, j0 = np.minimum(i0, w - 1), np.minimum(j0, h - 1)
+    i1, j1 = np.maximum(i1, i0), np.maximum(j1, j0)
+    count = (sat[tile, j1 + 1, i1 + 1] - sat[tile, j0, i1 + 1] - sat[tile, j1 + 1, i0] + sat[tile, j0, i0])
+    return ~beyond | (some & (count > 0))
 
 
 def _split_by_work(work, limit):

@@ -45,6 +45,8 @@ class RenderOptions:
     near_first: near-first coverage culling in the skylight passes (ours, not the paper's; exact:
     `occlusion.DrawRanges`); near_distance: metres from a point beyond which candidates wait for
     the second pass (0 = scene-scale default, `culling.default_near_distance`).
+    triangle_cull: per-triangle culling on the GL device before each proposed-method draw (ours,
+    not the paper's; exact: `occlusion.OcclusionRenderer`).
     """
 
     method: str = "proposed"
@@ -62,6 +64,7 @@ class RenderOptions:
     small_node_factor: float = 1.0
     near_first: bool = True
     near_distance: float = 0.0
+    triangle_cull: bool = True
 
 
 #: Named settings taken from the accuracy benchmark's Pareto front (benchmarks/accuracy.py);
@@ -111,7 +114,8 @@ def options_from_config(cfg: dict, method=None):
         interpolation=_choice(cfg, "interpolation", "strict", INTERPOLATION_RULES),
         small_node_factor=require_range("render.small_node_factor", cfg.get("small_node_factor", 1.0), 1.0, 1e4),
         near_first=_flag(cfg, "near_first", True),
-        near_distance=require_range("render.near_distance", cfg.get("near_distance", 0.0), 0.0, 1e7))
+        near_distance=require_range("render.near_distance", cfg.get("near_distance", 0.0), 0.0, 1e7),
+        triangle_cull=_flag(cfg, "triangle_cull", True))
     return box, opts
 
 
@@ -219,7 +223,9 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
         renderer = OcclusionRenderer(gl, box, verts, scene.triangles, volumes, options.supersample,
                                      options.framebuffer_size, near=lift / 4, proxy_vertices=proxies,
                                      horizon=horizon, index_pool=None if candidates is None else candidates.index_pool,
-                                     max_points=PROPOSED_BATCH_POINTS if candidates is not None else None)
+                                     max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
+                                     triangle_cull=candidates is not None and options.triangle_cull,
+                                     plane_margin=lift / 4)
         row = "sky" if name == "skylight" else "direct"
         bar = Progress(len(point_ids), name, quiet)
         batches = renderer.render_batches(eyes[point_ids], normals[point_ids], mask, draw)
@@ -238,6 +244,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
         if row == "sky":
             counts["small_node_elements"] = renderer.stats["proxy_only_elements"]
             counts["sky_coverage_culled_triangle_tiles"] = renderer.stats["coverage_culled_triangle_tiles"]
+        counts[f"{prefix}_triangle_culled_triangle_tiles"] = renderer.stats["triangle_culled_triangle_tiles"]
         renderer.release()
         _move_candidate_time(timings, candidates, f"occlusion_{row}")
 

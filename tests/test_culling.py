@@ -67,7 +67,7 @@ def test_exact_without_small_node(gl, town):
 def test_near_first_coverage_culling_is_exact(gl, town, supersample, bands, monkeypatch):
     # a short near distance sends most ranges to later passes, so the culling has work to do
     monkeypatch.setattr(culling, "NEAR_BANDS", np.array(bands))
-    common = dict(method="proposed", small_node=False, supersample=supersample)
+    common = dict(method="proposed", small_node=False, supersample=supersample, triangle_cull=False)
     one_pass = _lighting(gl, town, RenderOptions(near_first=False, **common))
     two_pass = _lighting(gl, town, RenderOptions(near_first=True, near_distance=8.0, **common))
     assert np.array_equal(one_pass.E_sky, two_pass.E_sky)
@@ -75,6 +75,24 @@ def test_near_first_coverage_culling_is_exact(gl, town, supersample, bands, monk
     culled = two_pass.counts["sky_coverage_culled_triangle_tiles"]
     assert culled > 0 and one_pass.counts["sky_coverage_culled_triangle_tiles"] == 0
     assert two_pass.counts["sky_triangle_tiles"] == one_pass.counts["sky_triangle_tiles"] - culled
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("supersample", [1, 2])
+def test_triangle_and_coverage_culling_change_nothing_but_the_work(gl, town, supersample):
+    # Both of our culling stages on (the default) against both off, small-node boxes included:
+    # the same E_sky, sun fraction and proxy-only element count (each coverage channel is a
+    # union, whatever the draw order), for a fraction of the triangle-tile pairs.
+    common = dict(method="proposed", supersample=supersample, small_node_factor=32.0)  # many boxes
+    plain = _lighting(gl, town, RenderOptions(near_first=False, triangle_cull=False, **common))
+    culled = _lighting(gl, town, RenderOptions(near_first=True, near_distance=8.0, triangle_cull=True, **common))
+    assert np.array_equal(plain.E_sky, culled.E_sky)
+    assert np.array_equal(plain.sun_fraction, culled.sun_fraction)
+    assert plain.counts["small_node_elements"] == culled.counts["small_node_elements"] > 0
+    assert plain.counts["sky_triangle_culled_triangle_tiles"] == 0
+    assert culled.counts["sky_triangle_culled_triangle_tiles"] > 0
+    assert culled.counts["sky_triangle_tiles"] < 0.5 * plain.counts["sky_triangle_tiles"]
+    assert culled.counts["sun_triangle_tiles"] < plain.counts["sun_triangle_tiles"]
 
 
 def test_boxes_meet_planes_is_conservative():

@@ -235,3 +235,77 @@ def test_visible_surface_gbuffer_agrees_with_float64_points(gl):
     tri = vis.primitive[rows, cols]
     assert np.array_equal(g["object"][rows, cols], scene.triangle_object[tri])
     assert np.array_equal(g["material"][rows, cols], scene.triangle_material[tri])
+
+
+def _grazing_soups(box, vols, supersample, rng, tilt):
+    """Groups of triangles that test triangle culling's margins (eye at the origin), drawn one
+    group at a time so that no group hides another's mistakes: 'centres', tiny triangles with an
+    edge within +-0.03 px of a coverage-pixel centre, on either side, at depths 0.01-80 m;
+    'around', random large ones about the eye (many cross the planes through it); 'horizon',
+    flat ones within a millimetre of the eye's horizontal plane; 'receiver', small ones within a
+    millimetre of the tilted receiver plane through the eye."""
+    from lumiscape.occlusion import pixel_centre_points
+
+    tris = []
+    for _ in range(400):
+        vol = box.volumes[vols[rng.integers(len(vols))]]
+        grid = pixel_centre_points(vol, supersample)
+        j, i = rng.integers(grid.shape[0]), rng.integers(grid.shape[1])
+        pw = 2 * vol.half_i / (vol.n_i * supersample)  # pixel width in window units
+        xs, ys = vol.cell_edges()
+        x = xs[0] + (i + 0.5) * pw
+        y = ys[0] + (j + 0.5) * (2 * vol.half_j / (vol.n_j * supersample))
+        edge = x + rng.choice([-0.03, -0.01, -0.002, 0.0, 0.002, 0.01, 0.03]) * pw
+        side = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.5) * pw
+        h = rng.uniform(0.1, 1.5) * pw
+        corners = [(edge, y - h), (edge, y + h), (edge + side, y)]
+        if rng.random() < 0.5:  # a general edge direction, through the same point beside the centre
+            a = rng.uniform(0, np.pi)
+            d = np.array([np.cos(a), np.sin(a)]) * h
+            m = np.array([edge, y])
+            corners = [tuple(m - d), tuple(m + d), tuple(m + side * np.array([-np.sin(a), np.cos(a)]))]
+        depth = np.exp(rng.uniform(np.log(0.01), np.log(80.0)))
+        tris.append([vol.point(cx, cy) * depth for cx, cy in corners])
+    # in the receiver plane: two in-plane axes, offsets of up to a millimetre off it
+    u = np.cross(tilt, [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(tilt, u)
+    centre = rng.uniform(-5, 5, (200, 1, 2)) + rng.uniform(-0.3, 0.3, (200, 3, 2))
+    receiver = centre[..., :1] * u + centre[..., 1:] * v + rng.uniform(-1e-3, 1e-3, (200, 3, 1)) * tilt
+    return {"centres": np.array(tris), "around": rng.uniform(-6, 6, (150, 3, 3)),
+            "horizon": rng.uniform(-3, 3, (150, 3, 3)) * np.array([1.0, 1.0, 3e-4]), "receiver": receiver}
+
+
+@pytest.mark.parametrize("supersample", [1, 3])
+def test_triangle_culling_keeps_every_covering_triangle(gl, supersample):
+    # Hard cases for triangle culling (occlusion.py): coverage with it equals coverage without
+    # it, pixel for pixel (supersample 1: one pixel per element), while it drops most pairs.
+    rng = np.random.default_rng(supersample)
+    illum = illumination(SunPosition(35.0, 160.0))
+    box = illum.box
+    vols = list(box.sky_volumes) + [box.sun_volume]
+    tilt = np.array([0.3, -0.2, 1.0]) / np.linalg.norm([0.3, -0.2, 1.0])
+    eyes = np.zeros((3, 3))
+    normals = np.array([[0.0, 0.0, 1.0], tilt, [0.0, 0.0, 0.0]])  # the last: no receiver plane
+    mask = np.ones((3, len(vols)), bool)
+    for group, tris in _grazing_soups(box, vols, supersample, rng, tilt).items():
+        verts = tris.reshape(-1, 3)
+        faces = np.arange(len(verts)).reshape(-1, 3)
+
+        def one_range_per_tile(point_ids, volumes):
+            return (np.arange(len(point_ids)), np.zeros(len(point_ids), np.int64), np.full(len(point_ids), faces.size))
+
+        for horizon in (True, False):
+            results = []
+            for cull in (False, True):
+                r = OcclusionRenderer(gl, box, verts, faces, vols, supersample, near=1e-6, horizon=horizon,
+                                      index_pool=faces.ravel(), triangle_cull=cull, plane_margin=1e-6)
+                H, S, stats = r.render(eyes, normals, mask, one_range_per_tile)
+                r.release()
+                results.append((H, S, dict(stats)))
+            (H0, S0, st0), (H1, S1, st1) = results
+            assert np.array_equal(H0, H1) and np.array_equal(S0, S1), (group, horizon)
+            assert (H0 < 1).any() and (H0 == 1).any(), (group, horizon)  # some elements occluded, not all
+            assert st0["triangle_culled_triangle_tiles"] == 0
+            assert st1["triangle_culled_triangle_tiles"] > 0.3 * st0["triangle_tiles"], (group, horizon)
+            assert st1["triangle_tiles"] + st1["triangle_culled_triangle_tiles"] == st0["triangle_tiles"]

@@ -20,3 +20,8 @@ def shader_source(name: str) -> str:
 def program(ctx, name: str):
     """Compile ``NAME.vert`` + ``NAME.frag`` into a moderngl program."""
     return ctx.program(vertex_shader=shader_source(f"{name}.vert"), fragment_shader=shader_source(f"{name}.frag"))
+
+
+def compute(ctx, name: str):
+    """Compile ``NAME.comp`` into a moderngl compute shader."""
+    return ctx.compute_shader(shader_source(f"{name}.comp"))
