@@ -62,10 +62,12 @@ OPEN_RECT_MARGIN = 0.01
 #: 16384-pixel target) and the rasteriser snaps vertices to 1/256 px (llvmpipe, NVIDIA): 1/16 px
 #: covers both with room (tests/test_occlusion.py fails at 0).
 PIXEL_CENTRE_MARGIN = 1.0 / 16.0
-#: Triangle-tile pairs (plus 4 per unit) per culled draw call: bounds the output index list
-#: (12 bytes a pair, 48 MiB; llvmpipe's shader storage blocks hold 128 MiB) and the second
-#: level's dispatch (16 units a work group: 62,500 groups at most, under GL's 65,535).
-TRIANGLE_CULL_PAIRS_PER_CALL = 4_000_000
+#: Triangle-tile pairs per culled draw call, each unit (see `OcclusionRenderer`) counting 8 more:
+#: bounds the output index list (12 bytes a pair, 92 MiB; llvmpipe's shader storage blocks hold
+#: 128 MiB, and a device with less gets fewer) and the second level's dispatch (at most 1M units,
+#: 16 a work group: 62,500 groups, under GL's 65,535). 8M measured a few % faster than 4M.
+TRIANGLE_CULL_PAIRS_PER_CALL = 8_000_000
+TRIANGLE_CULL_UNIT_WEIGHT = 8
 #: Triangles per block of the index pool (block_cull.comp tests each block's box first; the
 #: shaders hard-code it). Measured on the default view (64 x 48): boxes of 8, 16, 32 and 64
 #: triangles would drop 52%, 41%, 27% and 15% of the pairs before the triangle test.
@@ -232,6 +234,8 @@ class OcclusionRenderer:
 
     def _init_triangle_cull(self, projections, plane_margin):
         """Shaders, uniforms and buffers of triangle culling; the index pool's block boxes."""
+        largest = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE") or 1 << 27)
+        self.cull_pairs_per_call = max(1 << 16, min(TRIANGLE_CULL_PAIRS_PER_CALL, largest // 12))
         self.cull_blocks_pass = compute(self.ctx, "block_cull")
         self.cull = compute(self.ctx, "triangle_cull")
         pixels = np.zeros((8, 2), dtype="f4")
@@ -492,8 +496,8 @@ class OcclusionRenderer:
         first_tri = commands[:, 2].astype(np.int64) // 3
         n_units = np.where(work > 0, (first_tri + work - 1) // B - first_tri // B + 1, 0)
         drawn = 0
-        # calls of at most TRIANGLE_CULL_PAIRS_PER_CALL pairs and a quarter as many units
-        bounds = _split_by_work(work + 4 * n_units, TRIANGLE_CULL_PAIRS_PER_CALL)
+        # calls of at most TRIANGLE_CULL_PAIRS_PER_CALL pairs and an eighth as many units
+        bounds = _split_by_work(work + TRIANGLE_CULL_UNIT_WEIGHT * n_units, self.cull_pairs_per_call)
         for a, b in zip(bounds[:-1], bounds[1:]):
             w = work[a:b]
             total = int(w.sum())
