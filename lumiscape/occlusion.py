@@ -195,13 +195,12 @@ class OcclusionRenderer:
         self.n_triangles = int(len(triangles))
 
         self.horizon = bool(horizon)
-        self.prog = program(self.ctx, "occlusion")
-        self.prog["horizon"].value = self.horizon
+        self.prog = program(self.ctx, "occlusion")  # shared: `_set_uniforms` before each batch
         proj = np.zeros((8, 3, 3), dtype="f4")
         for v in active:
             # GLSL mat3 is column-major: upload the transpose so that M * q gives rows . q.
             proj[self.slot_of_volume[v]] = box.volumes[v].projection().T
-        self.prog["projections"].write(proj.tobytes())
+        self.uniforms = {"horizon": self.horizon, "projections": proj.tobytes(), "near": self.near}
         # Vertex records (x, y, z, proxy): proxy = 1 marks the bounding boxes that stand in for
         # small nodes (eq. 2); their coverage goes to a second channel so that the stats can
         # count the elements whose occlusion rests on a box alone.
@@ -248,15 +247,12 @@ class OcclusionRenderer:
             origin[slot_index] = vol.point(-vol.half_i, -vol.half_j)
             dx[slot_index] = (2.0 * vol.half_i / w) * vol.e_i
             dy[slot_index] = (2.0 * vol.half_j / h) * vol.e_j
-        for name, value in (("window_origin", origin), ("window_dx", dx), ("window_dy", dy)):
-            self.cull[name].write(value.tobytes())
-        for shader in (self.cull_blocks_pass, self.cull):
-            shader["projections"].write(projections.tobytes())
-            shader["tile_pixels"].write(pixels.tobytes())
-            shader["near"].value = self.near
-            shader["plane_margin"].value = plane_margin
-            shader["pixel_margin"].value = PIXEL_CENTRE_MARGIN
-            shader["horizon"].value = self.horizon
+        common = {"projections": projections.tobytes(), "tile_pixels": pixels.tobytes(), "near": self.near,
+                  "plane_margin": plane_margin, "pixel_margin": PIXEL_CENTRE_MARGIN, "horizon": self.horizon}
+        self.cull_uniforms = {
+            "block_cull": common,
+            "triangle_cull": {**common, "window_origin": origin.tobytes(), "window_dx": dx.tobytes(),
+                              "window_dy": dy.tobytes()}}
         # bounding boxes of the index pool's aligned blocks of TRIANGLE_CULL_BLOCK triangles, from
         # the float32 positions the GL draws (exact)
         positions = np.frombuffer(self.vbo.read(), dtype="f4").reshape(-1, 4)[:, :3]
@@ -277,6 +273,15 @@ class OcclusionRenderer:
         self.cull_indirect = self.ctx.buffer(reserve=20 * 64, dynamic=True)
         self.cull_kept = self.ctx.buffer(reserve=12 * 64)
         self._make_cull_vao()
+
+    @staticmethod
+    def _set_uniforms(prog, values):
+        """Write uniforms (bytes for arrays and matrices, else values): programs are shared."""
+        for name, value in values.items():
+            if isinstance(value, bytes):
+                prog[name].write(value)
+            else:
+                prog[name].value = value
 
     def _make_cull_vao(self):
         if self.cull_vao is not None:
@@ -431,7 +436,7 @@ class OcclusionRenderer:
             self.ctx.enable(self.ctx.BLEND)
             self.ctx.blend_equation = self.ctx.MAX
         self.gl.enable_clip_distances(5)
-        self.prog["near"].value = float(self.near)
+        self._set_uniforms(self.prog, self.uniforms)
         work = self._draw(records, ranges, first_pass)
         n_commands = int(first_pass.sum())
         for band in range(1, passes):
@@ -535,7 +540,8 @@ class OcclusionRenderer:
                                            self.cull_kept, self.cull_survivors, self.cull_dispatch,
                                            self.cull_block_boxes)):
                 buf.bind_to_storage_buffer(binding)
-            self.cull_blocks_pass["n_units"].value = len(units)
+            self._set_uniforms(self.cull_blocks_pass, {**self.cull_uniforms["block_cull"], "n_units": len(units)})
+            self._set_uniforms(self.cull, self.cull_uniforms["triangle_cull"])
             self.cull_blocks_pass.run(group_x=-(-len(units) // 64))
             self.ctx.memory_barrier()
             self.cull.run_indirect(self.cull_dispatch)
@@ -712,7 +718,7 @@ class OcclusionRenderer:
                 obj.release()
         if self.triangle_cull:
             for obj in (self.cull_vao, self.cull_units, self.cull_survivors, self.cull_dispatch, self.cull_block_boxes,
-                        self.cull_indirect, self.cull_kept, self.cull, self.cull_blocks_pass):
+                        self.cull_indirect, self.cull_kept):
                 obj.release()
 
 

@@ -79,7 +79,7 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
         ids_img = read(3, 2, "i4")
         gbuffer = {"position": read(1, 4, "f4")[..., :3], "normal": read(2, 4, "f4")[..., :3],
                    "material": ids_img[..., 0], "object": ids_img[..., 1], "primitive": prim}
-        for obj in [vao, vbo, ibo, fbo, depth, prog, normals_ssbo, ids_ssbo] + targets:
+        for obj in [vao, vbo, ibo, fbo, depth, normals_ssbo, ids_ssbo] + targets:  # (prog: shared, cached)
             obj.release()
     else:
         gbuffer = {"primitive": prim}

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import weakref
 from functools import lru_cache
 from pathlib import Path
 
@@ -17,11 +18,24 @@ def shader_source(name: str) -> str:
     return path.read_text()
 
 
+_PROGRAMS = weakref.WeakKeyDictionary()  # context -> {(kind, name): program}
+
+
+def _cached(ctx, key, make):
+    # One program per context and name, reused by every pass: a new program object would be
+    # compiled (JIT on llvmpipe) again at its first draw. Users set their uniforms before use.
+    programs = _PROGRAMS.setdefault(ctx, {})
+    if key not in programs:
+        programs[key] = make()
+    return programs[key]
+
+
 def program(ctx, name: str):
-    """Compile ``NAME.vert`` + ``NAME.frag`` into a moderngl program."""
-    return ctx.program(vertex_shader=shader_source(f"{name}.vert"), fragment_shader=shader_source(f"{name}.frag"))
+    """``NAME.vert`` + ``NAME.frag`` as a moderngl program, compiled once per context."""
+    return _cached(ctx, ("program", name), lambda: ctx.program(
+        vertex_shader=shader_source(f"{name}.vert"), fragment_shader=shader_source(f"{name}.frag")))
 
 
 def compute(ctx, name: str):
-    """Compile ``NAME.comp`` into a moderngl compute shader."""
-    return ctx.compute_shader(shader_source(f"{name}.comp"))
+    """``NAME.comp`` as a moderngl compute shader, compiled once per context."""
+    return _cached(ctx, ("compute", name), lambda: ctx.compute_shader(shader_source(f"{name}.comp")))
