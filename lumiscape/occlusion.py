@@ -20,10 +20,13 @@ at once: ``block_cull.comp`` tests the bounding box of each aligned block of
 TRIANGLE_CULL_BLOCK triangles of the index pool, ``triangle_cull.comp`` each triangle of the
 blocks left, and the survivors are appended to one index list per tile, which one indirect
 command per tile draws. A triangle is dropped only where it cannot produce a fragment that
-the fragment shader keeps: wholly below the horizon or behind the receiver's plane, outside
-the planes through the eye that bound the tile's pixel centres, or with no pixel centre
-within PIXEL_CENTRE_MARGIN of its projection (the rasteriser covers centres only; the few
-centres in a small triangle's bounds are tested one by one, with their directions). The
+the fragment shader keeps, judged as the rasteriser and the fragment shader judge: outside the
+planes through the eye that bound the tile's pixel centres, or with no pixel centre within
+PIXEL_CENTRE_MARGIN of its projection, or only centres in directions that the fragment shader
+discards (the few centres in a small triangle's bounds are tested one by one). Where the
+triangle lies is never asked: a triangle wholly behind the receiver can still cover a centre
+at a rasterisation tie, the fragment extrapolated in front of the plane, and the culled draw
+must give what the full draw gives. The
 candidate lists of the paper's §4 hold every polygon whose node reaches a volume; on the
 default view about 4% of those pairs survive, and those are the pairs that cost the rasteriser.
 Each coverage channel is written with MAX blending, so that the result, real polygons and
@@ -165,14 +168,12 @@ class OcclusionRenderer:
     volumes for the skylight pass, layer 3 for the direct-light pass). supersample: each
     element drawn as k x k pixels (H fractional). index_pool: the index list that draw ranges
     point into (default: `triangles`). triangle_cull: test every (tile, triangle) pair of the
-    draw ranges on the device before drawing (module docstring); plane_margin: metres by which
-    a triangle must lie below the horizon or behind the receiver plane to be dropped (the
-    proposed method uses a quarter of the lift, as its node tests do).
+    draw ranges on the device before drawing (module docstring).
     """
 
     def __init__(self, gl, box, vertices, triangles, volumes, supersample=1, framebuffer_size=None,
                  near=0.0, proxy_vertices=None, max_points=None, horizon=True, index_pool=None,
-                 triangle_cull=False, plane_margin=0.0):
+                 triangle_cull=False):
         self.gl, self.ctx, self.box = gl, gl.ctx, box
         gl.make_current()
         self.near = float(near)
@@ -223,7 +224,7 @@ class OcclusionRenderer:
         self.triangle_cull = bool(triangle_cull)
         self.cull_vao = None
         if self.triangle_cull:
-            self._init_triangle_cull(proj, float(plane_margin))
+            self._init_triangle_cull(proj)
 
     def _make_vao(self):
         self.vao = self.ctx.vertex_array(
@@ -231,7 +232,7 @@ class OcclusionRenderer:
                         (self.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
             index_buffer=self.ibo, index_element_size=4)
 
-    def _init_triangle_cull(self, projections, plane_margin):
+    def _init_triangle_cull(self, projections):
         """Shaders, uniforms and buffers of triangle culling; the index pool's block boxes."""
         largest = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE") or 1 << 27)
         self.cull_pairs_per_call = max(1 << 16, min(TRIANGLE_CULL_PAIRS_PER_CALL, largest // 12))
@@ -248,11 +249,9 @@ class OcclusionRenderer:
             dx[slot_index] = (2.0 * vol.half_i / w) * vol.e_i
             dy[slot_index] = (2.0 * vol.half_j / h) * vol.e_j
         common = {"projections": projections.tobytes(), "tile_pixels": pixels.tobytes(), "near": self.near,
-                  "plane_margin": plane_margin, "pixel_margin": PIXEL_CENTRE_MARGIN, "horizon": self.horizon}
-        self.cull_uniforms = {
-            "block_cull": common,
-            "triangle_cull": {**common, "window_origin": origin.tobytes(), "window_dx": dx.tobytes(),
-                              "window_dy": dy.tobytes()}}
+                  "pixel_margin": PIXEL_CENTRE_MARGIN, "horizon": self.horizon, "window_origin": origin.tobytes(),
+                  "window_dx": dx.tobytes(), "window_dy": dy.tobytes()}
+        self.cull_uniforms = {"block_cull": common, "triangle_cull": common}
         # bounding boxes of the index pool's aligned blocks of TRIANGLE_CULL_BLOCK triangles, from
         # the float32 positions the GL draws (exact)
         positions = np.frombuffer(self.vbo.read(), dtype="f4").reshape(-1, 4)[:, :3]
@@ -269,7 +268,7 @@ class OcclusionRenderer:
         self.cull_block_boxes = self.ctx.buffer(boxes.tobytes())
         self.cull_units = self.ctx.buffer(reserve=16 * 64, dynamic=True)
         self.cull_survivors = self.ctx.buffer(reserve=16 * 64)
-        self.cull_dispatch = self.ctx.buffer(reserve=16, dynamic=True)
+        self.cull_dispatch = self.ctx.buffer(reserve=20, dynamic=True)
         self.cull_indirect = self.ctx.buffer(reserve=20 * 64, dynamic=True)
         self.cull_kept = self.ctx.buffer(reserve=12 * 64)
         self._make_cull_vao()
@@ -390,20 +389,21 @@ class OcclusionRenderer:
         eyes = np.asarray(eyes, dtype=np.float64)
         normals = np.asarray(normals, dtype=np.float64)
         self.stats = {"tiles": 0, "commands": 0, "triangle_tiles": 0, "batches": 0, "proxy_only_elements": 0,
-                      "coverage_culled_triangle_tiles": 0, "triangle_culled_triangle_tiles": 0}
+                      "coverage_culled_triangle_tiles": 0, "triangle_culled_triangle_tiles": 0,
+                      "block_culled_triangle_tiles": 0}
         for start in range(0, len(eyes), self.points_per_batch):
             stop = min(len(eyes), start + self.points_per_batch)
             h, s, st = self._batch(eyes[start:stop], normals[start:stop], tile_mask[start:stop],
                                    np.arange(start, stop), draw_lists)
             for key in ("tiles", "commands", "triangle_tiles", "proxy_only_elements", "coverage_culled_triangle_tiles",
-                        "triangle_culled_triangle_tiles"):
+                        "triangle_culled_triangle_tiles", "block_culled_triangle_tiles"):
                 self.stats[key] += st[key]
             self.stats["batches"] += 1
             yield slice(start, stop), h, s
 
     def _batch(self, eyes, normals, tile_mask, point_ids, draw_lists):
         lay, n = self.layout, len(eyes)
-        self._triangle_culled = 0
+        self._triangle_culled = self._block_culled = 0
         pi, slot, records = self.instance_records(eyes, normals, tile_mask)
         height = self._rows(n) * lay.block[1]
         fbo = self._fbo
@@ -474,7 +474,8 @@ class OcclusionRenderer:
             S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
         return H, S, {"tiles": int(len(pi)), "commands": n_commands, "triangle_tiles": int(work),
                       "proxy_only_elements": proxy_only, "coverage_culled_triangle_tiles": culled,
-                "triangle_culled_triangle_tiles": self._triangle_culled}
+                "triangle_culled_triangle_tiles": self._triangle_culled,
+                "block_culled_triangle_tiles": self._block_culled}
 
     def _draw(self, records, ranges, which) -> int:
         """Upload the commands of ranges `which` (and `records`, unless None) and draw them;
@@ -528,7 +529,7 @@ class OcclusionRenderer:
             units[:, 2] = which_tile[command]
             units[:, 3] = stop - start
             self._ensure(("cull_units", units), ("cull_indirect", indirect),
-                         ("cull_dispatch", np.array([0, 1, 1, 0], dtype="u4")))
+                         ("cull_dispatch", np.array([0, 1, 1, 0, 0], dtype="u4")))
             if self.cull_survivors.size < units.nbytes:
                 self.cull_survivors.release()
                 self.cull_survivors = self.ctx.buffer(reserve=int(units.nbytes * 1.25) + 64)
@@ -549,6 +550,7 @@ class OcclusionRenderer:
             self.cull_vao.render_indirect(self.cull_indirect, mode=self.ctx.TRIANGLES, count=len(tiles))
             kept = np.frombuffer(self.cull_indirect.read(20 * len(tiles)), dtype="u4").reshape(-1, 5)[:, 0]
             drawn += int(kept.sum()) // 3
+            self._block_culled += total - int(np.frombuffer(self.cull_dispatch.read(20), dtype="u4")[4])
         self._triangle_culled += int(work.sum()) - drawn
         return drawn
 

@@ -224,8 +224,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
                                      options.framebuffer_size, near=lift / 4, proxy_vertices=proxies,
                                      horizon=horizon, index_pool=None if candidates is None else candidates.index_pool,
                                      max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
-                                     triangle_cull=candidates is not None and options.triangle_cull,
-                                     plane_margin=lift / 4)
+                                     triangle_cull=candidates is not None and options.triangle_cull)
         row = "sky" if name == "skylight" else "direct"
         bar = Progress(len(point_ids), name, quiet)
         batches = renderer.render_batches(eyes[point_ids], normals[point_ids], mask, draw)
@@ -245,6 +244,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
             counts["small_node_elements"] = renderer.stats["proxy_only_elements"]
             counts["sky_coverage_culled_triangle_tiles"] = renderer.stats["coverage_culled_triangle_tiles"]
         counts[f"{prefix}_triangle_culled_triangle_tiles"] = renderer.stats["triangle_culled_triangle_tiles"]
+        counts[f"{prefix}_block_culled_triangle_tiles"] = renderer.stats["block_culled_triangle_tiles"]
         renderer.release()
         _move_candidate_time(timings, candidates, f"occlusion_{row}")
 

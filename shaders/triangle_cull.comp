@@ -1,17 +1,20 @@
 #version 430
 // Triangle culling before an occlusion draw (ours, not the paper's; exact: occlusion.py,
-// `OcclusionRenderer` "triangle culling"). For each (command, triangle) pair of one call, the
-// triangle is kept, i.e. appended to its command's slice of the output index list, unless it provably cannot produce a fragment that occlusion.frag keeps:
-//  - all three vertices lie below the eye's horizontal plane by more than `plane_margin`
-//    (skylight passes: every fragment would be discarded as below the horizon);
-//  - all three lie behind the receiver's tangent plane through the eye by more than
-//    `plane_margin` (every fragment would be discarded as behind the receiver);
-//  - all three lie beyond the near plane and no pixel centre of the tile lies within
-//    `pixel_margin` pixels of the projected triangle (the rasteriser covers centres only): the
-//    bounds of the projection hold none, or hold at most MAX_CENTRES and each of them lies
-//    outside one of the triangle's edges by more than the margin or in a direction that the
-//    fragment shader discards (below the horizon, behind the receiver; thresholds loosened).
-// The projection is the vertex shader's, in float32; the margins cover its rounding and the
+// `OcclusionRenderer`). For each (command, triangle) pair of one call, the triangle is kept,
+// i.e. appended to its tile's slice of the output index list, unless it provably cannot
+// produce a fragment that occlusion.frag keeps. Every test asks what the rasteriser and the
+// fragment shader would do, never where the triangle lies: a fragment exists only at a pixel
+// centre that the triangle covers inside the tile and beyond the near plane, and the fragment
+// shader keeps it only if the direction through that centre is above the horizon (skylight
+// passes) and in front of the receiver's plane (its interpolated position lies on that ray).
+// Dropped:
+//  - a triangle wholly outside one of the planes through the eye that bound the tile's pixel
+//    centres (widened by `pixel_margin` pixels), or wholly before the near plane;
+//  - one beyond the near plane whose projection has no pixel centre of the tile within
+//    `pixel_margin` pixels: none in its bounds, or at most MAX_CENTRES there and each of them
+//    outside one of its edges by more than the margin, or in a direction that the fragment
+//    shader discards (with its thresholds loosened to 1e-4).
+// The projection is the vertex shader's, in float32; the margin covers its rounding and the
 // rasteriser's sub-pixel snapping. Coverage is a union, so the order of the kept triangles
 // (atomic, arbitrary) does not matter.
 // Second level: the units that block_cull.comp kept, 16 to a work group, one invocation per
@@ -38,7 +41,6 @@ layout(std430, binding = 7) readonly buffer Dispatch { uint dispatch[]; };    //
 uniform mat3 projections[8];  // as in occlusion.vert
 uniform vec2 tile_pixels[8];  // tile size in pixels, per volume slot
 uniform float near;
-uniform float plane_margin;   // metres
 uniform float pixel_margin;   // pixels
 uniform bool horizon;
 // direction (world, from the eye; not unit) through tile pixel coordinates (x, y):
@@ -57,61 +59,50 @@ void main() {
     uint i0 = pool[base], i1 = pool[base + 1u], i2 = pool[base + 2u];
     vec4 eye = records[3u * c.tile];
     int s = int(eye.w + 0.5);
-    vec3 q0 = positions[i0].xyz - eye.xyz;
-    vec3 q1 = positions[i1].xyz - eye.xyz;
-    vec3 q2 = positions[i2].xyz - eye.xyz;
+    mat3 P = projections[s];
+    vec3 c0 = P * (positions[i0].xyz - eye.xyz);
+    vec3 c1 = P * (positions[i1].xyz - eye.xyz);
+    vec3 c2 = P * (positions[i2].xyz - eye.xyz);
 
-    bool keep = !(horizon && max(q0.z, max(q1.z, q2.z)) < -plane_margin);
-    if (keep) {
-        vec3 n = records[3u * c.tile + 2u].xyz;
-        keep = !(dot(n, n) > 0.0 && max(dot(q0, n), max(dot(q1, n), dot(q2, n))) < -plane_margin);
-    }
-    if (keep) {
-        vec3 c0 = projections[s] * q0;
-        vec3 c1 = projections[s] * q1;
-        vec3 c2 = projections[s] * q2;
-        // outside one of the planes through the eye that bound the tile's pixel centres
-        // (widened by the margin): no centre can be covered, whatever the vertices' depths
-        vec2 reach = 1.0 - (1.0 - 2.0 * pixel_margin) / tile_pixels[s];  // NDC of the outermost centres
-        vec3 right = vec3(c0.x, c1.x, c2.x), up = vec3(c0.y, c1.y, c2.y), depth = vec3(c0.z, c1.z, c2.z);
-        if (all(greaterThan(right, reach.x * depth)) || all(lessThan(right, -reach.x * depth))
-            || all(greaterThan(up, reach.y * depth)) || all(lessThan(up, -reach.y * depth))
-            || all(lessThanEqual(depth, vec3(near)))) keep = false;
-        // a vertex at or before the near plane: the clipper makes new vertices; keep
-        if (keep && min(c0.z, min(c1.z, c2.z)) > near) {
-            vec2 size = tile_pixels[s];
-            vec2 p0 = (c0.xy / c0.z + 1.0) * 0.5 * size;
-            vec2 p1 = (c1.xy / c1.z + 1.0) * 0.5 * size;
-            vec2 p2 = (c2.xy / c2.z + 1.0) * 0.5 * size;
-            // pixel centres k + 0.5 inside [min - m, max + m]: k from ceil(min - m - 0.5) to
-            // floor(max + m - 0.5), within the tile
-            vec2 first = max(ceil(min(p0, min(p1, p2)) - pixel_margin - 0.5), vec2(0.0));
-            vec2 last = min(floor(max(p0, max(p1, p2)) + pixel_margin - 0.5), size - 1.0);
-            keep = all(lessThanEqual(first, last));
-            vec2 span = last - first + 1.0;
-            float area = (p1.x - p0.x) * (p2.y - p0.y) - (p1.y - p0.y) * (p2.x - p0.x);
-            // few centres in the bounds (the usual small triangle): is one of them within
-            // `pixel_margin` of the triangle (edge functions, oriented by the area's sign), and
-            // drawable (above the horizon, in front of the receiver, with occlusion.frag's
-            // thresholds loosened to 1e-4)?
-            if (keep && span.x * span.y <= float(MAX_CENTRES) && abs(area) > 1e-6) {
-                float o = sign(area);
-                vec2 e0 = p1 - p0, e1 = p2 - p1, e2 = p0 - p2;
-                vec3 slack = pixel_margin * vec3(length(e0), length(e1), length(e2));
-                vec3 n = records[3u * c.tile + 2u].xyz;
-                bool plane = dot(n, n) > 0.0;
-                keep = false;
-                for (float y = first.y; y <= last.y; y += 1.0) {
-                    for (float x = first.x; x <= last.x; x += 1.0) {
-                        vec2 q = vec2(x, y) + 0.5;
-                        vec3 f = o * vec3(e0.x * (q.y - p0.y) - e0.y * (q.x - p0.x),
-                                          e1.x * (q.y - p1.y) - e1.y * (q.x - p1.x),
-                                          e2.x * (q.y - p2.y) - e2.y * (q.x - p2.x));
-                        vec3 d = window_origin[s] + q.x * window_dx[s] + q.y * window_dy[s];
-                        float reach = -1e-4 * length(d);
-                        bool drawable = (!horizon || d.z > reach) && (!plane || dot(d, n) > reach);
-                        keep = keep || (drawable && all(greaterThanEqual(f, -slack)));
-                    }
+    // outside one of the planes through the eye that bound the tile's pixel centres (widened
+    // by the margin), or before the near plane: no centre can be covered, whatever the depths
+    vec2 size = tile_pixels[s];
+    vec2 reach = 1.0 - (1.0 - 2.0 * pixel_margin) / size;  // NDC of the outermost centres
+    vec3 right = vec3(c0.x, c1.x, c2.x), up = vec3(c0.y, c1.y, c2.y), depth = vec3(c0.z, c1.z, c2.z);
+    bool keep = !(all(greaterThan(right, reach.x * depth)) || all(lessThan(right, -reach.x * depth))
+                  || all(greaterThan(up, reach.y * depth)) || all(lessThan(up, -reach.y * depth))
+                  || all(lessThanEqual(depth, vec3(near))));
+    // a vertex at or before the near plane: the clipper makes new vertices; keep
+    if (keep && min(c0.z, min(c1.z, c2.z)) > near) {
+        vec2 p0 = (c0.xy / c0.z + 1.0) * 0.5 * size;
+        vec2 p1 = (c1.xy / c1.z + 1.0) * 0.5 * size;
+        vec2 p2 = (c2.xy / c2.z + 1.0) * 0.5 * size;
+        // pixel centres k + 0.5 inside [min - m, max + m]: k from ceil(min - m - 0.5) to
+        // floor(max + m - 0.5), within the tile
+        vec2 first = max(ceil(min(p0, min(p1, p2)) - pixel_margin - 0.5), vec2(0.0));
+        vec2 last = min(floor(max(p0, max(p1, p2)) + pixel_margin - 0.5), size - 1.0);
+        keep = all(lessThanEqual(first, last));
+        vec2 span = last - first + 1.0;
+        float area = (p1.x - p0.x) * (p2.y - p0.y) - (p1.y - p0.y) * (p2.x - p0.x);
+        // few centres in the bounds (the usual small triangle): is one of them within the
+        // margin of the triangle (edge functions, oriented by the area's sign), and drawable?
+        if (keep && span.x * span.y <= float(MAX_CENTRES) && abs(area) > 1e-6) {
+            float o = sign(area);
+            vec2 e0 = p1 - p0, e1 = p2 - p1, e2 = p0 - p2;
+            vec3 slack = pixel_margin * vec3(length(e0), length(e1), length(e2));
+            vec3 n = records[3u * c.tile + 2u].xyz;
+            bool plane = dot(n, n) > 0.0;
+            keep = false;
+            for (float y = first.y; y <= last.y; y += 1.0) {
+                for (float x = first.x; x <= last.x; x += 1.0) {
+                    vec2 q = vec2(x, y) + 0.5;
+                    vec3 f = o * vec3(e0.x * (q.y - p0.y) - e0.y * (q.x - p0.x),
+                                      e1.x * (q.y - p1.y) - e1.y * (q.x - p1.x),
+                                      e2.x * (q.y - p2.y) - e2.y * (q.x - p2.x));
+                    vec3 d = window_origin[s] + q.x * window_dx[s] + q.y * window_dy[s];
+                    float loose = -1e-4 * length(d);
+                    bool drawable = (!horizon || d.z > loose) && (!plane || dot(d, n) > loose);
+                    keep = keep || (drawable && all(greaterThanEqual(f, -slack)));
                 }
             }
         }

@@ -299,7 +299,7 @@ def test_triangle_culling_keeps_every_covering_triangle(gl, supersample):
             results = []
             for cull in (False, True):
                 r = OcclusionRenderer(gl, box, verts, faces, vols, supersample, near=1e-6, horizon=horizon,
-                                      index_pool=faces.ravel(), triangle_cull=cull, plane_margin=1e-6)
+                                      index_pool=faces.ravel(), triangle_cull=cull)
                 H, S, stats = r.render(eyes, normals, mask, one_range_per_tile)
                 r.release()
                 results.append((H, S, dict(stats)))
