@@ -251,7 +251,7 @@ class OcclusionRenderer:
         common = {"projections": projections.tobytes(), "tile_pixels": pixels.tobytes(), "near": self.near,
                   "pixel_margin": PIXEL_CENTRE_MARGIN, "horizon": self.horizon, "window_origin": origin.tobytes(),
                   "window_dx": dx.tobytes(), "window_dy": dy.tobytes()}
-        self.cull_uniforms = {"block_cull": common, "triangle_cull": common}
+        self.cull_uniforms = common  # both culling passes read the same
         # bounding boxes of the index pool's aligned blocks of TRIANGLE_CULL_BLOCK triangles, from
         # the float32 positions the GL draws (exact)
         positions = np.frombuffer(self.vbo.read(), dtype="f4").reshape(-1, 4)[:, :3]
@@ -395,9 +395,8 @@ class OcclusionRenderer:
             stop = min(len(eyes), start + self.points_per_batch)
             h, s, st = self._batch(eyes[start:stop], normals[start:stop], tile_mask[start:stop],
                                    np.arange(start, stop), draw_lists)
-            for key in ("tiles", "commands", "triangle_tiles", "proxy_only_elements", "coverage_culled_triangle_tiles",
-                        "triangle_culled_triangle_tiles", "block_culled_triangle_tiles"):
-                self.stats[key] += st[key]
+            for key, value in st.items():
+                self.stats[key] += value
             self.stats["batches"] += 1
             yield slice(start, stop), h, s
 
@@ -521,8 +520,9 @@ class OcclusionRenderer:
             nu = n_units[a:b]
             command = np.repeat(np.arange(len(w)), nu)
             k = np.arange(int(nu.sum())) - np.repeat(np.cumsum(nu) - nu, nu)
-            start = np.maximum(first_tri[a:b][command], (first_tri[a:b][command] // B + k) * B)
-            stop = np.minimum(first_tri[a:b][command] + w[command], (first_tri[a:b][command] // B + k + 1) * B)
+            head = first_tri[a:b][command]
+            start = np.maximum(head, (head // B + k) * B)
+            stop = np.minimum(head + w[command], (head // B + k + 1) * B)
             units = np.empty((len(command), 4), dtype="u4")
             units[:, 0] = 3 * start
             units[:, 1] = commands[a:b, 4][command]
@@ -530,19 +530,15 @@ class OcclusionRenderer:
             units[:, 3] = stop - start
             self._ensure(("cull_units", units), ("cull_indirect", indirect),
                          ("cull_dispatch", np.array([0, 1, 1, 0, 0], dtype="u4")))
-            if self.cull_survivors.size < units.nbytes:
-                self.cull_survivors.release()
-                self.cull_survivors = self.ctx.buffer(reserve=int(units.nbytes * 1.25) + 64)
-            if self.cull_kept.size < 12 * total:
-                self.cull_kept.release()
-                self.cull_kept = self.ctx.buffer(reserve=int(12 * total * 1.25) + 64)
+            self._grow("cull_survivors", units.nbytes, dynamic=False)
+            if self._grow("cull_kept", 12 * total, dynamic=False):
                 self._make_cull_vao()
             for binding, buf in enumerate((self.vbo, self.ibo, self.instance, self.cull_units, self.cull_indirect,
                                            self.cull_kept, self.cull_survivors, self.cull_dispatch,
                                            self.cull_block_boxes)):
                 buf.bind_to_storage_buffer(binding)
-            self._set_uniforms(self.cull_blocks_pass, {**self.cull_uniforms["block_cull"], "n_units": len(units)})
-            self._set_uniforms(self.cull, self.cull_uniforms["triangle_cull"])
+            self._set_uniforms(self.cull_blocks_pass, {**self.cull_uniforms, "n_units": len(units)})
+            self._set_uniforms(self.cull, self.cull_uniforms)
             self.cull_blocks_pass.run(group_x=-(-len(units) // 64))
             self.ctx.memory_barrier()
             self.cull.run_indirect(self.cull_dispatch)
@@ -579,7 +575,6 @@ class OcclusionRenderer:
         has_open = np.zeros(tiles, bool)
         centre_ok = np.ones(len(sel), bool)
         owner = ranges.tile[sel]
-        owner_slot = slot[owner]
         tile_x, tile_y = self._tile_origins(pi, slot)
         chunks = []  # (slot, tiles): about 4M pixels at a time bounds the temporaries
         for s_index in range(len(lay.volumes)):
@@ -623,7 +618,7 @@ class OcclusionRenderer:
                 planes[t, k] = plane * np.sign(np.einsum("tk,tk->t", plane, mid))[:, None]
             # the boxes of this chunk's ranges: does their projection hold an open pixel centre?
             position[t] = np.arange(len(t))
-            mine = np.nonzero((owner_slot == s_index) & (position[owner] >= 0))[0]
+            mine = np.nonzero(position[owner] >= 0)[0]
             position[t] = -1
             if not len(mine):
                 continue
@@ -686,33 +681,33 @@ class OcclusionRenderer:
         self.vao.release()
         self._make_vao()
 
+    def _grow(self, name, nbytes, dynamic=True) -> bool:
+        """Make buffer attribute `name` hold at least `nbytes` (a quarter more when it must
+        grow: calls vary); True if it was replaced (vertex arrays that use it must be rebuilt)."""
+        if nbytes <= getattr(self, name).size:
+            return False
+        getattr(self, name).release()
+        setattr(self, name, self.ctx.buffer(reserve=int(nbytes * 1.25) + 64, dynamic=dynamic))
+        return True
+
     def _ensure(self, *named):
-        """Write each (buffer attribute name, array), growing the buffer when it is too small."""
+        """Write each (buffer attribute name, array), growing the buffer when it is too small;
+        True if any buffer was replaced."""
+        grown = False
         for name, array in named:
             data = array.tobytes()
-            buf = getattr(self, name)
-            if len(data) > buf.size:
-                buf.release()
-                buf = self.ctx.buffer(reserve=int(len(data) * 1.25) + 64, dynamic=True)
-                setattr(self, name, buf)
-            buf.write(data)
+            grown |= self._grow(name, len(data))
+            if data:
+                getattr(self, name).write(data)
+        return grown
 
     def _upload(self, records, commands):
-        for name, array in (("instance", records), ("indirect", commands)):
-            if array is None:
-                continue
-            data = array.tobytes()
-            buf = getattr(self, name)
-            if len(data) > buf.size:
-                buf.release()
-                buf = self.ctx.buffer(reserve=int(len(data) * 1.25) + 64, dynamic=True)
-                setattr(self, name, buf)
-                if name == "instance":
-                    self._rebuild_vao()
-                    if self.cull_vao is not None:
-                        self._make_cull_vao()
-            if data:
-                buf.write(data)
+        if records is not None and self._ensure(("instance", records)):
+            self._rebuild_vao()
+            if self.cull_vao is not None:
+                self._make_cull_vao()
+        if commands is not None:
+            self._ensure(("indirect", commands))
 
     def release(self):
         for obj in (self.vao, self.vbo, self.ibo, self.instance, self.indirect, self._fbo):
