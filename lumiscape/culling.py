@@ -380,6 +380,10 @@ class CullingIndex:
         self.proxy_vertices = corners.reshape(-1, 3)
         self.diagonal = np.linalg.norm(tree.bb_hi - tree.bb_lo, axis=1)
         self.node_centre = 0.5 * (tree.bb_lo + tree.bb_hi)
+        # columns (3, N): the traversal gathers them one coordinate at a time (numpy is fastest
+        # at one-dimensional gathers)
+        self.centre_columns = np.ascontiguousarray(self.node_centre.T)
+        self.half_columns = np.ascontiguousarray(0.5 * (tree.bb_hi - tree.bb_lo).T)
         # float32 boxes rounded outwards, for the near-first test (`occlusion.DrawRanges`)
         self.box_lo32 = np.nextafter(tree.bb_lo.astype(np.float32), np.float32(-np.inf))
         self.box_hi32 = np.nextafter(tree.bb_hi.astype(np.float32), np.float32(np.inf))
@@ -454,6 +458,8 @@ class CandidateSelector:
     proxy_vertices = property(lambda self: self.index.proxy_vertices)
     diagonal = property(lambda self: self.index.diagonal)
     node_centre = property(lambda self: self.index.node_centre)
+    centre_columns = property(lambda self: self.index.centre_columns)
+    half_columns = property(lambda self: self.index.half_columns)
     all_vertices = property(lambda self: self.index.all_vertices)
 
     @property
@@ -529,8 +535,7 @@ class CandidateSelector:
             planes = self.cplanes.volume_planes[vols]  # (n, 4)
             key_cols.append(np.take_along_axis(self.point_cells[pids], planes, axis=1))
         keys = np.concatenate(key_cols, axis=1)
-        uniq, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-        inverse = inverse.ravel()
+        uniq, first, inverse = _unique_rows(keys)
         G = len(uniq)
         g_vol = uniq[:, 0]
         g_point = pids[first]
@@ -544,13 +549,17 @@ class CandidateSelector:
         np.minimum.at(g_lo, inverse, self.eyes[pids])
         np.maximum.at(g_hi, inverse, self.eyes[pids])
         g_horizon = g_lo[:, 2] if horizon else np.full(G, -np.inf)
+        # a group without a receiver plane (zero normal) keeps every node: offset -inf
+        g_offset = np.where(g_normal.any(axis=1), g_offset, -np.inf)
+        # columns (3, G) for the traversal's one-dimensional gathers
+        g_normal, g_lo, g_hi = (np.ascontiguousarray(a.T) for a in (g_normal, g_lo, g_hi))
         # Traverse in chunks of groups: the (group, node) frontier is what costs memory.
         parts = []
         for a in range(0, G, TRAVERSAL_GROUPS):
             sl = slice(a, min(G, a + TRAVERSAL_GROUPS))
             lg, ln, lf, pg, pn, pf = self._traverse(
-                sl.stop - sl.start, g_vol[sl], g_normal[sl], g_offset[sl], None if g_cells is None else g_cells[sl],
-                None if g_packed is None else g_packed[sl], g_lo[sl], g_hi[sl], g_horizon[sl],
+                sl.stop - sl.start, g_vol[sl], g_normal[:, sl], g_offset[sl], None if g_cells is None else g_cells[sl],
+                None if g_packed is None else g_packed[sl], g_lo[:, sl], g_hi[:, sl], g_horizon[sl],
                 self.options.small_node if small_node is None else small_node, band_edges)
             parts.append((lg + a, ln, lf, pg + a, pn, pf))
         leaf_g, leaf_n, leaf_band, proxy_g, proxy_n, proxy_band = (np.concatenate([p[i] for p in parts]) for i in range(6))
@@ -578,9 +587,13 @@ class CandidateSelector:
         if band_edges is not None:
             # a run is drawn in the earliest pass of its segments; its box holds them all
             lo32, hi32 = self.index.box_lo32, self.index.box_hi32
-            run_lo = np.minimum.reduceat(lo32[seg_nodes], heads, axis=0) if len(heads) else np.zeros((0, 3), np.float32)
-            run_hi = np.maximum.reduceat(hi32[seg_nodes], heads, axis=0) if len(heads) else np.zeros((0, 3), np.float32)
-            run_band = np.minimum.reduceat(seg_band, heads) if len(heads) else np.zeros(0, np.int8)
+            if len(heads):  # one coordinate at a time: numpy reduces 1-d arrays fastest
+                run_lo = np.column_stack([np.minimum.reduceat(lo32[:, d][seg_nodes], heads) for d in range(3)])
+                run_hi = np.column_stack([np.maximum.reduceat(hi32[:, d][seg_nodes], heads) for d in range(3)])
+                run_band = np.minimum.reduceat(seg_band, heads)
+            else:
+                run_lo = run_hi = np.zeros((0, 3), np.float32)
+                run_band = np.zeros(0, np.int8)
         # expand group runs to tiles: tile t gets the runs of group inverse[t]
         runs_per_group = np.bincount(run_g, minlength=G)
         group_first_run = np.concatenate([[0], np.cumsum(runs_per_group)[:-1]])
@@ -594,7 +607,7 @@ class CandidateSelector:
         self.seconds += time.perf_counter() - t0
         if band_edges is None:
             return DrawRanges(tile, run_start[r], run_len[r])
-        return DrawRanges(tile, run_start[r], run_len[r], run_band[r], run_lo[r], run_hi[r])
+        return DrawRanges(tile, run_start[r], run_len[r], run_band[r], r, run_lo, run_hi)
 
     def _node_passes(self, g, nodes, g_vol, g_normal, g_offset, g_cells, g_packed, g_horizon):
         if g_packed is not None:  # c-planes first: the cheapest test (one uint64 per pair)
@@ -610,10 +623,15 @@ class CandidateSelector:
             # A margin of a quarter of the lift: the shader sees positions rounded to float32, so
             # a polygon that touches a plane to within rounding may still leave a fragment.
             m = self.plane_margin
-            keep = self.tree.bb_hi[ns, 2] > g_horizon[gs] - m
-            n = g_normal[gs]
-            far = np.where(n > 0, self.tree.bb_hi[ns], self.tree.bb_lo[ns])  # corner furthest in front
-            keep &= (np.einsum("ij,ij->i", n, far) - g_offset[gs] > -m) | ~n.any(axis=1)
+            centre, half = self.centre_columns, self.half_columns
+            keep = centre[2][ns] + half[2][ns] > g_horizon[gs] - m
+            # the box's corner furthest in front of the plane: n . centre + |n| . half (g_normal
+            # as columns (3, G); a zero normal, no plane: its offset is -inf)
+            reach = -g_offset[gs]
+            for d in range(3):
+                n_d = g_normal[d][gs]
+                reach += n_d * centre[d][ns] + np.abs(n_d) * half[d][ns]
+            keep &= reach > -m
             ok[sel] = keep
         return ok
 
@@ -634,8 +652,13 @@ class CandidateSelector:
             if not len(nodes):
                 break
             if small_node or band_edges is not None:
-                centre = self.node_centre[nodes]
-                l_or = np.linalg.norm(centre - np.clip(centre, g_lo[g], g_hi[g]), axis=1)
+                # l_OR: from the node's centre to the nearest point of its group's box (columns)
+                l_or = np.zeros(len(nodes))
+                for d in range(3):
+                    c = self.centre_columns[d][nodes]
+                    gap = np.maximum(g_lo[d][g] - c, 0.0) + np.maximum(c - g_hi[d][g], 0.0)
+                    l_or += gap * gap
+                np.sqrt(l_or, out=l_or)
             band = (np.zeros(len(nodes), np.int8) if band_edges is None else
                    np.searchsorted(band_edges, l_or - 0.5 * self.diagonal[nodes], side="right").astype(np.int8))
             if small_node:
@@ -658,6 +681,22 @@ class CandidateSelector:
             nodes = tree.child_ids[np.repeat(tree.child_start[inodes], cnt) + offs]
         return tuple(np.concatenate(parts) if parts else np.zeros(0, np.int8 if k in (2, 5) else np.int64)
                      for k, parts in enumerate(out))
+
+
+def _unique_rows(keys):
+    """np.unique(keys, axis=0, return_index=True, return_inverse=True) for (n, k) integers, in
+    the same (lexicographic) order: the rows are packed into one int64 each (mixed radix) where
+    their ranges allow, which numpy sorts many times faster than rows."""
+    lo = keys.min(axis=0) if len(keys) else np.zeros(keys.shape[1], np.int64)
+    span = (keys.max(axis=0) - lo + 1) if len(keys) else np.ones(keys.shape[1], np.int64)
+    if float(np.prod(span.astype(float))) >= 2.0 ** 62:
+        uniq, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        return uniq, first, inverse.ravel()
+    packed = np.zeros(len(keys), np.int64)
+    for column, size, low in zip(keys.T, span, lo):
+        packed = packed * int(size) + (column - low)
+    _, first, inverse = np.unique(packed, return_index=True, return_inverse=True)
+    return keys[first], first, inverse.ravel()
 
 
 def _rays_hit(triangles, directions):

@@ -65,6 +65,14 @@ OPEN_RECT_MARGIN = 0.01
 #: 16384-pixel target) and the rasteriser snaps vertices to 1/256 px (llvmpipe, NVIDIA): 1/16 px
 #: covers both with room (tests/test_occlusion.py fails at 0).
 PIXEL_CENTRE_MARGIN = 1.0 / 16.0
+#: Writing coverage in the culling pass (exact; see triangle_cull.comp): a pixel centre counts as
+#: surely inside (or outside) a triangle when it lies COVERAGE_WRITE_MARGIN pixels inside (or
+#: outside) an edge: the projections differ by some 1e-3 px and the rasteriser snaps by at most
+#: 1/512 px, so 1/64 px leaves a factor of 3 (tests/test_occlusion.py puts edges 0.003 to 0.03
+#: px from centres). A direction is surely drawable (or not) when it clears the horizon and the
+#: receiver plane by COVERAGE_WRITE_SLACK of the tile's longest centre ray.
+COVERAGE_WRITE_MARGIN = 1.0 / 64.0
+COVERAGE_WRITE_SLACK = 1e-2
 #: Triangle-tile pairs per culled draw call, each unit (see `OcclusionRenderer`) counting 8 more:
 #: bounds the output index list (12 bytes a pair, 92 MiB; llvmpipe's shader storage blocks hold
 #: 128 MiB, and a device with less gets fewer) and the second level's dispatch (at most 1M units,
@@ -117,8 +125,9 @@ class DrawRanges:
     ``first[k]`` into tile ``tile[k]`` (an index into the batch's tiles).
 
     Near-first coverage culling (optional; `culling.CandidateSelector` fills it): ``band`` (n,)
-    is the pass that draws each range (0 first), and ``lo``/``hi`` (n, 3) are scene-frame boxes
-    holding each range's triangles. Pass 0 draws its ranges; before each later pass, the
+    is the pass that draws each range (0 first), and range k's triangles lie in the scene-frame
+    box ``box_lo[box[k]]``, ``box_hi[box[k]]`` (m, 3; ranges share boxes, which `boxes` looks
+    up for the few ranges that need them). Pass 0 draws its ranges; before each later pass, the
     coverage so far is read back and each tile's still-open pixels (uncovered, and drawable:
     above the horizon, in front of the receiver) give a window rectangle, widened by
     OPEN_RECT_MARGIN pixels; a range whose box lies wholly outside that rectangle's view volume
@@ -130,8 +139,14 @@ class DrawRanges:
     first: np.ndarray
     count: np.ndarray
     band: np.ndarray | None = None
-    lo: np.ndarray | None = None
-    hi: np.ndarray | None = None
+    box: np.ndarray | None = None
+    box_lo: np.ndarray | None = None
+    box_hi: np.ndarray | None = None
+
+    def boxes(self, which):
+        """(lo, hi) (n, 3) of ranges `which` (indices)."""
+        b = self.box[which]
+        return self.box_lo[b], self.box_hi[b]
 
 
 def pixel_centre_points(vol, supersample: int) -> np.ndarray:
@@ -173,7 +188,7 @@ class OcclusionRenderer:
 
     def __init__(self, gl, box, vertices, triangles, volumes, supersample=1, framebuffer_size=None,
                  near=0.0, proxy_vertices=None, max_points=None, horizon=True, index_pool=None,
-                 triangle_cull=False):
+                 triangle_cull=False, coverage_write=True):
         self.gl, self.ctx, self.box = gl, gl.ctx, box
         gl.make_current()
         self.near = float(near)
@@ -222,6 +237,7 @@ class OcclusionRenderer:
         self._fbo = None
         self._fb_height = 0
         self.triangle_cull = bool(triangle_cull)
+        self.coverage_write = bool(coverage_write) and self.triangle_cull
         self.cull_vao = None
         if self.triangle_cull:
             self._init_triangle_cull(proj)
@@ -242,16 +258,26 @@ class OcclusionRenderer:
         pixels[:len(self.layout.volumes)] = self.layout.sizes
         # direction through tile pixel coordinates (x, y): origin + x dx + y dy, per slot
         origin, dx, dy = (np.zeros((8, 3), dtype="f4") for _ in range(3))
+        # the drawability tests' slack: 1e-4 of the longest ray through the tile (the corners'
+        # are the longest), looser than 1e-4 of each centre's own and linear in the centre
+        loose = np.zeros(8, dtype="f4")
+        longest = np.zeros(8, dtype="f4")
         for slot_index, v in enumerate(self.layout.volumes):
             vol = self.box.volumes[v]
             w, h = self.layout.sizes[slot_index]
             origin[slot_index] = vol.point(-vol.half_i, -vol.half_j)
             dx[slot_index] = (2.0 * vol.half_i / w) * vol.e_i
             dy[slot_index] = (2.0 * vol.half_j / h) * vol.e_j
+            corners = vol.point(np.array([-1.0, 1.0, -1.0, 1.0]) * vol.half_i, np.array([-1.0, -1.0, 1.0, 1.0]) * vol.half_j)
+            longest[slot_index] = np.linalg.norm(corners, axis=-1).max()
+        loose = 1e-4 * longest
         common = {"projections": projections.tobytes(), "tile_pixels": pixels.tobytes(), "near": self.near,
                   "pixel_margin": PIXEL_CENTRE_MARGIN, "horizon": self.horizon, "window_origin": origin.tobytes(),
-                  "window_dx": dx.tobytes(), "window_dy": dy.tobytes()}
-        self.cull_uniforms = common  # both culling passes read the same
+                  "window_dx": dx.tobytes(), "window_dy": dy.tobytes(),
+                  "window_loose": loose.tobytes()}
+        self.cull_uniforms = common  # both culling passes read these
+        self.write_uniforms = {"write_coverage": self.coverage_write, "write_margin": COVERAGE_WRITE_MARGIN,
+                               "window_sure": (COVERAGE_WRITE_SLACK * longest).astype("f4").tobytes()}
         # bounding boxes of the index pool's aligned blocks of TRIANGLE_CULL_BLOCK triangles, from
         # the float32 positions the GL draws (exact)
         positions = np.frombuffer(self.vbo.read(), dtype="f4").reshape(-1, 4)[:, :3]
@@ -271,6 +297,7 @@ class OcclusionRenderer:
         self.cull_dispatch = self.ctx.buffer(reserve=20, dynamic=True)
         self.cull_indirect = self.ctx.buffer(reserve=20 * 64, dynamic=True)
         self.cull_kept = self.ctx.buffer(reserve=12 * 64)
+        self.cull_written = self.ctx.buffer(reserve=4)
         self._make_cull_vao()
 
     @staticmethod
@@ -354,9 +381,12 @@ class OcclusionRenderer:
         if self._fbo is None or self._fb_height < height:
             if self._fbo is not None:
                 self._fbo.release()
-                self._tex.release()
-            self._tex = self.ctx.texture((self.fb_width, height), self.channels, dtype="f1")
-            self._fbo = self.ctx.framebuffer(color_attachments=[self._tex])
+                for tex in self._textures:
+                    tex.release()
+            # one single-channel target per coverage channel (real polygons, small-node boxes):
+            # the culling pass then writes real coverage without reading what the boxes left
+            self._textures = [self.ctx.texture((self.fb_width, height), 1, dtype="f1") for _ in range(self.channels)]
+            self._fbo = self.ctx.framebuffer(color_attachments=self._textures)
             self._fb_height = height
         return self._fbo
 
@@ -390,7 +420,7 @@ class OcclusionRenderer:
         normals = np.asarray(normals, dtype=np.float64)
         self.stats = {"tiles": 0, "commands": 0, "triangle_tiles": 0, "batches": 0, "proxy_only_elements": 0,
                       "coverage_culled_triangle_tiles": 0, "triangle_culled_triangle_tiles": 0,
-                      "block_culled_triangle_tiles": 0}
+                      "block_culled_triangle_tiles": 0, "written_triangle_tiles": 0}
         for start in range(0, len(eyes), self.points_per_batch):
             stop = min(len(eyes), start + self.points_per_batch)
             h, s, st = self._batch(eyes[start:stop], normals[start:stop], tile_mask[start:stop],
@@ -402,7 +432,7 @@ class OcclusionRenderer:
 
     def _batch(self, eyes, normals, tile_mask, point_ids, draw_lists):
         lay, n = self.layout, len(eyes)
-        self._triangle_culled = self._block_culled = 0
+        self._triangle_culled = self._block_culled = self._written = 0
         pi, slot, records = self.instance_records(eyes, normals, tile_mask)
         height = self._rows(n) * lay.block[1]
         fbo = self._fbo
@@ -417,7 +447,7 @@ class OcclusionRenderer:
         passes = int(ranges.band[keep].max()) + 1 if ranges.band is not None and keep.any() else 1
         first_pass = keep & (ranges.band == 0) if passes > 1 else keep.copy()
         culled = 0
-        if ranges.lo is not None and not self.triangle_cull:
+        if ranges.box is not None and not self.triangle_cull:
             # boxes given: drop the ranges that cannot reach a drawable pixel (triangle culling
             # does this and more on the device)
             cand = np.nonzero(first_pass)[0]
@@ -474,7 +504,7 @@ class OcclusionRenderer:
         return H, S, {"tiles": int(len(pi)), "commands": n_commands, "triangle_tiles": int(work),
                       "proxy_only_elements": proxy_only, "coverage_culled_triangle_tiles": culled,
                 "triangle_culled_triangle_tiles": self._triangle_culled,
-                "block_culled_triangle_tiles": self._block_culled}
+                "block_culled_triangle_tiles": self._block_culled, "written_triangle_tiles": self._written}
 
     def _draw(self, records, ranges, which) -> int:
         """Upload the commands of ranges `which` (and `records`, unless None) and draw them;
@@ -498,6 +528,7 @@ class OcclusionRenderer:
         """Draw `commands` through triangle culling (block_cull.comp, then triangle_cull.comp),
         call by call; returns the triangle-tile pairs drawn (the culled ones go to stats)."""
         B = TRIANGLE_CULL_BLOCK
+        written = 0
         first_tri = commands[:, 2].astype(np.int64) // 3
         n_units = np.where(work > 0, (first_tri + work - 1) // B - first_tri // B + 1, 0)
         drawn = 0
@@ -537,8 +568,12 @@ class OcclusionRenderer:
                                            self.cull_kept, self.cull_survivors, self.cull_dispatch,
                                            self.cull_block_boxes)):
                 buf.bind_to_storage_buffer(binding)
+            self.cull_written.write(np.zeros(1, dtype="u4").tobytes())
+            self.cull_written.bind_to_storage_buffer(9)
+            self._textures[0].bind_to_image(0, read=False, write=True)
             self._set_uniforms(self.cull_blocks_pass, {**self.cull_uniforms, "n_units": len(units)})
-            self._set_uniforms(self.cull, self.cull_uniforms)
+            self._set_uniforms(self.cull, {**self.cull_uniforms, **self.write_uniforms,
+                                           "target_size": (float(self.fb_width), float(self._fb_height))})
             self.cull_blocks_pass.run(group_x=-(-len(units) // 64))
             self.ctx.memory_barrier()
             self.cull.run_indirect(self.cull_dispatch)
@@ -546,17 +581,23 @@ class OcclusionRenderer:
             self.cull_vao.render_indirect(self.cull_indirect, mode=self.ctx.TRIANGLES, count=len(tiles))
             kept = np.frombuffer(self.cull_indirect.read(20 * len(tiles)), dtype="u4").reshape(-1, 5)[:, 0]
             drawn += int(kept.sum()) // 3
+            written += int(np.frombuffer(self.cull_written.read(4), dtype="u4")[0])
             self._block_culled += total - int(np.frombuffer(self.cull_dispatch.read(20), dtype="u4")[4])
-        self._triangle_culled += int(work.sum()) - drawn
+        self._triangle_culled += int(work.sum()) - drawn - written
+        self._written += written
         return drawn
 
     def _read(self, fbo, height):
         """(coverage (pixels,) uint8, proxy-only mask or None) of the batch's rows."""
-        raw = fbo.read(viewport=(0, 0, self.fb_width, height), components=self.channels, dtype="f1")
-        image = np.frombuffer(raw, dtype=np.uint8).reshape(-1, self.channels)
+        def channel(k):
+            raw = fbo.read(viewport=(0, 0, self.fb_width, height), components=1, attachment=k, dtype="f1")
+            return np.frombuffer(raw, dtype=np.uint8)
+
+        real = channel(0)
         if self.channels == 2:
-            return image.max(axis=1), (image[:, 1] > 0) & (image[:, 0] == 0)
-        return image[:, 0], None
+            boxes = channel(1)
+            return np.maximum(real, boxes), (boxes > 0) & (real == 0)
+        return real, None
 
     def _ranges_meet_open_pixels(self, image, ranges, sel, pi, slot, eyes, normals):
         """bool over `sel` (indices of ranges with boxes): may the range's box cover an open
@@ -626,12 +667,12 @@ class OcclusionRenderer:
             sat = np.zeros((len(t), h + 1, w + 1), np.int32)  # open pixels at or below-left
             np.cumsum(np.cumsum(open_, axis=1, dtype=np.int32), axis=2, out=sat[:, 1:, 1:])
             centre_ok[mine] = _box_holds_open_centre(
-                ranges.lo[sel[mine]], ranges.hi[sel[mine]], eyes[pi[owner[mine]]], vol.projection(),
+                *ranges.boxes(sel[mine]), eyes[pi[owner[mine]]], vol.projection(),
                 self.near, w, h, sat, local)
         meets = has_open[owner] & centre_ok
         if image is not None:  # (before any coverage, the open rectangle adds little to the centre test)
             idx = np.nonzero(meets)[0]
-            meets[idx] = boxes_meet_planes(ranges.lo[sel[idx]], ranges.hi[sel[idx]], eyes[pi], planes, owner[idx])
+            meets[idx] = boxes_meet_planes(*ranges.boxes(sel[idx]), eyes[pi], planes, owner[idx])
         return meets
 
     def _sky_coverage(self, image, base, normals, tile_mask):
@@ -715,7 +756,7 @@ class OcclusionRenderer:
                 obj.release()
         if self.triangle_cull:
             for obj in (self.cull_vao, self.cull_units, self.cull_survivors, self.cull_dispatch, self.cull_block_boxes,
-                        self.cull_indirect, self.cull_kept):
+                        self.cull_indirect, self.cull_kept, self.cull_written):
                 obj.release()
 
 

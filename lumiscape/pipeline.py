@@ -245,6 +245,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
             counts["sky_coverage_culled_triangle_tiles"] = renderer.stats["coverage_culled_triangle_tiles"]
         counts[f"{prefix}_triangle_culled_triangle_tiles"] = renderer.stats["triangle_culled_triangle_tiles"]
         counts[f"{prefix}_block_culled_triangle_tiles"] = renderer.stats["block_culled_triangle_tiles"]
+        counts[f"{prefix}_written_triangle_tiles"] = renderer.stats["written_triangle_tiles"]
         renderer.release()
         _move_candidate_time(timings, candidates, f"occlusion_{row}")
 

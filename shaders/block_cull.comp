@@ -35,6 +35,7 @@ uniform bool horizon;
 uniform vec3 window_origin[8];  // as in triangle_cull.comp
 uniform vec3 window_dx[8];
 uniform vec3 window_dy[8];
+uniform float window_loose[8];  // as in triangle_cull.comp
 
 const uint UNITS_PER_GROUP = 16u;  // triangle_cull.comp: 256 invocations = 16 units of 16
 
@@ -71,14 +72,19 @@ void main() {
         keep = all(lessThanEqual(first, last));
         vec2 span = last - first + 1.0;
         if (keep && span.x * span.y <= float(MAX_CENTRES)) {
+            // drawable (horizon, receiver plane), as in triangle_cull.comp: linear in the centre
             vec3 n = records[3u * u.tile + 2u].xyz;
             bool plane = dot(n, n) > 0.0;
+            vec2 lift_x = vec2(window_dx[s].z, dot(window_dx[s], n));
+            vec2 lift_y = vec2(window_dy[s].z, dot(window_dy[s], n));
+            vec2 lift_base = vec2(window_origin[s].z, dot(window_origin[s], n)) + window_loose[s];
+            if (!horizon) { lift_base.x = 1.0; lift_x.x = 0.0; lift_y.x = 0.0; }
+            if (!plane) { lift_base.y = 1.0; lift_x.y = 0.0; lift_y.y = 0.0; }
             keep = false;
-            for (float y = first.y; y <= last.y; y += 1.0) {
-                for (float x = first.x; x <= last.x; x += 1.0) {
-                    vec3 d = window_origin[s] + (x + 0.5) * window_dx[s] + (y + 0.5) * window_dy[s];
-                    float loose = -1e-4 * length(d);
-                    keep = keep || ((!horizon || d.z > loose) && (!plane || dot(d, n) > loose));
+            for (float y = first.y + 0.5; y <= last.y + 0.5 && !keep; y += 1.0) {
+                vec2 lift_row = lift_base + y * lift_y;
+                for (float x = first.x + 0.5; x <= last.x + 0.5; x += 1.0) {
+                    keep = keep || all(greaterThan(lift_row + x * lift_x, vec2(0.0)));
                 }
             }
         }

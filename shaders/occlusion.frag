@@ -1,11 +1,12 @@
 #version 430
 // Coverage only: no depth test. Fragments behind the receiver's tangent plane cannot hide
 // any direction that lights the receiver, so they are discarded (exact; SPEC §4).
-// Channel r: real polygons; channel g: bounding boxes standing in for small nodes.
+// Two targets (occlusion.py): 0 real polygons; 1 bounding boxes standing in for small nodes.
 in vec3 v_relative;
 flat in vec3 v_normal;
 flat in float v_proxy;
-out vec2 f_coverage;
+layout(location = 0) out float f_real;
+layout(location = 1) out float f_box;
 
 // With `horizon` set (skylight passes), fragments below the eye's horizontal plane are
 // discarded too: the ground occludes those directions and no sky element's energy lies there.
@@ -17,5 +18,6 @@ void main() {
     // A zero normal means no receiver plane (diagnostic passes).
     if (dot(v_normal, v_normal) > 0.0 && dot(v_relative, v_normal) < 5e-7 * length(v_relative)) discard;
     if (horizon && v_relative.z < 0.0) discard;
-    f_coverage = v_proxy > 0.5 ? vec2(0.0, 1.0) : vec2(1.0, 0.0);
+    f_real = v_proxy > 0.5 ? 0.0 : 1.0;
+    f_box = v_proxy > 0.5 ? 1.0 : 0.0;
 }

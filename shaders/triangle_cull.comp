@@ -48,6 +48,16 @@ uniform bool horizon;
 uniform vec3 window_origin[8];
 uniform vec3 window_dx[8];
 uniform vec3 window_dy[8];
+// 1e-4 of the longest ray through a centre of the tile: the drawability tests' slack
+uniform float window_loose[8];
+// Writing coverage (ours, exact): with `write_coverage`, a small real triangle whose every
+// centre is surely covered or surely not (see below) has its coverage stored here, not drawn.
+uniform bool write_coverage;
+uniform float write_margin;    // pixels: "surely" for the edges
+uniform float window_sure[8];  // "surely" for drawability (a larger multiple of the longest ray)
+uniform vec2 target_size;      // pixels of the coverage target (the records' NDC are its)
+layout(r8, binding = 0) writeonly uniform image2D coverage;  // the real polygons' channel
+layout(std430, binding = 9) buffer Written { uint written[]; };  // [0]: triangles written
 
 void main() {
     uint unit = gl_WorkGroupID.x * 16u + gl_LocalInvocationID.x / 16u;
@@ -87,23 +97,61 @@ void main() {
         // few centres in the bounds (the usual small triangle): is one of them within the
         // margin of the triangle (edge functions, oriented by the area's sign), and drawable?
         if (keep && span.x * span.y <= float(MAX_CENTRES) && abs(area) > 1e-6) {
-            float o = sign(area);
+            // every test is linear in the centre q: value(q) = base + q.x * step_x + q.y * step_y;
+            // the edge functions are divided by the edges' lengths (pixels inside each edge)
             vec2 e0 = p1 - p0, e1 = p2 - p1, e2 = p0 - p2;
-            vec3 slack = pixel_margin * vec3(length(e0), length(e1), length(e2));
+            vec3 scale = sign(area) / vec3(length(e0), length(e1), length(e2));
+            vec3 step_x = -scale * vec3(e0.y, e1.y, e2.y), step_y = scale * vec3(e0.x, e1.x, e2.x);
+            vec3 edge_base = scale * vec3(e0.y * p0.x - e0.x * p0.y, e1.y * p1.x - e1.x * p1.y, e2.y * p2.x - e2.x * p2.y);
+            // drawable: d.z (horizon) and d . n (receiver plane) for the ray d through q; a test
+            // that does not apply always passes
             vec3 n = records[3u * c.tile + 2u].xyz;
             bool plane = dot(n, n) > 0.0;
+            vec2 lift_x = vec2(window_dx[s].z, dot(window_dx[s], n));
+            vec2 lift_y = vec2(window_dy[s].z, dot(window_dy[s], n));
+            vec2 lift_base = vec2(window_origin[s].z, dot(window_origin[s], n));
+            if (!horizon) { lift_base.x = 1e30; lift_x.x = 0.0; lift_y.x = 0.0; }
+            if (!plane) { lift_base.y = 1e30; lift_x.y = 0.0; lift_y.y = 0.0; }
+            // The coverage can be written here instead of drawn when every centre in the bounds
+            // is surely covered or surely not, by the rasteriser and the fragment shader alike:
+            // inside all three edges by `write_margin` pixels and drawable by `window_sure`, or
+            // outside one of them by as much. Real polygons only (a proxy's coverage has its own
+            // channel), and depths within a factor 16 (the fragment shader's interpolated
+            // position then stays far closer to the centre's ray than `window_sure`).
+            float z_min = min(c0.z, min(c1.z, c2.z)), z_max = max(c0.z, max(c1.z, c2.z));
+            bool sure = write_coverage && positions[i0].w < 0.5 && z_max <= 16.0 * z_min;
+            uint inside_mask = 0u;
+            uint bit = 1u;
             keep = false;
-            for (float y = first.y; y <= last.y; y += 1.0) {
-                for (float x = first.x; x <= last.x; x += 1.0) {
-                    vec2 q = vec2(x, y) + 0.5;
-                    vec3 f = o * vec3(e0.x * (q.y - p0.y) - e0.y * (q.x - p0.x),
-                                      e1.x * (q.y - p1.y) - e1.y * (q.x - p1.x),
-                                      e2.x * (q.y - p2.y) - e2.y * (q.x - p2.x));
-                    vec3 d = window_origin[s] + q.x * window_dx[s] + q.y * window_dy[s];
-                    float loose = -1e-4 * length(d);
-                    bool drawable = (!horizon || d.z > loose) && (!plane || dot(d, n) > loose);
-                    keep = keep || (drawable && all(greaterThanEqual(f, -slack)));
+            for (float y = first.y + 0.5; y <= last.y + 0.5 && (sure || !keep); y += 1.0) {
+                vec3 edge_row = edge_base + y * step_y;
+                vec2 lift_row = lift_base + y * lift_y;
+                for (float x = first.x + 0.5; x <= last.x + 0.5; x += 1.0) {
+                    vec3 f = edge_row + x * step_x;
+                    vec2 l = lift_row + x * lift_x;
+                    float inward = min(f.x, min(f.y, f.z)), lift = min(l.x, l.y);
+                    keep = keep || (inward >= -pixel_margin && lift > -window_loose[s]);
+                    bool inside = inward >= write_margin && lift > window_sure[s];
+                    sure = sure && (inside || inward < -write_margin || lift < -window_sure[s]);
+                    inside_mask |= inside ? bit : 0u;
+                    bit <<= 1;
                 }
+            }
+            if (keep && sure) {
+                // write the covered centres (every writer stores 1: the order does not matter)
+                vec4 tile = records[3u * c.tile + 1u];
+                ivec2 first_pixel = ivec2(round((tile.xy - tile.zw + 1.0) * 0.5 * target_size)) + ivec2(first);
+                int columns = int(span.x);
+                // one pass per covered centre, none for a triangle that covers none: the GPU (and
+                // llvmpipe's SIMD lanes) then run as many passes as the busiest triangle needs
+                while (inside_mask != 0u) {
+                    int k = findLSB(inside_mask);
+                    inside_mask &= inside_mask - 1u;
+                    ivec2 at = first_pixel + ivec2(k % columns, k / columns);
+                    imageStore(coverage, at, vec4(1.0));
+                }
+                atomicAdd(written[0], 1u);
+                keep = false;
             }
         }
     }

@@ -244,5 +244,9 @@ def test_a_larger_small_node_factor_draws_fewer_triangles_and_never_more_sky(gl)
     base = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1))  # the paper's factor 1
     coarse = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1, small_node_factor=16.0))
     assert np.all(coarse.E_sky <= base.E_sky + 1e-9 * base.E_sky.max()) and coarse.E_sky.sum() < base.E_sky.sum()
-    assert coarse.stats["counts"]["sky_triangle_tiles"] < base.stats["counts"]["sky_triangle_tiles"]
+    # triangles that gave coverage: drawn, or written by the culling pass
+    def covering(result):
+        return result.stats["counts"]["sky_triangle_tiles"] + result.stats["counts"]["sky_written_triangle_tiles"]
+
+    assert covering(coarse) < covering(base)
     assert coarse.stats["counts"]["small_node_elements"] >= base.stats["counts"]["small_node_elements"]

@@ -255,7 +255,7 @@ def _grazing_soups(box, vols, supersample, rng, tilt):
         xs, ys = vol.cell_edges()
         x = xs[0] + (i + 0.5) * pw
         y = ys[0] + (j + 0.5) * (2 * vol.half_j / (vol.n_j * supersample))
-        edge = x + rng.choice([-0.03, -0.01, -0.002, 0.0, 0.002, 0.01, 0.03]) * pw
+        edge = x + rng.choice([-0.03, -0.02, -0.01, -0.002, 0.0, 0.002, 0.01, 0.02, 0.03]) * pw
         side = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.5) * pw
         h = rng.uniform(0.1, 1.5) * pw
         corners = [(edge, y - h), (edge, y + h), (edge + side, y)]
@@ -288,6 +288,7 @@ def test_triangle_culling_keeps_every_covering_triangle(gl, supersample):
     eyes = np.zeros((3, 3))
     normals = np.array([[0.0, 0.0, 1.0], tilt, [0.0, 0.0, 0.0]])  # the last: no receiver plane
     mask = np.ones((3, len(vols)), bool)
+    written = {}
     for group, tris in _grazing_soups(box, vols, supersample, rng, tilt).items():
         verts = tris.reshape(-1, 3)
         faces = np.arange(len(verts)).reshape(-1, 3)
@@ -297,15 +298,70 @@ def test_triangle_culling_keeps_every_covering_triangle(gl, supersample):
 
         for horizon in (True, False):
             results = []
-            for cull in (False, True):
+            for cull, write in ((False, False), (True, False), (True, True)):
                 r = OcclusionRenderer(gl, box, verts, faces, vols, supersample, near=1e-6, horizon=horizon,
-                                      index_pool=faces.ravel(), triangle_cull=cull)
+                                      index_pool=faces.ravel(), triangle_cull=cull, coverage_write=write)
                 H, S, stats = r.render(eyes, normals, mask, one_range_per_tile)
                 r.release()
                 results.append((H, S, dict(stats)))
-            (H0, S0, st0), (H1, S1, st1) = results
+            (H0, S0, st0), (H1, S1, st1), (H2, S2, st2) = results
             assert np.array_equal(H0, H1) and np.array_equal(S0, S1), (group, horizon)
+            # coverage written by the culling pass instead of drawn: the same, pixel for pixel
+            assert np.array_equal(H0, H2) and np.array_equal(S0, S2), (group, horizon)
             assert (H0 < 1).any() and (H0 == 1).any(), (group, horizon)  # some elements occluded, not all
             assert st0["triangle_culled_triangle_tiles"] == 0
             assert st1["triangle_culled_triangle_tiles"] > 0.3 * st0["triangle_tiles"], (group, horizon)
-            assert st1["triangle_tiles"] + st1["triangle_culled_triangle_tiles"] == st0["triangle_tiles"]
+            assert st1["written_triangle_tiles"] == 0
+            written[group] = written.get(group, 0) + st2["written_triangle_tiles"]
+            for st in (st1, st2):
+                assert (st["triangle_tiles"] + st["triangle_culled_triangle_tiles"] + st["written_triangle_tiles"]
+                        == st0["triangle_tiles"])
+    # the small triangles near centres, the horizon and the receiver plane were partly written
+    assert all(written[group] > 0 for group in ("centres", "horizon", "receiver")), written
+
+
+@pytest.mark.parametrize("supersample", [1, 2])
+def test_written_coverage_respects_the_receiver_plane_at_its_brink(gl, supersample):
+    # Coverage that the culling pass writes instead of drawing must be discarded where the
+    # fragment shader would discard it. Each eye's receiver plane passes within 1e-5 to 1e-2 rad
+    # of the ray through one pixel centre (either side), and small triangles cover that centre
+    # at depths 0.05-50 m: the written result must equal the drawn one, element for element.
+    from lumiscape.occlusion import pixel_centre_points
+
+    rng = np.random.default_rng(7 + supersample)
+    box = illumination(SunPosition(35.0, 160.0)).box
+    vols = list(box.sky_volumes) + [box.sun_volume]
+    normals, tris = [], []
+    for angle in (-1e-2, -1e-3, -1e-4, -1e-5, 1e-5, 1e-4, 1e-3, 1e-2):
+        for _ in range(4):
+            vol = box.volumes[vols[rng.integers(len(vols))]]
+            grid = pixel_centre_points(vol, supersample)
+            d = grid[rng.integers(grid.shape[0]), rng.integers(grid.shape[1])]
+            d = d / np.linalg.norm(d)
+            up = rng.normal(size=3)
+            up -= (up @ d) * d
+            up /= np.linalg.norm(up)
+            normals.append(np.cos(angle) * up + np.sin(angle) * d)  # n . d = sin(angle)
+            side = np.cross(d, up)
+            pw = 2 * vol.half_i / (vol.n_i * supersample) / vol.distance  # about a pixel, in radians
+            for depth in (0.05, 0.5, 5.0, 50.0):
+                a, b = rng.uniform(0.3, 1.2, 2) * pw
+                tris.append(depth * np.array([d + a * side, d - b * side + a * up, d - a * side - b * up]))
+    normals, verts = np.array(normals), np.array(tris).reshape(-1, 3)
+    faces = np.arange(len(verts)).reshape(-1, 3)
+    eyes = np.zeros((len(normals), 3))
+    mask = np.ones((len(normals), len(vols)), bool)
+
+    def one_range_per_tile(point_ids, volumes):
+        return (np.arange(len(point_ids)), np.zeros(len(point_ids), np.int64), np.full(len(point_ids), faces.size))
+
+    results = []
+    for cull in (False, True):
+        r = OcclusionRenderer(gl, box, verts, faces, vols, supersample, near=1e-6, horizon=False,
+                              index_pool=faces.ravel(), triangle_cull=cull)
+        H, S, stats = r.render(eyes, normals, mask, one_range_per_tile)
+        r.release()
+        results.append((H, S, dict(stats)))
+    (H0, S0, _), (H1, S1, st1) = results
+    assert np.array_equal(H0, H1) and np.array_equal(S0, S1)
+    assert (H0 < 1).any() and st1["written_triangle_tiles"] > 0
