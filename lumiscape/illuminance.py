@@ -27,11 +27,15 @@ def sky_irradiance(box, visible, normals, chunk=2048) -> np.ndarray:
     normals = np.asarray(normals, dtype=np.float64)
     out = np.empty((len(normals), 3))
     for s in range(0, len(normals), chunk):
-        n = normals[s:s + chunk]
-        cosw = np.einsum("pk,eck->pec", n, box.G)
+        # the weights depend on the normal alone, and the points of one flat surface share it:
+        # computed once per distinct normal (the same arithmetic, so the same numbers)
+        distinct, which = np.unique(normals[s:s + chunk], axis=0, return_inverse=True)
+        which = which.ravel()
+        cosw = np.einsum("pk,eck->pec", distinct, box.G)
         np.maximum(cosw, 0.0, out=cosw)
-        seen = (n @ box.sample_direction.T) > SEEN_COSINE
-        out[s:s + chunk] = np.einsum("pe,pec->pc", visible[s:s + chunk] * seen, cosw)
+        seen = np.einsum("pk,ek->pe", distinct, box.sample_direction) > SEEN_COSINE
+        weights = cosw * seen[:, :, None]  # (distinct, e, c)
+        out[s:s + chunk] = np.einsum("pe,pec->pc", visible[s:s + chunk], weights[which])
     return out
 
 

@@ -30,7 +30,15 @@ must give what the full draw gives. The
 candidate lists of the paper's §4 hold every polygon whose node reaches a volume; on the
 default view about 4% of those pairs survive, and those are the pairs that cost the rasteriser.
 Each coverage channel is written with MAX blending, so that the result, real polygons and
-small-node boxes apart, is a union whatever the order of the triangles.
+small-node boxes apart, is a union whatever the order of the triangles. A small real triangle
+whose every pixel centre is surely covered or surely not (COVERAGE_WRITE_MARGIN,
+COVERAGE_WRITE_SLACK) is not drawn at all: the culling pass stores its coverage into the real
+polygons' target itself, exactly what the rasteriser and the fragment shader would leave.
+
+Overlap (ours; `render_batches`): the CPU work of a batch (its candidate lists, the plans of
+its passes, the open-pixel test between them) runs on worker threads while the main thread
+draws the other batch in flight into its own target; the calls that wait for the device let
+go of the GIL (`gl.context.DeviceCalls`). Only the order of the work changes.
 
 Frames and units: positions are metres in the scene frame (world minus the scene origin,
 see `scene.Scene.origin`), float32 on the GPU; directions are world unit vectors.
@@ -48,6 +56,8 @@ lie below it (its sky part is a sliver) takes the H of the nearest element with 
 from __future__ import annotations
 
 import os
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,6 +93,9 @@ TRIANGLE_CULL_UNIT_WEIGHT = 8
 #: shaders hard-code it). Measured on the default view (64 x 48): boxes of 8, 16, 32 and 64
 #: triangles would drop 52%, 41%, 27% and 15% of the pairs before the triangle test.
 TRIANGLE_CULL_BLOCK = 16
+#: Batches in flight with `render_batches(overlap=True)`: one drawn while the other waits for
+#: its CPU step (measured: a third adds nothing on the default view).
+IN_FLIGHT = 2
 
 
 def memory_budget_bytes() -> int:
@@ -230,17 +243,34 @@ class OcclusionRenderer:
         self.full_indices = np.ascontiguousarray(triangles, dtype="u4").ravel()
         pool = self.full_indices if index_pool is None else np.ascontiguousarray(index_pool, dtype="u4")
         self.ibo = self.ctx.buffer(pool.tobytes() or b"\0" * 12)
-        self.instance = self.ctx.buffer(reserve=16 * 12, dynamic=True)
         self.indirect = self.ctx.buffer(reserve=20, dynamic=True)
-        self._make_vao()
+        # Two sets of what one batch draws into (target, instance records, vertex arrays): with
+        # `render_batches(overlap=True)` a batch is drawn while the one before it waits for its
+        # open-pixel test on the worker thread. `_target` is the set the GL calls use.
+        self._targets = [_Target(self.ctx) for _ in range(IN_FLIGHT)]
+        self._target = self._targets[0]
+        for target in self._targets:
+            self._target = target
+            self._make_vao()
+        self._target = self._targets[0]
         self._element_offsets()
-        self._fbo = None
-        self._fb_height = 0
         self.triangle_cull = bool(triangle_cull)
         self.coverage_write = bool(coverage_write) and self.triangle_cull
-        self.cull_vao = None
         if self.triangle_cull:
             self._init_triangle_cull(proj)
+
+    # the current target's resources (see `_Target`)
+    def _target_attribute(name):
+        return property(lambda self: getattr(self._target, name),
+                        lambda self, value: setattr(self._target, name, value))
+
+    _fbo = _target_attribute("fbo")
+    _textures = _target_attribute("textures")
+    _fb_height = _target_attribute("height")
+    instance = _target_attribute("instance")
+    vao = _target_attribute("vao")
+    cull_vao = _target_attribute("cull_vao")
+    del _target_attribute
 
     def _make_vao(self):
         self.vao = self.ctx.vertex_array(
@@ -280,8 +310,13 @@ class OcclusionRenderer:
                                "window_sure": (COVERAGE_WRITE_SLACK * longest).astype("f4").tobytes()}
         # bounding boxes of the index pool's aligned blocks of TRIANGLE_CULL_BLOCK triangles, from
         # the float32 positions the GL draws (exact)
-        positions = np.frombuffer(self.vbo.read(), dtype="f4").reshape(-1, 4)[:, :3]
+        records = np.frombuffer(self.vbo.read(), dtype="f4").reshape(-1, 4)
+        positions = records[:, :3]
         pool = np.frombuffer(self.ibo.read(), dtype="u4")
+        # every pool entry's vertex record, gathered once: triangle_cull.comp reads its triangle's
+        # corners directly instead of through the index pool (about a tenth faster on llvmpipe)
+        gathered = records[np.minimum(pool, len(records) - 1)] if len(pool) else np.zeros((1, 4), "f4")
+        self.cull_corners = self.ctx.buffer(np.ascontiguousarray(gathered, dtype="f4").tobytes())
         B = 3 * TRIANGLE_CULL_BLOCK
         n_blocks = max(1, -(-len(pool) // B))
         padded = np.concatenate([pool, np.repeat(pool[-1:], n_blocks * B - len(pool))]) if len(pool) else np.zeros(B, "u4")
@@ -298,7 +333,7 @@ class OcclusionRenderer:
         self.cull_indirect = self.ctx.buffer(reserve=20 * 64, dynamic=True)
         self.cull_kept = self.ctx.buffer(reserve=12 * 64)
         self.cull_written = self.ctx.buffer(reserve=4)
-        self._make_cull_vao()
+        self._make_cull_vaos()
 
     @staticmethod
     def _set_uniforms(prog, values):
@@ -310,12 +345,20 @@ class OcclusionRenderer:
                 prog[name].value = value
 
     def _make_cull_vao(self):
+        """The current target's vertex array over the culling pass's output index list."""
         if self.cull_vao is not None:
             self.cull_vao.release()
         self.cull_vao = self.ctx.vertex_array(
             self.prog, [(self.vbo, "4f", "in_position"),
                         (self.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
             index_buffer=self.cull_kept, index_element_size=4)
+
+    def _make_cull_vaos(self):
+        current = self._target
+        for target in self._targets:
+            self._target = target
+            self._make_cull_vao()
+        self._target = current
 
     def _element_offsets(self):
         """Pixel offsets (relative to a block's origin, as dy * fb_width + dx) of every element."""
@@ -383,6 +426,7 @@ class OcclusionRenderer:
                 self._fbo.release()
                 for tex in self._textures:
                     tex.release()
+                self._textures = []
             # one single-channel target per coverage channel (real polygons, small-node boxes):
             # the culling pass then writes real coverage without reading what the boxes left
             self._textures = [self.ctx.texture((self.fb_width, height), 1, dtype="f1") for _ in range(self.channels)]
@@ -402,7 +446,7 @@ class OcclusionRenderer:
             H[part], S[part] = h, s
         return H, S, self.stats
 
-    def render_batches(self, eyes, normals, tile_mask, draw_lists=None):
+    def render_batches(self, eyes, normals, tile_mask, draw_lists=None, overlap=True):
         """Yield (slice, H, sun_visible) per batch of points that fills one framebuffer.
 
         eyes (P, 3) scene-frame metres (already lifted); normals (P, 3) world unit normals
@@ -412,6 +456,14 @@ class OcclusionRenderer:
         ``(point_indices, volumes) -> DrawRanges`` (or a tuple (tile, first, count)): draw
         commands as ranges of the index pool given at construction, each for tile ``tile`` (an
         index into the arguments); a tile may have several ranges or none.
+        overlap: keep the GL device busy while the CPU works. The next batch's lists are made
+        on one worker thread, and the CPU steps between a batch's passes (draw plans,
+        open-pixel tests) run on another while the main thread draws the other batch in flight
+        (two at most). The device calls let go of the GIL (`gl.context.DeviceCalls`), and
+        draw_lists must not touch the GL context. Changes no number, only the order of work.
+        stats["lists_waited_s"] is how long the batches waited for their lists,
+        stats["lists_s"] how long making them took, stats["steps_waited_s"] how long the main
+        thread waited for the other CPU steps.
         H (b, n_sky): 1 - coverage of every sky element (1 for elements this renderer does not
         draw); sun_visible (b, n_sun): the same for layer-3 elements inside the disc.
         """
@@ -420,29 +472,140 @@ class OcclusionRenderer:
         normals = np.asarray(normals, dtype=np.float64)
         self.stats = {"tiles": 0, "commands": 0, "triangle_tiles": 0, "batches": 0, "proxy_only_elements": 0,
                       "coverage_culled_triangle_tiles": 0, "triangle_culled_triangle_tiles": 0,
-                      "block_culled_triangle_tiles": 0, "written_triangle_tiles": 0}
-        for start in range(0, len(eyes), self.points_per_batch):
-            stop = min(len(eyes), start + self.points_per_batch)
-            h, s, st = self._batch(eyes[start:stop], normals[start:stop], tile_mask[start:stop],
-                                   np.arange(start, stop), draw_lists)
-            for key, value in st.items():
-                self.stats[key] += value
-            self.stats["batches"] += 1
-            yield slice(start, stop), h, s
+                      "block_culled_triangle_tiles": 0, "written_triangle_tiles": 0,
+                      "lists_s": 0.0, "lists_waited_s": 0.0, "steps_waited_s": 0.0}
+        starts = list(range(0, len(eyes), self.points_per_batch))
+        volumes = np.asarray(self.layout.volumes)
 
-    def _batch(self, eyes, normals, tile_mask, point_ids, draw_lists):
+        def lists(start):
+            # the batch's tiles in the order of `instance_records` (np.nonzero of its mask), its
+            # lists and the plan of its first pass
+            t0 = time.perf_counter()
+            part = slice(start, start + self.points_per_batch)
+            pi, slot = np.nonzero(tile_mask[part])
+            ranges = draw_lists(start + pi, volumes[slot])
+            ranges = ranges if isinstance(ranges, DrawRanges) else DrawRanges(*ranges)
+            return self._first_pass(ranges, pi, slot, eyes[part], normals[part]), time.perf_counter() - t0
+
+        workers = ([ThreadPoolExecutor(1, thread_name_prefix=f"lumiscape-{name}") for name in ("lists", "steps")]
+                   if overlap else [])
+
+        def run(worker, fn, *args):
+            if workers:
+                return workers[worker].submit(fn, *args)
+            done = Future()
+            done.set_result(fn(*args))
+            return done
+
+        self._steps_worker = lambda fn, *args: run(1, fn, *args)
+
+        listing = {}  # batch -> future of its lists
+        active = []  # batches in flight, oldest first: [k, steps generator, awaited future or None]
+        finished = {}
+        admitted = emitted = 0
+        try:
+            while emitted < len(starts):
+                while len(active) < (IN_FLIGHT if workers else 1) and admitted < len(starts):
+                    k = admitted
+                    if draw_lists is not None:
+                        for j in (k, k + 1):  # this batch's lists and the next one's, ahead
+                            if j < len(starts) and j not in listing:
+                                listing[j] = run(0, lists, starts[j])
+                    stop = min(len(eyes), starts[k] + self.points_per_batch)
+                    part = slice(starts[k], stop)
+                    steps = self._batch_steps(self._targets[k % IN_FLIGHT], eyes[part], normals[part], tile_mask[part],
+                                              listing.pop(k) if draw_lists is not None else None)
+                    active.append([k, steps, None])
+                    admitted += 1
+                # resume the oldest batch that can go on; if none can, wait for the oldest
+                entry = next((e for e in active if e[2] is None or e[2].done()), active[0])
+                k, steps, awaited = entry
+                t0 = time.perf_counter()
+                value = awaited.result() if awaited is not None else None
+                if awaited is not None and not getattr(awaited, "lists", False):
+                    self.stats["steps_waited_s"] += time.perf_counter() - t0
+                if getattr(awaited, "lists", False):
+                    value, spent = value
+                    # made on the worker, they cost the batch only the wait; made here, all of it
+                    self.stats["lists_waited_s"] += time.perf_counter() - t0 if workers else spent
+                    self.stats["lists_s"] += spent
+                try:
+                    entry[2] = steps.send(value) if awaited is not None else next(steps)
+                except StopIteration as done:
+                    active.remove(entry)
+                    finished[k] = done.value
+                while emitted in finished:
+                    h, s_, st = finished.pop(emitted)
+                    for key, value in st.items():
+                        self.stats[key] += value
+                    self.stats["batches"] += 1
+                    yield slice(starts[emitted], min(len(eyes), starts[emitted] + self.points_per_batch)), h, s_
+                    emitted += 1
+        finally:
+            for worker in workers:
+                worker.shutdown(wait=True, cancel_futures=True)
+            if self.channels == 2:
+                self.ctx.blend_equation = self.ctx.FUNC_ADD
+                self.ctx.disable(self.ctx.BLEND)
+
+    def _begin_gl(self, target):
+        """Make `target` current and set the GL state of an occlusion draw into it."""
+        self._target = target
+        fbo = self._fbo
+        fbo.use()
+        fbo.viewport = (0, 0, self.fb_width, self._fb_height)
+        self.ctx.disable(self.ctx.DEPTH_TEST | self.ctx.CULL_FACE | self.ctx.BLEND)
+        if self.channels == 2:
+            # each channel the union of its own polygons (real, small-node boxes), whatever the
+            # draw order: the proxy-only count in the stats must not depend on it
+            self.ctx.enable(self.ctx.BLEND)
+            self.ctx.blend_equation = self.ctx.MAX
+        self.gl.enable_clip_distances(5)
+        self._set_uniforms(self.prog, self.uniforms)
+        return fbo
+
+    def _batch_steps(self, target, eyes, normals, tile_mask, lists):
+        """One batch as a generator (see `render_batches`): the GL work runs here, on the main
+        thread; each CPU step is handed out as a Future, which the generator yields and whose
+        result it is sent back. lists: the Future of the batch's `DrawRanges` (marked
+        ``lists``), or None for every triangle in every tile. Returns (H, S, stats)."""
         lay, n = self.layout, len(eyes)
-        self._triangle_culled = self._block_culled = self._written = 0
+        stats = {"triangle_culled_triangle_tiles": 0, "block_culled_triangle_tiles": 0, "written_triangle_tiles": 0}
+        self._target = target
         pi, slot, records = self.instance_records(eyes, normals, tile_mask)
         height = self._rows(n) * lay.block[1]
-        fbo = self._fbo
-        if draw_lists is None:
+        if lists is None:
             ranges = DrawRanges(np.arange(len(pi)), np.zeros(len(pi), dtype=np.int64),
                                 np.full(len(pi), len(self.full_indices), dtype=np.int64))
+            first = self._first_pass(ranges, pi, slot, eyes, normals)
         else:
-            ranges = draw_lists(point_ids[pi], np.asarray(lay.volumes)[slot])
-            if not isinstance(ranges, DrawRanges):
-                ranges = DrawRanges(*ranges)
+            lists.lists = True
+            first = yield lists
+        ranges, keep, passes, first_pass, culled, plan = first
+        fbo = self._begin_gl(target)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, viewport=(0, 0, self.fb_width, height))  # only the rows this batch reads
+        work = self._draw_plan(records, plan, stats)
+        n_commands = int(first_pass.sum())
+        for band in range(1, passes):
+            far = np.nonzero(keep & (ranges.band == band))[0]
+            if not len(far):
+                continue
+            image = self._read(fbo, height)[0]
+            later, plan = yield self._step(self._later_pass, image, ranges, far, pi, slot, eyes, normals)
+            culled += int((ranges.count[far[~later[far]]] // 3).sum())
+            fbo = self._begin_gl(target)
+            work += self._draw_plan(None, plan, stats)  # into the same target: coverage is a union
+            n_commands += int(later.sum())
+        self._target = target
+        image, only = self._read(fbo, height)
+        # (here, not on the worker: it is short, and the batch's target is free once it is done)
+        H, S, proxy_only = self._batch_result(image, only, n, normals, tile_mask)
+        stats.update({"tiles": int(len(pi)), "commands": n_commands, "triangle_tiles": int(work),
+                      "proxy_only_elements": proxy_only, "coverage_culled_triangle_tiles": culled})
+        return H, S, stats
+
+    def _first_pass(self, ranges, pi, slot, eyes, normals):
+        """CPU work before a batch's first pass (no GL): which ranges it draws and its plan."""
         keep = ranges.count > 0
         passes = int(ranges.band[keep].max()) + 1 if ranges.band is not None and keep.any() else 1
         first_pass = keep & (ranges.band == 0) if passes > 1 else keep.copy()
@@ -454,36 +617,22 @@ class OcclusionRenderer:
             meets = self._ranges_meet_open_pixels(None, ranges, cand, pi, slot, eyes, normals)
             culled += int((ranges.count[cand[~meets]] // 3).sum())
             first_pass[cand[~meets]] = False
+        return ranges, keep, passes, first_pass, culled, self._plan(ranges, first_pass)
 
-        fbo.use()
-        fbo.viewport = (0, 0, self.fb_width, self._fb_height)
-        fbo.clear(0.0, 0.0, 0.0, 0.0, viewport=(0, 0, self.fb_width, height))  # only the rows this batch reads
-        self.ctx.disable(self.ctx.DEPTH_TEST | self.ctx.CULL_FACE | self.ctx.BLEND)
-        if self.channels == 2:
-            # each channel the union of its own polygons (real, small-node boxes), whatever the
-            # draw order: the proxy-only count in the stats must not depend on it
-            self.ctx.enable(self.ctx.BLEND)
-            self.ctx.blend_equation = self.ctx.MAX
-        self.gl.enable_clip_distances(5)
-        self._set_uniforms(self.prog, self.uniforms)
-        work = self._draw(records, ranges, first_pass)
-        n_commands = int(first_pass.sum())
-        for band in range(1, passes):
-            image = self._read(fbo, height)[0]
-            far = np.nonzero(keep & (ranges.band == band))[0]
-            if not len(far):
-                continue
-            meets = self._ranges_meet_open_pixels(image, ranges, far, pi, slot, eyes, normals)
-            culled += int((ranges.count[far[~meets]] // 3).sum())
-            later = np.zeros(len(keep), bool)
-            later[far[meets]] = True
-            fbo.use()
-            work += self._draw(None, ranges, later)  # into the same target: coverage is a union
-            n_commands += int(later.sum())
-        image, only = self._read(fbo, height)
-        if self.channels == 2:
-            self.ctx.blend_equation = self.ctx.FUNC_ADD
-            self.ctx.disable(self.ctx.BLEND)
+    def _later_pass(self, image, ranges, far, pi, slot, eyes, normals):
+        """CPU work before a later pass (no GL): (which ranges it draws, its plan)."""
+        meets = self._ranges_meet_open_pixels(image, ranges, far, pi, slot, eyes, normals)
+        later = np.zeros(len(ranges.count), bool)
+        later[far[meets]] = True
+        return later, self._plan(ranges, later)
+
+    def _step(self, fn, *args):
+        """A CPU step of `_batch_steps` for the steps worker (set by `render_batches`)."""
+        return self._steps_worker(fn, *args)
+
+    def _batch_result(self, image, only, n, normals, tile_mask):
+        """(H, S, proxy-only element count) of a batch from its coverage (see `render_batches`)."""
+        lay = self.layout
         local = np.arange(n)
         base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
                 + (local % self.blocks_per_row) * lay.block[0])
@@ -501,37 +650,40 @@ class OcclusionRenderer:
             S[~tile_mask[:, self.sun_slot]] = 1.0
         else:
             S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
-        return H, S, {"tiles": int(len(pi)), "commands": n_commands, "triangle_tiles": int(work),
-                      "proxy_only_elements": proxy_only, "coverage_culled_triangle_tiles": culled,
-                "triangle_culled_triangle_tiles": self._triangle_culled,
-                "block_culled_triangle_tiles": self._block_culled, "written_triangle_tiles": self._written}
+        return H, S, proxy_only
 
-    def _draw(self, records, ranges, which) -> int:
-        """Upload the commands of ranges `which` (and `records`, unless None) and draw them;
-        returns the triangle-tile pairs drawn."""
+    def _plan(self, ranges, which):
+        """What drawing ranges `which` takes, made on the CPU (no GL): the indirect commands
+        and each range's triangle count, and with triangle culling the calls' unit tables."""
         commands = np.zeros((int(which.sum()), 5), dtype="u4")
         commands[:, 0] = ranges.count[which]
         commands[:, 1] = 1
         commands[:, 2] = ranges.first[which]
         commands[:, 4] = ranges.tile[which]
         work = commands[:, 0].astype(np.int64) // 3
+        return {"commands": commands, "work": work,
+                "calls": self._plan_culled(commands, work) if self.triangle_cull else None}
+
+    def _draw_plan(self, records, plan, stats) -> int:
+        """Upload `records` (unless None) and the plan's commands and draw them; returns the
+        triangle-tile pairs drawn."""
         if self.triangle_cull:
             self._upload(records, None)
-            return self._draw_culled(commands, work)
+            return self._draw_culled(plan, stats)
+        commands, work = plan["commands"], plan["work"]
         self._upload(records, commands)
         bounds = _split_by_work(work, WORK_PER_CALL)
         for a, b in zip(bounds[:-1], bounds[1:]):
-            self.vao.render_indirect(self.indirect, mode=self.ctx.TRIANGLES, count=int(b - a), first=int(a))
+            self.gl.device.draw_indirect(self.vao, self.indirect, int(b - a), int(a))
         return int(work.sum())
 
-    def _draw_culled(self, commands, work) -> int:
-        """Draw `commands` through triangle culling (block_cull.comp, then triangle_cull.comp),
-        call by call; returns the triangle-tile pairs drawn (the culled ones go to stats)."""
+    def _plan_culled(self, commands, work):
+        """The calls of a culled draw (CPU only): per call its unit table (a range's triangles
+        cut at the pool's block boundaries), one indirect command per tile, and its pairs."""
         B = TRIANGLE_CULL_BLOCK
-        written = 0
         first_tri = commands[:, 2].astype(np.int64) // 3
         n_units = np.where(work > 0, (first_tri + work - 1) // B - first_tri // B + 1, 0)
-        drawn = 0
+        calls = []
         # calls of at most TRIANGLE_CULL_PAIRS_PER_CALL pairs and an eighth as many units
         bounds = _split_by_work(work + TRIANGLE_CULL_UNIT_WEIGHT * n_units, self.cull_pairs_per_call)
         for a, b in zip(bounds[:-1], bounds[1:]):
@@ -547,7 +699,6 @@ class OcclusionRenderer:
             indirect[:, 1] = 1
             indirect[1:, 2] = 3 * np.cumsum(per_tile[:-1])
             indirect[:, 4] = tiles
-            # units: a range's triangles cut at the pool's block boundaries
             nu = n_units[a:b]
             command = np.repeat(np.arange(len(w)), nu)
             k = np.arange(int(nu.sum())) - np.repeat(np.cumsum(nu) - nu, nu)
@@ -559,36 +710,49 @@ class OcclusionRenderer:
             units[:, 1] = commands[a:b, 4][command]
             units[:, 2] = which_tile[command]
             units[:, 3] = stop - start
+            calls.append((units, indirect, total))
+        return calls
+
+    def _draw_culled(self, plan, stats) -> int:
+        """Draw a plan's calls through triangle culling (block_cull.comp, then
+        triangle_cull.comp); returns the triangle-tile pairs drawn (the culled and the written
+        ones go to `stats`)."""
+        drawn = written = 0
+        for units, indirect, total in plan["calls"]:
             self._ensure(("cull_units", units), ("cull_indirect", indirect),
                          ("cull_dispatch", np.array([0, 1, 1, 0, 0], dtype="u4")))
             self._grow("cull_survivors", units.nbytes, dynamic=False)
             if self._grow("cull_kept", 12 * total, dynamic=False):
-                self._make_cull_vao()
+                self._make_cull_vaos()
             for binding, buf in enumerate((self.vbo, self.ibo, self.instance, self.cull_units, self.cull_indirect,
                                            self.cull_kept, self.cull_survivors, self.cull_dispatch,
                                            self.cull_block_boxes)):
                 buf.bind_to_storage_buffer(binding)
+            self.cull_corners.bind_to_storage_buffer(10)
             self.cull_written.write(np.zeros(1, dtype="u4").tobytes())
             self.cull_written.bind_to_storage_buffer(9)
             self._textures[0].bind_to_image(0, read=False, write=True)
             self._set_uniforms(self.cull_blocks_pass, {**self.cull_uniforms, "n_units": len(units)})
             self._set_uniforms(self.cull, {**self.cull_uniforms, **self.write_uniforms,
                                            "target_size": (float(self.fb_width), float(self._fb_height))})
-            self.cull_blocks_pass.run(group_x=-(-len(units) // 64))
-            self.ctx.memory_barrier()
-            self.cull.run_indirect(self.cull_dispatch)
-            self.ctx.memory_barrier()
-            self.cull_vao.render_indirect(self.cull_indirect, mode=self.ctx.TRIANGLES, count=len(tiles))
-            kept = np.frombuffer(self.cull_indirect.read(20 * len(tiles)), dtype="u4").reshape(-1, 5)[:, 0]
+            device = self.gl.device  # (no GIL held while the device works: see `render_batches`)
+            device.dispatch(self.cull_blocks_pass, -(-len(units) // 64))
+            device.barrier()
+            device.dispatch_indirect(self.cull, self.cull_dispatch)
+            device.barrier()
+            device.draw_indirect(self.cull_vao, self.cull_indirect, len(indirect))
+            device.finish()  # before the reads below, which would wait holding the GIL
+            kept = np.frombuffer(self.cull_indirect.read(20 * len(indirect)), dtype="u4").reshape(-1, 5)[:, 0]
             drawn += int(kept.sum()) // 3
             written += int(np.frombuffer(self.cull_written.read(4), dtype="u4")[0])
-            self._block_culled += total - int(np.frombuffer(self.cull_dispatch.read(20), dtype="u4")[4])
-        self._triangle_culled += int(work.sum()) - drawn - written
-        self._written += written
+            stats["block_culled_triangle_tiles"] += total - int(np.frombuffer(self.cull_dispatch.read(20), dtype="u4")[4])
+        stats["triangle_culled_triangle_tiles"] += int(plan["work"].sum()) - drawn - written
+        stats["written_triangle_tiles"] += written
         return drawn
 
     def _read(self, fbo, height):
         """(coverage (pixels,) uint8, proxy-only mask or None) of the batch's rows."""
+        self.gl.device.finish()  # wait here, without the GIL, not in the read
         def channel(k):
             raw = fbo.read(viewport=(0, 0, self.fb_width, height), components=1, attachment=k, dtype="f1")
             return np.frombuffer(raw, dtype=np.uint8)
@@ -751,12 +915,28 @@ class OcclusionRenderer:
             self._ensure(("indirect", commands))
 
     def release(self):
-        for obj in (self.vao, self.vbo, self.ibo, self.instance, self.indirect, self._fbo):
-            if obj is not None:
-                obj.release()
+        for target in self._targets:
+            target.release()
+        for obj in (self.vbo, self.ibo, self.indirect):
+            obj.release()
         if self.triangle_cull:
-            for obj in (self.cull_vao, self.cull_units, self.cull_survivors, self.cull_dispatch, self.cull_block_boxes,
+            for obj in (self.cull_units, self.cull_survivors, self.cull_dispatch, self.cull_block_boxes, self.cull_corners,
                         self.cull_indirect, self.cull_kept, self.cull_written):
+                obj.release()
+
+
+class _Target:
+    """What one batch in flight draws into: the coverage targets (one single-channel texture
+    per channel, `height` rows), its instance records and the vertex arrays that read them."""
+
+    def __init__(self, ctx):
+        self.fbo, self.textures, self.height = None, [], 0
+        self.instance = ctx.buffer(reserve=16 * 12, dynamic=True)
+        self.vao = self.cull_vao = None
+
+    def release(self):
+        for obj in (self.vao, self.cull_vao, self.instance, self.fbo, *self.textures):
+            if obj is not None:
                 obj.release()
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -47,6 +48,8 @@ class RenderOptions:
     the second pass (0 = scene-scale default, `culling.default_near_distance`).
     triangle_cull: per-triangle culling on the GL device before each proposed-method draw (ours,
     not the paper's; exact: `occlusion.OcclusionRenderer`).
+    overlap: make the next batch's candidate lists on a worker thread while the device draws
+    this one (`occlusion.OcclusionRenderer.render_batches`); changes no number.
     """
 
     method: str = "proposed"
@@ -65,6 +68,7 @@ class RenderOptions:
     near_first: bool = True
     near_distance: float = 0.0
     triangle_cull: bool = True
+    overlap: bool = True
 
 
 #: Named settings taken from the accuracy benchmark's Pareto front (benchmarks/accuracy.py);
@@ -115,7 +119,7 @@ def options_from_config(cfg: dict, method=None):
         small_node_factor=require_range("render.small_node_factor", cfg.get("small_node_factor", 1.0), 1.0, 1e4),
         near_first=_flag(cfg, "near_first", True),
         near_distance=require_range("render.near_distance", cfg.get("near_distance", 0.0), 0.0, 1e7),
-        triangle_cull=_flag(cfg, "triangle_cull", True))
+        triangle_cull=_flag(cfg, "triangle_cull", True), overlap=_flag(cfg, "overlap", True))
     return box, opts
 
 
@@ -227,16 +231,40 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
                                      triangle_cull=candidates is not None and options.triangle_cull)
         row = "sky" if name == "skylight" else "direct"
         bar = Progress(len(point_ids), name, quiet)
-        batches = renderer.render_batches(eyes[point_ids], normals[point_ids], mask, draw)
-        while True:
-            with timings(f"occlusion_{row}"):
-                item = next(batches, None)
-            if item is None:
-                break
-            part, H, S = item
+        batches = renderer.render_batches(eyes[point_ids], normals[point_ids], mask, draw, overlap=options.overlap)
+        # with overlap, each batch's illuminance is computed on a worker thread while the next
+        # batches are drawn (batches write disjoint rows); the row books only the final wait
+        worker = ThreadPoolExecutor(1, thread_name_prefix="lumiscape-illuminance") if options.overlap else None
+        pending, spent = [], [0.0]
+
+        def timed_consume(part, H, S):
+            t0 = time.perf_counter()
+            consume(part, H, S)
+            spent[0] += time.perf_counter() - t0
+
+        try:
+            while True:
+                with timings(f"occlusion_{row}"):
+                    item = next(batches, None)
+                if item is None:
+                    break
+                part, H, S = item
+                with timings(f"illuminance_{row}"):
+                    if worker:
+                        pending.append(worker.submit(timed_consume, part, H, S))
+                    else:
+                        timed_consume(part, H, S)
+                bar(part.stop - part.start)
+            t0 = time.perf_counter()
             with timings(f"illuminance_{row}"):
-                consume(part, H, S)
-            bar(part.stop - part.start)
+                for job in pending:
+                    job.result()
+            if worker:
+                waited = time.perf_counter() - t0
+                counts["illuminance_overlapped_s"] = counts.get("illuminance_overlapped_s", 0.0) + max(spent[0] - waited, 0.0)
+        finally:
+            if worker:
+                worker.shutdown(wait=True, cancel_futures=True)
         prefix = "sky" if row == "sky" else "sun"
         for key in ("tiles", "triangle_tiles", "commands"):
             counts[f"{prefix}_{key}"] = renderer.stats[key]
@@ -247,7 +275,11 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
         counts[f"{prefix}_block_culled_triangle_tiles"] = renderer.stats["block_culled_triangle_tiles"]
         counts[f"{prefix}_written_triangle_tiles"] = renderer.stats["written_triangle_tiles"]
         renderer.release()
-        _move_candidate_time(timings, candidates, f"occlusion_{row}")
+        # lists made on the worker thread while the device drew cost the pass only the time it
+        # waited for them; the rest ran alongside the occlusion passes (reported, not booked)
+        hidden = max(renderer.stats["lists_s"] - renderer.stats["lists_waited_s"], 0.0)
+        counts["candidate_lists_overlapped_s"] = counts.get("candidate_lists_overlapped_s", 0.0) + hidden
+        _move_candidate_time(timings, candidates, f"occlusion_{row}", hidden)
 
     if sky_volumes and plan.runs("skylight"):
         if scene.n_polygons == 0 or not plan.runs("sky_occlusion"):
@@ -285,11 +317,12 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
     return PointLighting(E_sky, E_sun, fraction, spec, counts)
 
 
-def _move_candidate_time(timings, candidates, row):
-    """List building runs inside the occlusion batches; book it as candidate limitation."""
+def _move_candidate_time(timings, candidates, row, hidden=0.0):
+    """List building runs inside the occlusion batches; book it as candidate limitation, less
+    the `hidden` seconds of it that ran on a worker thread while the device drew."""
     if candidates is None:
         return
-    spent = candidates.seconds - candidates.booked
+    spent = max(candidates.seconds - candidates.booked - hidden, 0.0)
     candidates.booked = candidates.seconds
     timings[row] -= spent
     timings["candidate_limitation"] += spent

@@ -30,7 +30,8 @@ struct Unit {
     uint count;    // triangles in the unit (1 to 16)
 };
 
-layout(std430, binding = 0) readonly buffer Positions { vec4 positions[]; };  // xyz scene frame, w proxy
+// the vertex record (xyz scene frame, w proxy) of every index-pool entry: positions[pool[k]]
+layout(std430, binding = 10) readonly buffer Corners { vec4 corners[]; };
 layout(std430, binding = 1) readonly buffer Pool { uint pool[]; };            // index pool
 layout(std430, binding = 2) readonly buffer Records { vec4 records[]; };      // 3 per tile (occlusion.vert)
 layout(std430, binding = 4) buffer Indirect { uint indirect[]; };             // 5 per command: count, 1, first, 0, tile
@@ -66,13 +67,13 @@ void main() {
     uint t = gl_LocalInvocationID.x % 16u;
     if (t >= c.count) return;
     uint base = c.first + 3u * t;
-    uint i0 = pool[base], i1 = pool[base + 1u], i2 = pool[base + 2u];
     vec4 eye = records[3u * c.tile];
     int s = int(eye.w + 0.5);
     mat3 P = projections[s];
-    vec3 c0 = P * (positions[i0].xyz - eye.xyz);
-    vec3 c1 = P * (positions[i1].xyz - eye.xyz);
-    vec3 c2 = P * (positions[i2].xyz - eye.xyz);
+    vec4 v0 = corners[base], v1 = corners[base + 1u], v2 = corners[base + 2u];
+    vec3 c0 = P * (v0.xyz - eye.xyz);
+    vec3 c1 = P * (v1.xyz - eye.xyz);
+    vec3 c2 = P * (v2.xyz - eye.xyz);
 
     // outside one of the planes through the eye that bound the tile's pixel centres (widened
     // by the margin), or before the near plane: no centre can be covered, whatever the depths
@@ -119,7 +120,7 @@ void main() {
             // channel), and depths within a factor 16 (the fragment shader's interpolated
             // position then stays far closer to the centre's ray than `window_sure`).
             float z_min = min(c0.z, min(c1.z, c2.z)), z_max = max(c0.z, max(c1.z, c2.z));
-            bool sure = write_coverage && positions[i0].w < 0.5 && z_max <= 16.0 * z_min;
+            bool sure = write_coverage && v0.w < 0.5 && z_max <= 16.0 * z_min;
             uint inside_mask = 0u;
             uint bit = 1u;
             keep = false;
@@ -157,8 +158,8 @@ void main() {
     }
     if (keep) {
         uint at = indirect[5u * c.command + 2u] + atomicAdd(indirect[5u * c.command], 3u);
-        kept[at] = i0;
-        kept[at + 1u] = i1;
-        kept[at + 2u] = i2;
+        kept[at] = pool[base];
+        kept[at + 1u] = pool[base + 1u];
+        kept[at + 2u] = pool[base + 2u];
     }
 }

@@ -35,6 +35,7 @@ CASES = {
     "small_node_factor": (HEAD + "[render]\nsmall_node_factor = 0.5\n", "render.small_node_factor"),
     "near_first": (HEAD + "[render]\nnear_first = 'yes'\n", "render.near_first"),
     "triangle_cull": (HEAD + "[render]\ntriangle_cull = 1\n", "render.triangle_cull"),
+    "overlap": (HEAD + "[render]\noverlap = \"yes\"\n", "render.overlap"),
     "near_distance": (HEAD + "[render]\nnear_distance = -5.0\n", "render.near_distance"),
     "Nc_ge_N1": (HEAD + "[render]\nN1 = 5\nNc = 5\n", "render.Nc"),
     "negative_reflectance": (HEAD + "[[material]]\nname='m'\ndiffuse=[-0.1, 0.5, 0.5]\n", "diffuse"),

@@ -95,6 +95,47 @@ def test_triangle_and_coverage_culling_change_nothing_but_the_work(gl, town, sup
     assert culled.counts["sun_triangle_tiles"] < plain.counts["sun_triangle_tiles"]
 
 
+@pytest.mark.gl
+@pytest.mark.parametrize("method", ["proposed", "conventional"])
+def test_overlap_changes_nothing_but_the_order(gl, town, method, monkeypatch):
+    # Lists, CPU steps and illuminance on worker threads, two batches in flight: the same
+    # numbers and the same work as one thing after another (many small batches, so that the
+    # pipeline is full most of the time).
+    import lumiscape.pipeline as pipeline
+
+    monkeypatch.setattr(pipeline, "PROPOSED_BATCH_POINTS", 37)
+    common = dict(method=method, supersample=2, near_distance=8.0, framebuffer_size=256 if method == "conventional" else None)
+    serial = _lighting(gl, town, RenderOptions(overlap=False, **common))
+    overlapped = _lighting(gl, town, RenderOptions(overlap=True, **common))
+    assert np.array_equal(serial.E_sky, overlapped.E_sky) and np.array_equal(serial.E_sun, overlapped.E_sun)
+    assert np.array_equal(serial.sun_fraction, overlapped.sun_fraction)
+    work = [k for k in serial.counts if k.endswith("_tiles") or k.endswith("_commands") or k == "small_node_elements"]
+    assert {k: serial.counts[k] for k in work} == {k: overlapped.counts[k] for k in work}
+    assert serial.counts["sky_triangle_tiles"] > 0
+
+
+@pytest.mark.gl
+def test_a_failing_list_stops_the_render_with_its_error(gl):
+    # an exception on the lists worker comes back to the caller (no hang, no partial result)
+    from lumiscape.occlusion import OcclusionRenderer
+
+    illum = build_illumination(SunPosition(34.37, 182.2, 0.984), {"P": 0.8}, BoxSettings(), 35.68, 139.77, 1)
+    verts = np.array([[0.0, 5.0, 1.0], [1.0, 5.0, 1.0], [0.0, 5.0, 2.0]])
+    r = OcclusionRenderer(gl, illum.box, verts, np.array([[0, 1, 2]]), list(illum.box.sky_volumes), max_points=3)
+    calls = []
+
+    def lists(point_ids, volumes):
+        calls.append(len(point_ids))
+        if len(calls) == 2:
+            raise ValueError("broken list")
+        return np.arange(len(point_ids)), np.zeros(len(point_ids), np.int64), np.full(len(point_ids), 3)
+
+    mask = np.ones((9, len(illum.box.sky_volumes)), bool)
+    with pytest.raises(ValueError, match="broken list"):
+        r.render(np.zeros((9, 3)), np.tile([0.0, 0.0, 1.0], (9, 1)), mask, lists)
+    r.release()
+
+
 def test_boxes_meet_planes_is_conservative():
     rng = np.random.default_rng(5)
     n = 4000

@@ -83,13 +83,77 @@ class _OSMesaLoader:
         return None
 
 
+class DeviceCalls:
+    """The few GL calls that wait for the device (compute dispatches, indirect draws, barriers),
+    made through ctypes: ctypes lets go of Python's GIL for the length of a call, which moderngl
+    does not, so a worker thread (the next batch's candidate lists, `occlusion`) runs while the
+    device works. The objects are moderngl's (their ``glo`` names); moderngl binds what it needs
+    before each of its own calls, so nothing here has to be restored."""
+
+    GL_DISPATCH_INDIRECT_BUFFER, GL_DRAW_INDIRECT_BUFFER = 0x90EE, 0x8F3F
+    GL_TRIANGLES, GL_UNSIGNED_INT = 0x0004, 0x1405
+    GL_ALL_BARRIER_BITS = 0xFFFFFFFF
+
+    def __init__(self, proc, backend):
+        u, i, p = ctypes.c_uint, ctypes.c_int, ctypes.c_void_p
+
+        def load(name, *argtypes):
+            address = proc(name.encode())
+            if not address:
+                raise GLUnavailableError(f"gl backend {backend!r}: {name} not found")
+            return ctypes.CFUNCTYPE(None, *argtypes)(address)
+
+        self._use_program = load("glUseProgram", u)
+        self._bind_buffer = load("glBindBuffer", u, u)
+        self._bind_vertex_array = load("glBindVertexArray", u)
+        self._dispatch = load("glDispatchCompute", u, u, u)
+        self._dispatch_indirect = load("glDispatchComputeIndirect", ctypes.c_ssize_t)
+        self._multi_draw = load("glMultiDrawElementsIndirect", u, u, p, i, i)
+        self._barrier = load("glMemoryBarrier", u)
+        self._finish = load("glFinish")
+
+    def dispatch(self, program, groups_x):
+        """glDispatchCompute(groups_x, 1, 1) of a moderngl ComputeShader."""
+        self._use_program(program.glo)
+        self._dispatch(int(groups_x), 1, 1)
+
+    def dispatch_indirect(self, program, buffer):
+        """glDispatchComputeIndirect with the group counts at the start of `buffer`."""
+        self._use_program(program.glo)
+        self._bind_buffer(self.GL_DISPATCH_INDIRECT_BUFFER, buffer.glo)
+        self._dispatch_indirect(0)
+        self._bind_buffer(self.GL_DISPATCH_INDIRECT_BUFFER, 0)
+
+    def draw_indirect(self, vertex_array, buffer, count, first=0):
+        """glMultiDrawElementsIndirect of `count` triangle commands (5 uints each) from
+        command `first` of `buffer`, with a moderngl VertexArray (uint32 indices) and its program."""
+        self._use_program(vertex_array.program.glo)
+        self._bind_vertex_array(vertex_array.glo)
+        self._bind_buffer(self.GL_DRAW_INDIRECT_BUFFER, buffer.glo)
+        self._multi_draw(self.GL_TRIANGLES, self.GL_UNSIGNED_INT, ctypes.c_void_p(20 * int(first)), int(count), 20)
+        self._bind_buffer(self.GL_DRAW_INDIRECT_BUFFER, 0)
+        self._bind_vertex_array(0)
+
+    def barrier(self):
+        """glMemoryBarrier(GL_ALL_BARRIER_BITS)."""
+        self._barrier(self.GL_ALL_BARRIER_BITS)
+
+    def finish(self):
+        """glFinish: wait for the device here (without the GIL) rather than in a later read."""
+        self._finish()
+
+
 @dataclass
 class GLContext:
-    """A moderngl context with what lumiscape needs to know about it."""
+    """A moderngl context with what lumiscape needs to know about it; `device` makes the calls
+    that wait for the GL device without holding Python's GIL (`DeviceCalls`)."""
 
     backend: str
     ctx: object
     _proc: object
+
+    def __post_init__(self):
+        self.device = DeviceCalls(self._proc, self.backend)
 
     def make_current(self):
         """Make this context current on the calling thread: another context (a second backend,
