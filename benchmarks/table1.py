@@ -139,8 +139,14 @@ def main():
         for name, _m, _e, label in columns)
     md += "; direct light: " + " / ".join(
         f"{label} {stats[name]['counts']['sun_triangle_tiles']:,}" for name, _m, _e, label in columns)
-    md += (f". Triangle culling tested {counts['sky_triangle_tiles'] + counts['sky_triangle_culled_triangle_tiles']:,} "
-           f"skylight pairs on the device and kept {counts['sky_triangle_tiles']:,}.")
+    tested = counts['sky_triangle_tiles'] + counts['sky_triangle_culled_triangle_tiles'] + counts['sky_written_triangle_tiles']
+    md += (f". Triangle culling tested {tested:,} skylight pairs on the device, wrote the coverage of "
+           f"{counts['sky_written_triangle_tiles']:,} itself and drew {counts['sky_triangle_tiles']:,}.")
+    md += ("\n\nRun on worker threads while the device drew (so in no row; the rows are the main thread's "
+           "wall time): " + " / ".join(
+               f"{label} candidate lists {stats[name]['counts'].get('candidate_lists_overlapped_s', 0.0):.2f} s, "
+               f"illuminance {stats[name]['counts'].get('illuminance_overlapped_s', 0.0):.2f} s"
+               for name, _m, _e, label in columns) + ".")
     targets = [("total", 5.0), ("occlusion_sky", 9.0), ("occlusion_direct", 3.0)]
     md += "\n\nTargets (proposed, default / conventional): " + "; ".join(
         f"{k} {100 * p[k] / c[k]:.1f}% (target <= {t:.0f}%: {'met' if 100 * p[k] / c[k] <= t else 'NOT met'})"
