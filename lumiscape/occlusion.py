@@ -290,7 +290,6 @@ class OcclusionRenderer:
         origin, dx, dy = (np.zeros((8, 3), dtype="f4") for _ in range(3))
         # the drawability tests' slack: 1e-4 of the longest ray through the tile (the corners'
         # are the longest), looser than 1e-4 of each centre's own and linear in the centre
-        loose = np.zeros(8, dtype="f4")
         longest = np.zeros(8, dtype="f4")
         for slot_index, v in enumerate(self.layout.volumes):
             vol = self.box.volumes[v]
@@ -311,18 +310,17 @@ class OcclusionRenderer:
         # bounding boxes of the index pool's aligned blocks of TRIANGLE_CULL_BLOCK triangles, from
         # the float32 positions the GL draws (exact)
         records = np.frombuffer(self.vbo.read(), dtype="f4").reshape(-1, 4)
-        positions = records[:, :3]
         pool = np.frombuffer(self.ibo.read(), dtype="u4")
         # every pool entry's vertex record, gathered once: triangle_cull.comp reads its triangle's
-        # corners directly instead of through the index pool (about a tenth faster on llvmpipe)
+        # corners directly instead of through the index pool (about a tenth faster on llvmpipe);
+        # (a pool may hold entries no range draws, e.g. small-node boxes when they are off: any
+        # vertex stands in for them, and a larger block box is still a bound)
         gathered = records[np.minimum(pool, len(records) - 1)] if len(pool) else np.zeros((1, 4), "f4")
         self.cull_corners = self.ctx.buffer(np.ascontiguousarray(gathered, dtype="f4").tobytes())
         B = 3 * TRIANGLE_CULL_BLOCK
-        n_blocks = max(1, -(-len(pool) // B))
-        padded = np.concatenate([pool, np.repeat(pool[-1:], n_blocks * B - len(pool))]) if len(pool) else np.zeros(B, "u4")
-        # (a pool may hold entries no range draws, e.g. small-node boxes when they are off: any
-        # vertex stands in for them; a larger box is still a bound)
-        corners = positions[np.minimum(padded, len(positions) - 1)].reshape(n_blocks, B, 3)
+        n_blocks = -(-len(gathered) // B)
+        padded = np.concatenate([gathered, np.repeat(gathered[-1:], n_blocks * B - len(gathered), axis=0)])
+        corners = padded[:, :3].reshape(n_blocks, B, 3)
         boxes = np.zeros((n_blocks, 2, 4), dtype="f4")
         boxes[:, 0, :3] = corners.min(axis=1)
         boxes[:, 1, :3] = corners.max(axis=1)
@@ -480,12 +478,13 @@ class OcclusionRenderer:
         def lists(start):
             # the batch's tiles in the order of `instance_records` (np.nonzero of its mask), its
             # lists and the plan of its first pass
-            t0 = time.perf_counter()
             part = slice(start, start + self.points_per_batch)
             pi, slot = np.nonzero(tile_mask[part])
+            t0 = time.perf_counter()
             ranges = draw_lists(start + pi, volumes[slot])
+            spent = time.perf_counter() - t0  # the lists alone (the plan is occlusion work)
             ranges = ranges if isinstance(ranges, DrawRanges) else DrawRanges(*ranges)
-            return self._first_pass(ranges, pi, slot, eyes[part], normals[part]), time.perf_counter() - t0
+            return self._first_pass(ranges, pi, slot, eyes[part], normals[part]), spent
 
         workers = ([ThreadPoolExecutor(1, thread_name_prefix=f"lumiscape-{name}") for name in ("lists", "steps")]
                    if overlap else [])
@@ -497,9 +496,11 @@ class OcclusionRenderer:
             done.set_result(fn(*args))
             return done
 
-        self._steps_worker = lambda fn, *args: run(1, fn, *args)
+        def step(fn, *args):  # a CPU step of `_batch_steps`, for the steps worker
+            return run(1, fn, *args)
 
         listing = {}  # batch -> future of its lists
+        list_futures = set()  # (their results carry the time they took)
         active = []  # batches in flight, oldest first: [k, steps generator, awaited future or None]
         finished = {}
         admitted = emitted = 0
@@ -508,13 +509,14 @@ class OcclusionRenderer:
                 while len(active) < (IN_FLIGHT if workers else 1) and admitted < len(starts):
                     k = admitted
                     if draw_lists is not None:
-                        for j in (k, k + 1):  # this batch's lists and the next one's, ahead
+                        for j in (k, k + 1) if workers else (k,):  # and the next one's, ahead
                             if j < len(starts) and j not in listing:
                                 listing[j] = run(0, lists, starts[j])
+                                list_futures.add(listing[j])
                     stop = min(len(eyes), starts[k] + self.points_per_batch)
                     part = slice(starts[k], stop)
                     steps = self._batch_steps(self._targets[k % IN_FLIGHT], eyes[part], normals[part], tile_mask[part],
-                                              listing.pop(k) if draw_lists is not None else None)
+                                              listing.pop(k) if draw_lists is not None else None, step)
                     active.append([k, steps, None])
                     admitted += 1
                 # resume the oldest batch that can go on; if none can, wait for the oldest
@@ -522,13 +524,15 @@ class OcclusionRenderer:
                 k, steps, awaited = entry
                 t0 = time.perf_counter()
                 value = awaited.result() if awaited is not None else None
-                if awaited is not None and not getattr(awaited, "lists", False):
-                    self.stats["steps_waited_s"] += time.perf_counter() - t0
-                if getattr(awaited, "lists", False):
+                if awaited in list_futures:
+                    list_futures.discard(awaited)
                     value, spent = value
-                    # made on the worker, they cost the batch only the wait; made here, all of it
-                    self.stats["lists_waited_s"] += time.perf_counter() - t0 if workers else spent
+                    # made on the worker, they cost the batch only the wait (at most the lists'
+                    # own time: the rest of it was the plan); made here, all of it
+                    self.stats["lists_waited_s"] += min(time.perf_counter() - t0, spent) if workers else spent
                     self.stats["lists_s"] += spent
+                elif awaited is not None:
+                    self.stats["steps_waited_s"] += time.perf_counter() - t0
                 try:
                     entry[2] = steps.send(value) if awaited is not None else next(steps)
                 except StopIteration as done:
@@ -564,11 +568,12 @@ class OcclusionRenderer:
         self._set_uniforms(self.prog, self.uniforms)
         return fbo
 
-    def _batch_steps(self, target, eyes, normals, tile_mask, lists):
+    def _batch_steps(self, target, eyes, normals, tile_mask, lists, step):
         """One batch as a generator (see `render_batches`): the GL work runs here, on the main
-        thread; each CPU step is handed out as a Future, which the generator yields and whose
-        result it is sent back. lists: the Future of the batch's `DrawRanges` (marked
-        ``lists``), or None for every triangle in every tile. Returns (H, S, stats)."""
+        thread; each CPU step is handed out as a Future (``step(fn, *args)``), which the
+        generator yields and whose result it is sent back. lists: the Future of the batch's
+        first-pass work (`_first_pass`), or None for every triangle in every tile. Returns
+        (H, S, stats)."""
         lay, n = self.layout, len(eyes)
         stats = {"triangle_culled_triangle_tiles": 0, "block_culled_triangle_tiles": 0, "written_triangle_tiles": 0}
         self._target = target
@@ -579,7 +584,6 @@ class OcclusionRenderer:
                                 np.full(len(pi), len(self.full_indices), dtype=np.int64))
             first = self._first_pass(ranges, pi, slot, eyes, normals)
         else:
-            lists.lists = True
             first = yield lists
         ranges, keep, passes, first_pass, culled, plan = first
         fbo = self._begin_gl(target)
@@ -591,7 +595,7 @@ class OcclusionRenderer:
             if not len(far):
                 continue
             image = self._read(fbo, height)[0]
-            later, plan = yield self._step(self._later_pass, image, ranges, far, pi, slot, eyes, normals)
+            later, plan = yield step(self._later_pass, image, ranges, far, pi, slot, eyes, normals)
             culled += int((ranges.count[far[~later[far]]] // 3).sum())
             fbo = self._begin_gl(target)
             work += self._draw_plan(None, plan, stats)  # into the same target: coverage is a union
@@ -625,10 +629,6 @@ class OcclusionRenderer:
         later = np.zeros(len(ranges.count), bool)
         later[far[meets]] = True
         return later, self._plan(ranges, later)
-
-    def _step(self, fn, *args):
-        """A CPU step of `_batch_steps` for the steps worker (set by `render_batches`)."""
-        return self._steps_worker(fn, *args)
 
     def _batch_result(self, image, only, n, normals, tile_mask):
         """(H, S, proxy-only element count) of a batch from its coverage (see `render_batches`)."""
@@ -724,13 +724,12 @@ class OcclusionRenderer:
             self._grow("cull_survivors", units.nbytes, dynamic=False)
             if self._grow("cull_kept", 12 * total, dynamic=False):
                 self._make_cull_vaos()
-            for binding, buf in enumerate((self.vbo, self.ibo, self.instance, self.cull_units, self.cull_indirect,
-                                           self.cull_kept, self.cull_survivors, self.cull_dispatch,
-                                           self.cull_block_boxes)):
-                buf.bind_to_storage_buffer(binding)
-            self.cull_corners.bind_to_storage_buffer(10)
             self.cull_written.write(np.zeros(1, dtype="u4").tobytes())
-            self.cull_written.bind_to_storage_buffer(9)
+            # the bindings the two culling shaders declare
+            for binding, buf in ((1, self.ibo), (2, self.instance), (3, self.cull_units), (4, self.cull_indirect),
+                                 (5, self.cull_kept), (6, self.cull_survivors), (7, self.cull_dispatch),
+                                 (8, self.cull_block_boxes), (9, self.cull_written), (10, self.cull_corners)):
+                buf.bind_to_storage_buffer(binding)
             self._textures[0].bind_to_image(0, read=False, write=True)
             self._set_uniforms(self.cull_blocks_pass, {**self.cull_uniforms, "n_units": len(units)})
             self._set_uniforms(self.cull, {**self.cull_uniforms, **self.write_uniforms,

@@ -48,8 +48,9 @@ class RenderOptions:
     the second pass (0 = scene-scale default, `culling.default_near_distance`).
     triangle_cull: per-triangle culling on the GL device before each proposed-method draw (ours,
     not the paper's; exact: `occlusion.OcclusionRenderer`).
-    overlap: make the next batch's candidate lists on a worker thread while the device draws
-    this one (`occlusion.OcclusionRenderer.render_batches`); changes no number.
+    overlap: keep the GL device busy while the CPU works: candidate lists, the CPU steps
+    between passes and each batch's illuminance on worker threads, two batches in flight
+    (`occlusion.OcclusionRenderer.render_batches`); changes no number.
     """
 
     method: str = "proposed"

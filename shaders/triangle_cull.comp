@@ -13,7 +13,9 @@
 //  - one beyond the near plane whose projection has no pixel centre of the tile within
 //    `pixel_margin` pixels: none in its bounds, or at most MAX_CENTRES there and each of them
 //    outside one of its edges by more than the margin, or in a direction that the fragment
-//    shader discards (with its thresholds loosened to 1e-4).
+//    shader discards (its thresholds loosened by 1e-4 of the tile's longest centre ray).
+// A small real triangle whose every centre in its bounds is surely covered or surely not is
+// neither kept nor dropped: its coverage is stored into the real polygons' target here.
 // The projection is the vertex shader's, in float32; the margin covers its rounding and the
 // rasteriser's sub-pixel snapping. Coverage is a union, so the order of the kept triangles
 // (atomic, arbitrary) does not matter.
