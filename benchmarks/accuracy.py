@@ -1,10 +1,12 @@
 """What accuracy costs in time: the renderer against converged references (issue: accuracy).
 
-Each setting renders the whole view (its time is the render's); its errors are read at the
-pixels of sampled points: visible surface points of the default scene (a random subset, plus
-a third as many in penumbra).
-Reference per point: `lumiscape.reference` (Embree ray casting, stratified, to 0.1% standard
-error) over the same corrected sky radiance and sun disc. For each setting: time of the
+Each setting renders the whole view (its time is the render's); its errors are read at sampled
+pixels of the default scene (a random subset of the scene pixels, plus a third as many in
+penumbra). The reference of a pixel is computed at the point that the pixel's centre ray hits
+first in an independent ray cast (`lumiscape.reference.first_hits`), not at the point that the
+GL pass found, so a wrong visible point counts as an error. Reference per point:
+`lumiscape.reference` (Embree ray casting, stratified, to 0.1% standard error) over the same
+corrected sky radiance and sun disc. For each setting: time of the
 irradiance passes, RMS and max relative error of E_sky, E_sun (where the sun shines) and
 E_total, RMS and max absolute error of the sun's visible fraction. Prints a table, writes Markdown/JSON and error-against-time on
 log axes (PNG) with the Pareto front marked, and the largest (and 99th-percentile) 8-bit pixel
@@ -23,7 +25,7 @@ from lumiscape.gl import create_context
 from lumiscape.occlusion import lift_offset
 from lumiscape.output import display_image
 from lumiscape.pipeline import QUALITY_PRESETS, Timings, light_points, moment_illumination, options_from_config, render
-from lumiscape.reference import RayCaster, sky_reference, sun_reference
+from lumiscape.reference import RayCaster, first_hits, sky_reference, sun_reference
 from lumiscape.scene import load_scene
 from lumiscape.visible import extract_visible_surfaces
 
@@ -58,13 +60,26 @@ def main():
     rng = np.random.default_rng(1)
     box0, options0 = options_from_config({})
     illum0 = moment_illumination(scene, box0)
-    # random visible points, plus a third as many in penumbra (so the sun's error is measured)
+    # random scene pixels, plus a third as many in penumbra (so the sun's error is measured); the
+    # reference points are where an independent ray cast of each pixel's centre ray hits first
+    t_hit, tri_hit, rays = first_hits(cam.position, cam.look_at, cam.up, cam.fov_deg, cam.width, cam.height,
+                                      scene.vertices, scene.triangles)
+    seen = np.nonzero(np.isfinite(t_hit.ravel()))[0]
     every = vis.points, vis.normals
     lit0 = light_points(gl, scene, illum0, *every, options_from_config({"method": "conventional"})[1], Timings())
-    penumbra = np.nonzero((lit0.sun_fraction > 0) & (lit0.sun_fraction < 1))[0]
-    pick = np.concatenate([rng.choice(len(vis.points), size=min(args.points, len(vis.points)), replace=False),
-                           rng.choice(penumbra, size=min(args.points // 3, len(penumbra)), replace=False)])
-    pts, nrm = vis.points[pick], vis.normals[pick]
+    penumbra = np.intersect1d(vis.pixels[(lit0.sun_fraction > 0) & (lit0.sun_fraction < 1)], seen)
+    pixels = np.concatenate([rng.choice(seen, size=min(args.points, len(seen)), replace=False),
+                             rng.choice(penumbra, size=min(args.points // 3, len(penumbra)), replace=False)])
+    d = rays.reshape(-1, 3)[pixels]
+    pts = cam.position + t_hit.ravel()[pixels, None] * d
+    a, b, c = (scene.vertices[scene.triangles[tri_hit.ravel()[pixels], i]] for i in range(3))
+    nrm = np.cross(b - a, c - a)
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    nrm = np.where((np.einsum("ij,ij->i", nrm, d) > 0)[:, None], -nrm, nrm)
+    gl_points = np.full((cam.width * cam.height, 3), np.nan)
+    gl_points[vis.pixels] = vis.points
+    wrong_point = np.linalg.norm(gl_points[pixels] - pts, axis=1) > 1e-5 * t_hit.ravel()[pixels] + 1e-3
+    print(f"{int(wrong_point.sum())} of {len(pixels)} sampled pixels: the GL point is not the ray-cast one", flush=True)
     caster = RayCaster(scene.vertices[scene.triangles])
     lift = lift_offset(scene.radius)
     t0 = time.perf_counter()
@@ -77,7 +92,7 @@ def main():
     ref_total = ref_sky + ref_e_sun
     print(f"references: {len(pts)} points, {time.perf_counter() - t0:.1f} s ({caster.backend})", flush=True)
     rows, data = [], {}
-    rows_px, cols_px = np.divmod(vis.pixels[pick], cam.width)
+    rows_px, cols_px = np.divmod(pixels, cam.width)
     converged_png = None
     for name, cfg in [("converged", CONVERGED)] + SETTINGS:
         # time: a whole render of the view; errors: its pixels at the sampled points
@@ -128,7 +143,8 @@ def main():
     for r in rows:
         r.append("yes" if r[0] in front else "")
     conv = rows.pop(0)
-    md = (f"Default scene, {len(pts)} visible points ({args.width}x{args.height} view), references to 0.1% ({caster.backend})\n\n"
+    md = (f"Default scene, {len(pts)} sampled pixels ({args.width}x{args.height} view; {int(wrong_point.sum())} of them "
+          f"with a GL point that is not the ray cast's), references to 0.1% ({caster.backend}) at the ray-cast points\n\n"
           + markdown(["setting", "time (s)", "RMS rel E_sky", "max rel E_sky", "RMS rel E_sun", "max rel E_sun",
                       "RMS rel E_total", "max rel E_total", "RMS sun fraction", "max sun fraction", "max 8-bit diff",
                       "99th pct 8-bit diff", "Pareto"], rows)

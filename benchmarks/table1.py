@@ -21,6 +21,7 @@ from lumiscape.atmosphere import optical_depth_table
 from lumiscape.camera import Camera
 from lumiscape.gl import create_context
 from lumiscape.occlusion import OcclusionRenderer, lift_offset
+from lumiscape.output import display_image
 from lumiscape.pipeline import TIMING_ROWS, options_from_config, render
 from lumiscape.scene import load_scene
 from lumiscape.visible import extract_visible_surfaces
@@ -92,6 +93,8 @@ def main():
     ap.add_argument("--small", action="store_true", help="64 x 48: the conventional column finishes in about a minute")
     ap.add_argument("--gl", default=None)
     ap.add_argument("--no-embree", action="store_true")
+    ap.add_argument("--supersample", type=int, default=1,
+                    help="coverage supersampling of every column (1: the paper's 0/1 H_i; 2: lumiscape's default)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="render each column N times, interleaved, and keep each column's fastest total")
     args = ap.parse_args()
@@ -107,11 +110,13 @@ def main():
                ("proposed_s4", "proposed", {"near_first": False, "triangle_cull": False}, "ours proposed, §4"),
                ("proposed_nf", "proposed", {"triangle_cull": False}, "+ near-first"),
                ("proposed", "proposed", {}, "+ triangle culling (default)")]
+    pngs = {}
     for _ in range(max(args.repeat, 1)):
         for name, method, extra, _label in columns:
             optical_depth_table.cache_clear()  # each column builds its own tables: a fair first row
-            box, options = options_from_config({**scene.section("render"), "supersample": 1, **extra}, method)
+            box, options = options_from_config({**scene.section("render"), "supersample": args.supersample, **extra}, method)
             result = render(gl, scene, camera, box, options)
+            pngs[name] = display_image(result.radiance, result.white_radiance, options.exposure).astype(int)
             if name not in stats or result.stats["timings"]["total"] < stats[name]["timings"]["total"]:
                 stats[name] = result.stats
     times = {name: stats[name]["timings"] for name, *_ in columns}
@@ -129,7 +134,7 @@ def main():
     header = ["row", columns[0][3] + " (s)"]
     for *_, label in columns[1:]:
         header += [label + " (s)", "ratio"]
-    md = (f"Default scene, {scene.n_polygons} polygons, {w}x{h}, {counts['points']} points, "
+    md = (f"Default scene, {scene.n_polygons} polygons, {w}x{h}, {counts['points']} points, supersample {args.supersample}, "
           f"{gl.info()['renderer']}\n\n"
           + markdown(header + ["paper conventional (s)", "paper proposed (s)", "paper ratio"], rows))
     cc = stats["conventional"]["counts"]
@@ -147,6 +152,11 @@ def main():
                f"{label} candidate lists {stats[name]['counts'].get('candidate_lists_overlapped_s', 0.0):.2f} s, "
                f"illuminance {stats[name]['counts'].get('illuminance_overlapped_s', 0.0):.2f} s"
                for name, _m, _e, label in columns) + ".")
+    md += "\n\n8-bit PNG difference from the conventional image: " + "; ".join(
+        f"{label} largest {int(np.abs(pngs[name] - pngs['conventional']).max())} levels, "
+        f"{int((np.abs(pngs[name] - pngs['conventional']).max(-1) > 3).sum())} pixels over 3"
+        for name, _m, _e, label in columns[1:]) + "."
+    data["png_difference"] = {name: int(np.abs(pngs[name] - pngs["conventional"]).max()) for name, *_ in columns[1:]}
     targets = [("total", 5.0), ("occlusion_sky", 9.0), ("occlusion_direct", 3.0)]
     md += "\n\nTargets (proposed, default / conventional): " + "; ".join(
         f"{k} {100 * p[k] / c[k]:.1f}% (target <= {t:.0f}%: {'met' if 100 * p[k] / c[k] <= t else 'NOT met'})"
@@ -164,7 +174,8 @@ def main():
                f"H_i agreement with GL coverage on elements not cut by an edge: {agree}/{total} ({100 * agree / max(total, 1):.2f}%).")
         data["embree"] = {"seconds": seconds, "agree": agree, "checked": total}
     print(md)
-    save("table1" if (w, h) == (64, 48) else f"table1_{w}x{h}", md, data)
+    name = "table1" if (w, h) == (64, 48) else f"table1_{w}x{h}"
+    save(name if args.supersample == 1 else f"{name}_supersample{args.supersample}", md, data)
 
 
 if __name__ == "__main__":

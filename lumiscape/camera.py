@@ -1,6 +1,6 @@
 """Pinhole camera (SPEC §9 ``[camera]``): position, look_at, up, vertical fov, image size.
 
-Matrices through pyrr. Frame: world (metres, z up); image rows run top to bottom.
+Matrices in the column-vector convention (pyrr for the look-at). Frame: world (metres, z up); image rows run top to bottom.
 """
 from __future__ import annotations
 
@@ -49,12 +49,41 @@ class Camera:
         r /= np.linalg.norm(r)
         return r, np.cross(r, f), f
 
-    def view_projection(self, near, far) -> np.ndarray:
-        """4x4 (row-vector convention of pyrr) mapping camera-relative positions to clip space."""
-        view = pyrr.matrix44.create_look_at(np.zeros(3), self.look_at - self.position, self.up, dtype=np.float64)
-        proj = pyrr.matrix44.create_perspective_projection(self.fov_deg, self.width / self.height, near, far,
-                                                           dtype=np.float64)
-        return view @ proj
+    def world_to_camera(self) -> np.ndarray:
+        """4x4 (column-vector convention) from world to the camera frame of OpenEXR's standard
+        ``worldToCamera`` attribute: origin at the camera, +x right, +y up, +z the viewing
+        direction (left-handed; points in front have z > 0), metres."""
+        # pyrr's look-at is OpenGL's right-handed eye frame (looking down -z) in the row-vector
+        # convention: transpose it and turn z around.
+        view = pyrr.matrix44.create_look_at(self.position, self.look_at, self.up, dtype=np.float64).T
+        return np.diag([1.0, 1.0, -1.0, 1.0]) @ view
+
+    def camera_to_ndc(self) -> np.ndarray:
+        """4x4 (column-vector) from the `world_to_camera` frame to OpenEXR's screen NDC: (0, 0)
+        the top-left and (1, 1) the bottom-right corner of the image, after the divide by w."""
+        t = np.tan(np.radians(self.fov_deg) / 2)
+        a = self.width / self.height
+        m = np.zeros((4, 4))
+        m[0, 0], m[0, 2] = 0.5 / (t * a), 0.5
+        m[1, 1], m[1, 2] = -0.5 / t, 0.5
+        m[2, 2] = 1.0                      # z kept (w = z): NDC z is 1, as Imath's projection leaves it
+        m[3, 2] = 1.0
+        return m
+
+    def reversed_z_projection(self, near) -> np.ndarray:
+        """4x4 (column-vector) from camera-relative world positions (m) to clip space for a
+        reversed, infinite depth range with glClipControl's GL_ZERO_TO_ONE: clip z = near and
+        w = distance along the viewing axis, so that window depth = near / distance, 1 at the
+        near plane and 0 at infinity. Float32 depth then resolves about 1e-7 of the distance at
+        every distance (no far plane). Pixel centres map exactly onto `pixel_rays`."""
+        r, u, f = self.basis()
+        t = np.tan(np.radians(self.fov_deg) / 2)
+        m = np.zeros((4, 4))
+        m[0, :3] = r / (t * self.width / self.height)
+        m[1, :3] = u / t
+        m[2, 3] = near
+        m[3, :3] = f
+        return m
 
     def pixel_rays(self) -> np.ndarray:
         """(height, width, 3) unit world directions through pixel centres, rows top to bottom."""

@@ -333,7 +333,9 @@ def _move_candidate_time(timings, candidates, row, hidden=0.0):
 class RenderResult:
     """Images (H, W, ...) rows top to bottom: radiance (3 channels, W m^-2 sr^-1), broadband
     E_sky, E_sun (W/m^2), sun_fraction, illuminance_lux; stats: Table 1 timings and counts;
-    irradiance_rgb (H, W, 3): E_sky + E_sun per channel (the light's colour, W/m^2)."""
+    irradiance_rgb (H, W, 3): E_sky + E_sun per channel (the light's colour, W/m^2);
+    geometry: the standard layers of what each pixel sees (`geometry_layers`); provenance:
+    what the image shows (`provenance`), as strings."""
 
     radiance: np.ndarray
     E_sky: np.ndarray
@@ -344,6 +346,62 @@ class RenderResult:
     stats: dict
     illumination: Illumination
     irradiance_rgb: np.ndarray | None = None
+    geometry: dict | None = None
+    provenance: dict | None = None
+    camera: Camera | None = None
+
+    def layers(self) -> dict:
+        """Every float layer of an EXR beside R, G, B, by channel name: E_sky, E_sun (W/m^2),
+        sun_fraction, illuminance_lux, then `geometry_layers`."""
+        return {"E_sky": self.E_sky, "E_sun": self.E_sun, "sun_fraction": self.sun_fraction,
+                "illuminance_lux": self.illuminance_lux, **(self.geometry or {})}
+
+
+def geometry_layers(vis, camera: Camera) -> dict:
+    """The standard layers of an EXR renderer, (H, W) float each, by channel name:
+    ``Z`` distance along the camera's viewing axis (m; OpenEXR's convention: the camera-space z
+    of `Camera.world_to_camera`), ``P.X P.Y P.Z`` world position (m), ``N.X N.Y N.Z`` world unit
+    normal turned toward the camera, ``A`` 1 on scene pixels and 0 on sky and background,
+    ``object_id`` the index of the scene's object (its order in the scene, from 0) plus 1, 0 on
+    the background. Background pixels hold 0 in Z, P and N."""
+    H, W = camera.height, camera.width
+    out = {}
+
+    def image(values):
+        img = np.zeros(H * W)
+        img[vis.pixels] = values
+        return img.reshape(H, W)
+
+    out["Z"] = image(vis.depth)
+    for axis, name in enumerate("XYZ"):
+        out[f"P.{name}"] = image(vis.points[:, axis])
+    for axis, name in enumerate("XYZ"):
+        out[f"N.{name}"] = image(vis.normals[:, axis])
+    out["A"] = image(1.0)
+    out["object_id"] = image(vis.object_index + 1.0)
+    return out
+
+
+def provenance(scene, illum: Illumination, camera: Camera, options) -> dict:
+    """What an image shows, as string attributes: site, time, sun, transmittance, method and
+    version (written into EXR headers and PNG text chunks)."""
+    from . import __version__
+
+    sun = illum.sun
+    correction = illum.correction
+    return {
+        "lumiscape:version": __version__,
+        "lumiscape:scene": str(scene.path.name),
+        "lumiscape:site": f"latitude {scene.latitude:.6f} deg, longitude {scene.longitude:.6f} deg, "
+                          f"elevation {scene.elevation:g} m",
+        "lumiscape:time": scene.time.isoformat(),
+        "lumiscape:sun_altitude_deg": f"{sun.altitude_deg:.4f}",
+        "lumiscape:sun_azimuth_deg": f"{sun.azimuth_deg:.4f}",
+        "lumiscape:P": "none" if correction is None else f"{correction.P:.4f} ({correction.P_source})",
+        "lumiscape:method": options.method,
+        "lumiscape:camera": (f"position {camera.position.tolist()}, look_at {camera.look_at.tolist()}, "
+                             f"up {camera.up.tolist()}, fov_deg {camera.fov_deg:g}"),
+    }
 
 
 def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: RenderOptions, quiet=True,
@@ -431,7 +489,8 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     irradiance_rgb[vis.pixels] = lit.E_sky + lit.E_sun
     return RenderResult(radiance.reshape(H, W, 3), layers["E_sky"], layers["E_sun"], layers["sun_fraction"],
                         layers["illuminance_lux"], illum.horizontal_global() / np.pi, stats, illum,
-                        irradiance_rgb.reshape(H, W, 3))
+                        irradiance_rgb.reshape(H, W, 3), geometry_layers(vis, camera),
+                        provenance(scene, illum, camera, options), camera)
 
 
 def path_cameras(scene, width=None, height=None) -> list:

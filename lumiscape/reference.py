@@ -7,6 +7,8 @@ accuracy). Independent CPU ray casting over the same sky radiance and sun disc.
   the standard error of their mean is the error estimate. The sample count doubles until it is
   below the asked relative tolerance.
 - Sun: the visible share of the disc, by stratified samples uniform in area over the disc.
+- Visible surfaces: the first hit of every pixel-centre ray of a pinhole camera (`first_hits`),
+  in float64, with rays built from the camera's definition alone.
 Visibility: Embree through embreex when it is installed (a benchmark dependency), else numpy
 Moller-Trumbore. Frames: world, metres; radiance W m^-2 sr^-1 per channel.
 """
@@ -133,3 +135,103 @@ def sun_reference(caster, sun_direction, radius_rad, point, rel_tol=1e-3, batche
         if err <= rel_tol or count >= max_samples:  # an absolute tolerance on a share in [0, 1]
             return Estimate(np.array(mean), err, count)
         side = int(side * np.sqrt(2) + 1)
+
+
+def pinhole_rays(position, look_at, up, fov_deg, width, height):
+    """(height, width, 3) unit directions through the pixel centres of a pinhole camera, rows
+    top to bottom, written from the camera's definition alone (not `lumiscape.camera`)."""
+    position, look_at, up = (np.asarray(v, float) for v in (position, look_at, up))
+    forward = (look_at - position) / np.linalg.norm(look_at - position)
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, forward)
+    half = np.tan(np.radians(fov_deg) / 2)
+    x = (2 * (np.arange(width) + 0.5) / width - 1) * half * width / height
+    y = (1 - 2 * (np.arange(height) + 0.5) / height) * half
+    d = forward + x[None, :, None] * right + y[:, None, None] * true_up
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def first_hits(position, look_at, up, fov_deg, width, height, vertices, triangles, chunk=1 << 21):
+    """Independent float64 ray cast of every pixel-centre ray (shares no code with the GL pass).
+
+    Candidate (pixel, triangle) pairs come from each triangle's projected bounding box grown by
+    one pixel (the whole image for a triangle that reaches behind the camera); each pair is a
+    Moller-Trumbore test in camera-relative float64. Returns (t (H, W) distance to the first
+    hit, inf where none; tri (H, W) its triangle or -1; rays (H, W, 3))."""
+    position = np.asarray(position, float)
+    rays = pinhole_rays(position, look_at, up, fov_deg, width, height)
+    H, W = height, width
+    best_t = np.full(H * W, np.inf)
+    best_tri = np.full(H * W, -1, np.int64)
+    corners = (np.asarray(vertices, float) - position)[np.asarray(triangles)]
+    if len(corners) == 0:
+        return best_t.reshape(H, W), best_tri.reshape(H, W), rays
+    forward = (np.asarray(look_at, float) - position)
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(up, float))
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, forward)
+    half = np.tan(np.radians(fov_deg) / 2)
+    z = corners @ forward
+    in_front = (z > 1e-9 * np.abs(corners).max(axis=(1, 2))[:, None]).all(axis=1)
+    behind = (z <= 0).all(axis=1)
+    zs = np.where(in_front[:, None], z, 1.0)
+    col = ((corners @ right) / zs / (half * W / H) + 1) / 2 * W - 0.5
+    row = (1 - (corners @ true_up) / zs / half) / 2 * H - 0.5
+    c0 = np.where(in_front, np.floor(col.min(axis=1)) - 1, 0).clip(0, W - 1).astype(np.int64)
+    c1 = np.where(in_front, np.ceil(col.max(axis=1)) + 1, W - 1).clip(0, W - 1).astype(np.int64)
+    r0 = np.where(in_front, np.floor(row.min(axis=1)) - 1, 0).clip(0, H - 1).astype(np.int64)
+    r1 = np.where(in_front, np.ceil(row.max(axis=1)) + 1, H - 1).clip(0, H - 1).astype(np.int64)
+    outside = in_front & ((col.max(axis=1) < -1) | (col.min(axis=1) > W) | (row.max(axis=1) < -1) | (row.min(axis=1) > H))
+    keep = np.nonzero(~behind & ~outside)[0]
+    widths = (c1 - c0 + 1)[keep]
+    counts = widths * (r1 - r0 + 1)[keep]
+    flat_rays = rays.reshape(-1, 3)
+    ends = np.cumsum(counts)
+    start = 0
+    while start < len(keep):
+        stop = int(np.searchsorted(ends, (ends[start - 1] if start else 0) + chunk, side="right"))
+        stop = max(stop, start + 1)
+        sel = keep[start:stop]
+        n = counts[start:stop]
+        tri = np.repeat(sel, n)
+        k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        w = np.repeat(widths[start:stop], n)
+        pix = (r0[tri] + k // w) * W + c0[tri] + k % w
+        d = flat_rays[pix]
+        a, b, c = corners[tri, 0], corners[tri, 1], corners[tri, 2]
+        e1, e2 = b - a, c - a
+        p = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, p)
+        ok = det != 0
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        s = -a
+        u = np.einsum("ij,ij->i", s, p) * inv
+        q = np.cross(s, e1)
+        v = np.einsum("ij,ij->i", d, q) * inv
+        t = np.einsum("ij,ij->i", e2, q) * inv
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+        pix, t, tri = pix[hit], t[hit], tri[hit]
+        order = np.lexsort((tri, t, pix))
+        pix, t, tri = pix[order], t[order], tri[order]
+        first = np.ones(len(pix), bool)
+        first[1:] = pix[1:] != pix[:-1]
+        pix, t, tri = pix[first], t[first], tri[first]
+        better = t < best_t[pix]
+        best_t[pix[better]] = t[better]
+        best_tri[pix[better]] = tri[better]
+        start = stop
+    return best_t.reshape(H, W), best_tri.reshape(H, W), rays
+
+
+def edge_distance_px(rays, tri, vertices, triangles, position, fov_deg, height):
+    """(n,) angular distance, in pixels at the image centre, from each ray to the nearest
+    edge line of its triangle `tri` (camera-relative planes through the eye and each edge)."""
+    corners = (np.asarray(vertices, float) - np.asarray(position, float))[np.asarray(triangles)[tri]]
+    out = np.full(len(tri), np.inf)
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        n = np.cross(corners[:, i], corners[:, j])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        out = np.minimum(out, np.abs(np.einsum("ij,ij->i", rays, n)))
+    return out / (2 * np.tan(np.radians(fov_deg) / 2) / height)

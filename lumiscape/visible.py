@@ -7,6 +7,18 @@ float64 on the CPU, where the pixel's ray meets that triangle's plane, so that p
 exact far from the origin and at any depth (the float32 target agrees with it to float32
 precision; a test checks). Normals are the triangles' geometric normals turned toward the
 camera (back faces and flipped windings are seen from the side the camera is on).
+
+Depth: reversed and infinite. The depth attachment is 32-bit float, clip depth runs over
+[0, w] (glClipControl GL_ZERO_TO_ONE), window depth is ``near / distance`` (1 at the near
+plane, 0 at infinity; cleared to 0, tested with GREATER), and the near plane sits at
+`NEAR_FRACTION` of a lower bound of the camera's distance to the nearest triangle. Float32 keeps about
+1e-7 of the value at every magnitude, so two surfaces are told apart where their distances
+along the ray differ by more than a few 1e-7 of the distance, whatever the distance and
+whatever the near plane; nothing is cut off at the far end. Where two surfaces are coplanar
+within that, the triangle drawn first wins (GREATER fails on a tie, and GL keeps the order of
+primitives within a draw): the one earlier in the scene's triangle order, i.e. the object
+listed earlier in the scene file. The old 24-bit depth with its near plane at 1e-6 of the far
+distance resolved only metres at a few hundred metres (the visible-surface issue).
 """
 from __future__ import annotations
 
@@ -14,13 +26,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .gl.shaders import program
+
+# Near plane as a fraction of the camera's distance to the nearest triangle: anything nearer
+# than the nearest triangle would be empty space, and float depth loses nothing by a small
+# near plane (its precision is relative), so a safety factor of 2 costs nothing.
+NEAR_FRACTION = 0.5
+# Camera on (or within rounding of) a surface: the near plane still needs a positive distance.
+MIN_NEAR_M = 1e-6
+# G-buffer bytes per pixel: primitive i32, position and normal 4 x f32, ids 2 x i32, f32 depth.
+GBUFFER_BYTES_PER_PIXEL = 4 + 16 + 16 + 8 + 4
 
 
 @dataclass
 class VisibleSurfaces:
-    """primitive (H, W) int64 triangle index or -1; points (n, 3) world m; normals (n, 3);
-    pixels (n,) flat pixel index of each point; rays (n, 3) unit view directions."""
+    """primitive (H, W) int64 triangle index or -1; points (n, 3) world m; normals (n, 3)
+    world unit vectors turned toward the camera; pixels (n,) flat pixel index of each point
+    (rows top to bottom); rays (n, 3) unit view directions; depth (n,) distance along the
+    camera's viewing axis, m (OpenEXR's Z); near_m the near plane used, m; object_index (n,)
+    the scene object of each point."""
 
     primitive: np.ndarray
     pixels: np.ndarray
@@ -28,6 +53,9 @@ class VisibleSurfaces:
     normals: np.ndarray
     rays: np.ndarray
     gbuffer: dict
+    depth: np.ndarray | None = None
+    near_m: float = 0.0
+    object_index: np.ndarray | None = None
 
 
 def triangle_normals(vertices, triangles) -> np.ndarray:
@@ -36,18 +64,58 @@ def triangle_normals(vertices, triangles) -> np.ndarray:
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
+def nearest_triangle_distance(vertices_rel, triangles) -> float:
+    """A lower bound (m) of the distance from the origin of `vertices_rel` (camera-relative
+    positions, float64) to the nearest of `triangles`, exact where the nearest point lies
+    inside a triangle: each triangle is at least as far as its bounding box and as its plane,
+    and the nearest vertex bounds the minimum from above, so only the triangles whose box is
+    nearer than that vertex need their plane."""
+    corners = vertices_rel[triangles]                               # (n, 3, 3)
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    box_distance = np.linalg.norm(np.maximum(np.maximum(lo, -hi), 0.0), axis=1)
+    bound = float(np.sqrt((vertices_rel[np.unique(triangles)] ** 2).sum(axis=1).min()))
+    near = np.nonzero(box_distance <= bound)[0]
+    c = corners[near]
+    n = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
+    length = np.linalg.norm(n, axis=1)
+    plane = np.abs(np.einsum("ij,ij->i", n, c[:, 0])) / np.where(length > 0, length, 1.0)
+    return float(np.maximum(box_distance[near], np.where(length > 0, plane, 0.0)).min())
+
+
+def _gbuffer_targets(gl, W, H):
+    """The G-buffer's targets, depth and framebuffer; an image the device cannot hold is an
+    InputError that says the limit (not a GL error from deep inside)."""
+    ctx = gl.ctx
+    limit = min(int(ctx.info["GL_MAX_TEXTURE_SIZE"]), *(int(v) for v in ctx.info["GL_MAX_VIEWPORT_DIMS"]))
+    if W > limit or H > limit:
+        raise InputError(f"image {W} x {H}: beyond the GL device's limit of {limit} pixels a side ({gl.backend})")
+    made = []
+    try:
+        for comps, dtype in ((1, "i4"), (4, "f4"), (4, "f4"), (2, "i4")):
+            made.append(ctx.texture((W, H), comps, dtype=dtype))
+        made.append(gl.float_depth_renderbuffer((W, H)))
+        fbo = ctx.framebuffer(color_attachments=made[:4], depth_attachment=made[4])
+    except Exception as exc:  # moderngl raises plain Errors for a framebuffer the device cannot make
+        for obj in made:
+            obj.release()
+        mib = W * H * GBUFFER_BYTES_PER_PIXEL / 2 ** 20
+        raise InputError(f"image {W} x {H}: the GL device cannot make its {mib:,.0f} MiB G-buffer "
+                         f"({' '.join(str(exc).split())}); use a smaller --width/--height") from None
+    return made[:4], made[4], fbo
+
+
 def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
     ctx = gl.ctx
     gl.make_current()
     W, H = camera.width, camera.height
     rel = scene.vertices - camera.position
     prim = np.full((H, W), -1, dtype=np.int64)
+    near = 0.0
     if scene.n_polygons:
-        lo, hi = rel.min(axis=0), rel.max(axis=0)
-        far = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)))) * 1.01 + 1.0
-        near = max(far * 1e-6, 1e-4)
+        near = max(NEAR_FRACTION * nearest_triangle_distance(rel, scene.triangles), MIN_NEAR_M)
         prog = program(ctx, "visible")
-        prog["view_projection"].write(camera.view_projection(near, far).astype("f4").tobytes())
+        # moderngl writes a numpy matrix row by row; GLSL reads it column by column: transpose.
+        prog["view_projection"].write(np.ascontiguousarray(camera.reversed_z_projection(near).T, dtype="f4").tobytes())
         vbo = ctx.buffer(np.ascontiguousarray(rel, dtype="f4").tobytes())
         ibo = ctx.buffer(np.ascontiguousarray(scene.triangles, dtype="u4").tobytes())
         tri_n = np.zeros((scene.n_polygons, 4), "f4")
@@ -57,19 +125,23 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
         normals_ssbo.bind_to_storage_buffer(0)
         ids_ssbo.bind_to_storage_buffer(1)
         vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position")], index_buffer=ibo, index_element_size=4)
-        targets = [ctx.texture((W, H), 1, dtype="i4"), ctx.texture((W, H), 4, dtype="f4"),
-                   ctx.texture((W, H), 4, dtype="f4"), ctx.texture((W, H), 2, dtype="i4")]
-        depth = ctx.depth_renderbuffer((W, H))
-        fbo = ctx.framebuffer(color_attachments=targets, depth_attachment=depth)
-        fbo.use()
-        fbo.viewport = (0, 0, W, H)
-        fbo.clear(depth=1.0)
-        for tex, comps, dtype in zip(targets, (1, 4, 4, 2), ("i4", "f4", "f4", "i4")):
-            tex.write(np.zeros((H, W, comps), dtype=dtype).tobytes())
-        ctx.enable(ctx.DEPTH_TEST)
-        ctx.disable(ctx.CULL_FACE)
-        vao.render(mode=ctx.TRIANGLES)
-        ctx.disable(ctx.DEPTH_TEST)
+        targets, depth, fbo = _gbuffer_targets(gl, W, H)
+        try:
+            fbo.use()
+            fbo.viewport = (0, 0, W, H)
+            fbo.clear(depth=0.0)
+            for tex, comps, dtype in zip(targets, (1, 4, 4, 2), ("i4", "f4", "f4", "i4")):
+                tex.write(np.zeros((H, W, comps), dtype=dtype).tobytes())
+            gl.clip_depth_zero_to_one(True)
+            ctx.enable(ctx.DEPTH_TEST)
+            ctx.depth_func = ">"
+            ctx.disable(ctx.CULL_FACE)
+            vao.render(mode=ctx.TRIANGLES)
+        finally:
+            # Every other pass runs with GL's defaults.
+            ctx.depth_func = "<"
+            ctx.disable(ctx.DEPTH_TEST)
+            gl.clip_depth_zero_to_one(False)
 
         def read(index, comps, dtype):
             raw = np.frombuffer(fbo.read(components=comps, attachment=index, dtype=dtype), dtype=np.dtype(dtype))
@@ -94,4 +166,5 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
     t = np.einsum("ij,ij->i", n, a - camera.position) / safe
     points = camera.position + t[:, None] * d
     n = np.where((denom > 0)[:, None], -n, n)
-    return VisibleSurfaces(prim, pixels, points, n, d, gbuffer)
+    axis_depth = t * (d @ camera.basis()[2])
+    return VisibleSurfaces(prim, pixels, points, n, d, gbuffer, axis_depth, near, scene.triangle_object[tri])

@@ -6,6 +6,8 @@ import textwrap
 
 import numpy as np
 
+from lumiscape.reference import edge_distance_px, first_hits, pinhole_rays  # noqa: F401  (the tests' independent ray cast)
+
 
 def ray_hits(origins, directions, vertices, triangles):
     """(n,) bool: does the ray origin + t d, t > 0, hit any triangle? (numpy Moller-Trumbore of
@@ -35,3 +37,4 @@ def write_scene(tmp_path, name="scene.toml", **kw):
     path = tmp_path / name
     path.write_text(scene_toml(**kw))
     return path
+

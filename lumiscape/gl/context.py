@@ -20,6 +20,9 @@ from ..errors import GLUnavailableError, InputError
 BACKENDS = ("egl", "osmesa")
 REQUIRED_GL = 430
 GL_CLIP_DISTANCE0 = 0x3000
+GL_RENDERBUFFER, GL_DEPTH_COMPONENT32F, GL_RENDERBUFFER_INTERNAL_FORMAT = 0x8D41, 0x8CAC, 0x8D44
+GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE, GL_ZERO_TO_ONE = 0x8CA1, 0x935E, 0x935F
+GL_SUBPIXEL_BITS = 0x0D50
 
 _INSTALL_HINT = {
     "egl": "install Mesa's EGL: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri",
@@ -162,12 +165,47 @@ class GLContext:
 
     def enable_clip_distances(self, count: int):
         """glEnable(GL_CLIP_DISTANCEi) for i < count (moderngl has no flag for these)."""
-        address = self._proc(b"glEnable")
-        if not address:
-            raise GLUnavailableError(f"gl backend {self.backend!r}: glEnable not found")
-        gl_enable = ctypes.CFUNCTYPE(None, ctypes.c_uint)(address)
+        gl_enable = self._function("glEnable", ctypes.c_uint)
         for i in range(count):
             gl_enable(GL_CLIP_DISTANCE0 + i)
+
+    def _function(self, name, *argtypes):
+        address = self._proc(name.encode())
+        if not address:
+            raise GLUnavailableError(f"gl backend {self.backend!r}: {name} not found")
+        return ctypes.CFUNCTYPE(None, *argtypes)(address)
+
+    def clip_depth_zero_to_one(self, enabled: bool):
+        """glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE or GL_NEGATIVE_ONE_TO_ONE) (core in GL 4.5).
+        Clip-space depth in [0, w] is what a reversed, infinite float depth range needs
+        (`visible`); every other pass runs with GL's default [-w, w]."""
+        self._function("glClipControl", ctypes.c_uint, ctypes.c_uint)(
+            GL_LOWER_LEFT, GL_ZERO_TO_ONE if enabled else GL_NEGATIVE_ONE_TO_ONE)
+
+    def float_depth_renderbuffer(self, size):
+        """A moderngl depth renderbuffer whose storage is 32-bit float (GL_DEPTH_COMPONENT32F):
+        moderngl makes 24-bit fixed-point depth only, so its storage is specified again here
+        (a renderbuffer's storage may be, unlike a texture's immutable one), and checked."""
+        rb = self.ctx.depth_renderbuffer(size)
+        bind = self._function("glBindRenderbuffer", ctypes.c_uint, ctypes.c_uint)
+        bind(GL_RENDERBUFFER, rb.glo)
+        self._function("glRenderbufferStorage", ctypes.c_uint, ctypes.c_uint, ctypes.c_int, ctypes.c_int)(
+            GL_RENDERBUFFER, GL_DEPTH_COMPONENT32F, int(size[0]), int(size[1]))
+        value = ctypes.c_int(0)
+        self._function("glGetRenderbufferParameteriv", ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_int))(
+            GL_RENDERBUFFER, GL_RENDERBUFFER_INTERNAL_FORMAT, ctypes.byref(value))
+        bind(GL_RENDERBUFFER, 0)
+        if value.value != GL_DEPTH_COMPONENT32F:
+            rb.release()
+            raise GLUnavailableError(f"gl backend {self.backend!r}: no 32-bit float depth buffer "
+                                     f"(got internal format {value.value:#x})")
+        return rb
+
+    def subpixel_bits(self) -> int:
+        """GL_SUBPIXEL_BITS: the rasteriser snaps vertex positions to 2^-bits of a pixel."""
+        value = ctypes.c_int(0)
+        self._function("glGetIntegerv", ctypes.c_uint, ctypes.POINTER(ctypes.c_int))(GL_SUBPIXEL_BITS, ctypes.byref(value))
+        return int(value.value)
 
     def info(self) -> dict:
         c = self.ctx
@@ -180,6 +218,7 @@ class GLContext:
             "max_texture_size": c.info["GL_MAX_TEXTURE_SIZE"],
             "max_viewport_dims": list(c.info["GL_MAX_VIEWPORT_DIMS"]),
             "max_clip_distances": c.info.get("GL_MAX_CLIP_DISTANCES"),
+            "subpixel_bits": self.subpixel_bits(),
             "multi_draw_indirect": "GL_ARB_multi_draw_indirect" in c.extensions or c.version_code >= 430,
         }
 
