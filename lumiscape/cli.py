@@ -9,6 +9,7 @@ import argparse
 import csv
 import json
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -16,11 +17,19 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .gl.context import BACKENDS
 
 PROG = "lumiscape"
+CLI_SITE_NAMES = ("--lat", "--lon", "--elevation")
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # argparse takes "-1e6" for an option (its pattern knows only -1 and -1.5): accept
+        # every float, so that `--elevation -1e6` works without "=".
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
     def error(self, message):  # one line, exit 2 (argparse prints usage over several lines)
         raise InputError(f"{self.prog}: {message}")
 
@@ -28,8 +37,9 @@ class _Parser(argparse.ArgumentParser):
 def _common(p, scene=True):
     if scene:
         p.add_argument("scene", help="scene file (TOML)")
-        p.add_argument("--method", choices=None, help="proposed or conventional (default: the scene's, else proposed)")
-        p.add_argument("--gl", help="GL backend: egl or osmesa (default: $LUMISCAPE_GL, else egl)")
+        p.add_argument("--method", choices=("proposed", "conventional"),
+                       help="occlusion method (default: the scene's render.method, else proposed)")
+        p.add_argument("--gl", choices=BACKENDS, help="GL backend (default: $LUMISCAPE_GL, else egl)")
         p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                        help="override a scene-file value (repeatable)")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -38,13 +48,16 @@ def _common(p, scene=True):
 
 
 def build_parser():
+    from . import __version__
+
     parser = _Parser(prog=PROG, description="Headless OpenGL renderer of outdoor scenes under a physical sun and clear sky.")
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     r = sub.add_parser("render", help="render a scene to an image (PNG or EXR)")
     _common(r)
     r.add_argument("-o", "--output", required=True, help="OUT.png or OUT.exr")
-    r.add_argument("--width", type=int)
-    r.add_argument("--height", type=int)
+    r.add_argument("--width", type=int, help="image width in pixels (default: the scene's camera.width, else 640)")
+    r.add_argument("--height", type=int, help="image height in pixels (default: the scene's camera.height, else 480)")
     r.add_argument("--stats", help="write Table 1 timings and counts to this JSON file")
     i = sub.add_parser("irradiance", help="sky and sun irradiance at points from a CSV")
     _common(i)
@@ -54,19 +67,20 @@ def build_parser():
     i.add_argument("--stats", help="write timings and counts to this JSON file")
     for name, helptext in (("sun", "sun position"), ("sky", "sky and sun energies with the seasonal correction")):
         s = sub.add_parser(name, help=helptext)
-        s.add_argument("--lat", type=float, required=True)
-        s.add_argument("--lon", type=float, required=True)
-        s.add_argument("--time", required=True, help="ISO 8601 local time with UTC offset")
-        s.add_argument("--elevation", type=float, default=0.0)
-        s.add_argument("--json", action="store_true")
+        s.add_argument("--lat", type=float, required=True, help="latitude, degrees north (-90 to 90)")
+        s.add_argument("--lon", type=float, required=True, help="longitude, degrees east (-180 to 360)")
+        s.add_argument("--time", required=True, help="ISO 8601 local time with a UTC offset, or give --timezone")
+        s.add_argument("--timezone", help="IANA time zone of --time, e.g. Asia/Tokyo")
+        s.add_argument("--elevation", type=float, default=0.0, help="site elevation, metres above sea level (default 0)")
+        s.add_argument("--json", action="store_true", help="print JSON instead of text")
         if name == "sky":
             s.add_argument("--P", type=float, help="atmospheric transmittance (default: Linke climatology)")
     se = sub.add_parser("season", help="the same view at the same sun altitude on several dates (Figs. 6-7)")
     _common(se)
     se.add_argument("--dates", nargs="+", required=True, help="dates YYYY-MM-DD to compare with the scene's own")
     se.add_argument("-o", "--output", required=True, help="output folder for the images, sheet.png and colours.csv")
-    se.add_argument("--width", type=int)
-    se.add_argument("--height", type=int)
+    se.add_argument("--width", type=int, help="image width in pixels (default: the scene's)")
+    se.add_argument("--height", type=int, help="image height in pixels (default: the scene's)")
     se.add_argument("--afternoon", action="store_true", help="match the altitude in the afternoon (default: morning)")
     st = sub.add_parser("study", help="shadow-hours, daily irradiation and sky factor over a time window (Dask)")
     _common(st)
@@ -76,6 +90,8 @@ def build_parser():
     st.add_argument("--to", dest="end", default="24:00", help="last time of day HH:MM (default 24:00)")
     st.add_argument("--step", default="10min", help="time step: 10min, 600s, 0.5h (default 10min)")
     st.add_argument("--solar-time", action="store_true", help="--from and --to are true solar time, not clock time")
+    st.add_argument("--max-steps", type=int, default=None,
+                    help="most time steps to run (default 1441, one a minute over a day); each is a full set of passes")
     st.add_argument("-o", "--output", required=True, help="output CSV, one row per receiver")
     st.add_argument("--maps", help="with --grid: folder for false-colour PNG maps")
     st.add_argument("--contours", default="2,3,4,5", help="hour values for contour lines on the hour maps (default 2,3,4,5)")
@@ -86,19 +102,20 @@ def build_parser():
     st.add_argument("--no-resume", action="store_true", help="compute every step again, ignoring the cache")
     st.add_argument("--stats", help="write timings and counts to this JSON file")
     info = sub.add_parser("info", help="GL backend, renderer and limits")
-    info.add_argument("--gl")
+    info.add_argument("--gl", choices=BACKENDS, help="GL backend to start (default: $LUMISCAPE_GL, else egl)")
     return parser
 
 
 def _load(args):
     from .pipeline import options_from_config
-    from .scene import load_scene
+    from .scene import blame_source, load_scene
 
     from .pipeline import QUALITY_PRESETS
 
     preset = QUALITY_PRESETS[args.quality] if args.quality else None
     scene = load_scene(args.scene, args.overrides, preset)
-    box, options = options_from_config(scene.section("render"), args.method)
+    with blame_source(scene.path, args.overrides):
+        box, options = options_from_config(scene.section("render"), args.method)
     return scene, box, options
 
 
@@ -118,22 +135,23 @@ def _write_json(path, data):
 def cmd_render(args):
     from .camera import Camera
     from .gl import create_context
-    from .output import write_render
+    from .output import image_attributes, write_render
     from .pipeline import path_cameras, render
+    from .scene import blame_source
 
     out = _check_writable(args.output, (".png", ".exr"))
     _check_writable(args.stats, (".json",))
     scene, box, options = _load(args)
-    cameras = path_cameras(scene, args.width, args.height)
+    with blame_source(scene.path, args.overrides):
+        cameras = path_cameras(scene, args.width, args.height)
+        camera = None if cameras else Camera.from_config(scene.section("camera"), args.width, args.height)
     if cameras:
         return _render_frames(args, out, scene, box, options, cameras)
-    camera = Camera.from_config(scene.section("camera"), args.width, args.height)
     gl = create_context(args.gl)
     result = render(gl, scene, camera, box, options, quiet=args.quiet)
     t0 = time.perf_counter()
-    layers = {"E_sky": result.E_sky, "E_sun": result.E_sun, "sun_fraction": result.sun_fraction,
-              "illuminance_lux": result.illuminance_lux}
-    write_render(out, result.radiance, layers, result.white_radiance, options.exposure)
+    write_render(out, result.radiance, result.layers(), result.white_radiance, options.exposure,
+                 image_attributes(result.provenance, camera, scene.time))
     timings = result.stats["timings"]
     timings["other"] += time.perf_counter() - t0
     timings["total"] += time.perf_counter() - t0
@@ -149,16 +167,15 @@ def cmd_render(args):
 def _render_frames(args, out, scene, box, options, cameras):
     """A camera path: OUT_0000.png, OUT_0001.png, ... and per-frame stats."""
     from .gl import create_context
-    from .output import write_render
+    from .output import image_attributes, write_render
     from .pipeline import render_path
 
     gl = create_context(args.gl)
     frames = []
     for k, result in render_path(gl, scene, cameras, box, options, quiet=args.quiet):
         path = out.with_name(f"{out.stem}_{k:04d}{out.suffix}")
-        layers = {"E_sky": result.E_sky, "E_sun": result.E_sun, "sun_fraction": result.sun_fraction,
-                  "illuminance_lux": result.illuminance_lux}
-        write_render(path, result.radiance, layers, result.white_radiance, options.exposure)
+        write_render(path, result.radiance, result.layers(), result.white_radiance, options.exposure,
+                     image_attributes(result.provenance, result.camera, scene.time))
         frames.append({"frame": k, "file": str(path), "index_seconds": result.stats["index_seconds"],
                        "timings": result.stats["timings"], "counts": result.stats["counts"]})
         if not args.quiet:
@@ -198,19 +215,30 @@ def read_points_csv(path):
             raise InputError(f"{path}: line {line}: expected numbers in x,y,z,nx,ny,nz") from None
         if not all(np.isfinite(values)):
             raise InputError(f"{path}: line {line}: NaN or Inf")
-        n = np.linalg.norm(values[3:])
-        if n == 0:
+        normal = unit_vector(values[3:])
+        if normal is None:
             raise InputError(f"{path}: line {line}: normal (nx, ny, nz) is zero")
-        data.append(values)
+        data.append(values[:3] + list(normal))
     if not data:
         raise InputError(f"{path}: no points")
     arr = np.array(data)
-    return arr[:, :3], arr[:, 3:] / np.linalg.norm(arr[:, 3:], axis=1, keepdims=True)
+    return arr[:, :3], arr[:, 3:]
+
+
+def unit_vector(v):
+    """`v` (3,) scaled to unit length, or None for a zero vector; scaled by its largest
+    component first, so that (0, 0, 1e308) or (1e-320, 0, 0) do not overflow or underflow."""
+    v = np.asarray(v, float)
+    big = np.abs(v).max()
+    if big == 0 or not np.isfinite(big):
+        return None
+    v = v / big
+    return v / np.linalg.norm(v)
 
 
 def _receivers(args):
     """(points, normals, grid or None) from ``--grid`` or ``--points``."""
-    if args.grid:
+    if args.grid is not None:
         from .maps import parse_grid
 
         grid = parse_grid(args.grid)
@@ -234,8 +262,8 @@ def cmd_irradiance(args):
     _check_writable(args.map, (".png",))
     if args.map and not args.grid:
         raise InputError("--map needs --grid (a map is drawn on a grid of receivers)")
+    points, normals, grid = _receivers(args)  # before the scene: a bad --grid fails at once
     scene, box, options = _load(args)
-    points, normals, grid = _receivers(args)
     timings = Timings()
     t0 = time.perf_counter()
     with timings("sky_distribution"):
@@ -270,9 +298,10 @@ def _candidates(scene, illum, options, points, normals, timings):
 
 
 def cmd_sun(args):
-    from .sun import solar_position
+    from .sun import parse_time, solar_position, validate_site
 
-    sun = solar_position(args.lat, args.lon, args.time, args.elevation)
+    validate_site(args.lat, args.lon, args.elevation, CLI_SITE_NAMES)
+    sun = solar_position(args.lat, args.lon, parse_time(args.time, args.timezone), args.elevation)
     data = {"altitude_deg": sun.altitude_deg, "azimuth_deg": sun.azimuth_deg, "distance_au": sun.distance_au,
             "angular_radius_deg": sun.angular_radius_deg, "direction": [float(x) for x in sun.direction]}
     if args.json:
@@ -283,14 +312,14 @@ def cmd_sun(args):
     return 0
 
 
-def sky_report(latitude, longitude, time_text, elevation=0.0, P=None):
+def sky_report(latitude, longitude, time_text, elevation=0.0, P=None, timezone=None):
     """The `lumiscape sky` numbers as a dict (SPEC §9)."""
     from .lighting import build_illumination
     from .parallelepiped import BoxSettings
     from .seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
     from .sun import parse_time, solar_position
 
-    moment = parse_time(time_text)
+    moment = parse_time(time_text, timezone)
     sun = solar_position(latitude, longitude, moment, elevation)
     atmosphere = {"model": "single-scattering"}
     if P is not None:
@@ -315,7 +344,10 @@ def sky_report(latitude, longitude, time_text, elevation=0.0, P=None):
 
 
 def cmd_sky(args):
-    data = sky_report(args.lat, args.lon, args.time, args.elevation, args.P)
+    from .sun import validate_site
+
+    validate_site(args.lat, args.lon, args.elevation, CLI_SITE_NAMES)
+    data = sky_report(args.lat, args.lon, args.time, args.elevation, args.P, args.timezone)
     if args.json:
         print(json.dumps(data, indent=2))
     else:
@@ -393,7 +425,8 @@ def cmd_study(args):
     import datetime as dt
 
     from .output import write_csv
-    from .study import Study, StudyFailed, StudyWindow, parse_clock, parse_step
+    from .study import MAX_STEPS, Study, StudyFailed, StudyWindow, parse_clock, parse_step, scheduler_address
+    from .sun import clock_name
 
     out = _check_writable(args.output, (".csv",))
     _check_writable(args.stats, (".json",))
@@ -405,6 +438,10 @@ def cmd_study(args):
         raise InputError(f"--retries {args.retries}: expected 0 to 20")
     if args.workers is not None and args.scheduler:
         raise InputError("--workers and --scheduler: give one (the scheduler's cluster has its own workers)")
+    if args.scheduler is not None:
+        scheduler_address(args.scheduler)  # a malformed address fails before any work
+    if args.max_steps is not None and not 1 <= args.max_steps <= 1_000_000:
+        raise InputError(f"--max-steps {args.max_steps}: expected 1 to 1000000")
     try:
         contours = tuple(float(v) for v in args.contours.split(",") if v.strip())
     except ValueError:
@@ -413,14 +450,18 @@ def cmd_study(args):
         raise InputError(f"--contours {args.contours!r}: hour values must be positive")
     step = parse_step(args.step)
     start, end = parse_clock(args.start, "--from"), parse_clock(args.end, "--to")
-    scene, box, options = _load(args)
     points, normals, grid = _receivers(args)
+    scene, box, options = _load(args)
     try:
         date = dt.date.fromisoformat(args.date) if args.date else scene.time.date()
     except ValueError:
         raise InputError(f"--date {args.date!r}: expected YYYY-MM-DD") from None
     window = StudyWindow.build(date, start, end, step, scene.time.tzinfo, scene.latitude, scene.longitude,
-                               args.solar_time)
+                               args.solar_time, args.max_steps or MAX_STEPS)
+    clock = clock_name(scene.time.tzinfo)
+    if not args.quiet:
+        print(f"study: times are {'true solar time, converted to ' if args.solar_time else ''}clock time "
+              f"on {clock}", file=sys.stderr)
     cache = Path(args.cache) if args.cache else out.with_name(out.name + ".steps")
     if cache.exists() and not cache.is_dir():
         raise InputError(f"--cache {cache}: exists and is not a folder")
@@ -456,7 +497,7 @@ def cmd_study(args):
           f"{st['reused']} reused from {cache}, {len(st['retried'])} retried, {st['seconds']:.1f} s; wrote {out}"
           + (f" and maps in {args.maps}" if args.maps else ""), file=sys.stderr)
     if args.stats:
-        _write_json(args.stats, {**st, "times": [t.isoformat() for t in window.times],
+        _write_json(args.stats, {**st, "clock": clock, "times": [t.isoformat() for t in window.times],
                                  "weights_h": window.weights_h.tolist(), "method": options.method})
     return 0
 
@@ -465,13 +506,19 @@ COMMANDS = {"study": cmd_study, "render": cmd_render, "season": cmd_season, "irr
 
 
 def main(argv=None) -> int:
+    from .output import OutputError, output_unit
+
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
         if not args.command:
             parser.print_help()
             return 2
-        return COMMANDS[args.command](args)
+        with output_unit():  # a run's outputs replace the old ones together, or not at all
+            return COMMANDS[args.command](args)
+    except OutputError as exc:
+        print(f"{PROG}: error: {exc}; no output was replaced", file=sys.stderr)
+        return 3
     except InputError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2

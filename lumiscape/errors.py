@@ -6,6 +6,15 @@ Anything else escaping to the command line is an internal failure (exit status 1
 """
 
 
+import sys
+
+
+def notice(message: str):
+    """One line on standard error about something the run did on its own (dropped triangles, a
+    recomputed cache entry), so that nothing is changed silently."""
+    print(f"lumiscape: {' '.join(str(message).split())}", file=sys.stderr)
+
+
 class InputError(ValueError):
     """Bad input: a file, key or value that is wrong, missing or out of range.
 
@@ -31,6 +40,8 @@ def require_range(name: str, value, low=None, high=None, *, integer=False, odd=F
         number = int(value) if integer else float(value)
     except (TypeError, ValueError):
         raise InputError(f"{name} = {value!r}: expected {'an integer' if integer else 'a number'}") from None
+    except OverflowError:  # int(inf)
+        raise InputError(f"{name} = {value!r}: expected a finite integer") from None
     if integer and number != value:
         raise InputError(f"{name} = {value!r}: expected an integer")
     if not integer and not (number == number and abs(number) != float("inf")):

@@ -11,15 +11,17 @@ Every unknown key and every bad value is an `InputError` that names the file and
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import datetime as _dt
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, require_range
+from .errors import InputError, notice, require_range
 from .sun import parse_time, validate_site
 
 KNOWN_KEYS = {
@@ -38,6 +40,11 @@ KNOWN_KEYS = {
     "object": {"name", "mesh", "primitive", "size", "vertices", "triangles", "group", "material",
                "translate", "rotate_deg", "scale", "matrix", "up_axis", "moving", "path_translate"},
 }
+#: Largest vertex coordinate, metres (a projected national grid's northings reach 1e7 m).
+MAX_COORDINATE_M = 1e8
+#: A triangle is degenerate when twice its area is at most this share of its longest edge
+#: squared: its height is under 1e-10 of its length (zero area included).
+DEGENERATE_RATIO = 1e-10
 TABLES = {"site", "atmosphere", "camera", "render", "generate"}
 ARRAYS = {"material", "object"}
 
@@ -136,6 +143,8 @@ def apply_overrides(config: dict, overrides, source="--set"):
         section, key, value = parse_override(text)
         if section not in TABLES:
             raise InputError(f"{source} {text!r}: unknown section {section!r} (one of {', '.join(sorted(TABLES))})")
+        if key not in KNOWN_KEYS[section]:
+            raise InputError(f"{source} {text!r}: unknown key {section}.{key} (known: {', '.join(sorted(KNOWN_KEYS[section]))})")
         config.setdefault(section, {})[key] = value
     return config
 
@@ -278,6 +287,9 @@ def _object_geometry(obj, where, base_dir):
         raise InputError(f"{where}: mesh is empty (no vertices or no triangles)")
     if not np.all(np.isfinite(v)):
         raise InputError(f"{where}: mesh has NaN or Inf vertex coordinates")
+    if np.abs(v).max() > MAX_COORDINATE_M:
+        raise InputError(f"{where}: a vertex coordinate is {np.abs(v).max():.3g} m from the origin "
+                         f"(at most {MAX_COORDINATE_M:.0e} m before placement)")
     if f.min() < 0 or f.max() >= len(v):
         raise InputError(f"{where}: triangle indices out of range [0, {len(v) - 1}]")
     return v, f, colour
@@ -307,12 +319,32 @@ def _materials(config, path):
 def load_scene(path, overrides=None, render_preset=None) -> Scene:
     """Read, validate and build a scene from a TOML file. `render_preset` (a dict of
     ``[render]`` values, e.g. a quality preset) replaces the file's values; ``--set``
-    overrides are applied last."""
+    overrides are applied last. Every error names where the bad value came from: the
+    ``--set`` that gave it, else the file."""
     path = Path(path)
     config = read_config(path)
     if render_preset:
         config.setdefault("render", {}).update(render_preset)
-    return build_scene(apply_overrides(config, overrides), path)
+    config = apply_overrides(config, overrides)
+    with blame_source(path, overrides):
+        return build_scene(config, path)
+
+
+@contextlib.contextmanager
+def blame_source(path, overrides=None):
+    """Re-raise an InputError from the block with its source in front: ``--set TEXT`` when its
+    message names a key that an override gave, else the scene file (unless it names it)."""
+    try:
+        yield
+    except InputError as exc:
+        message = str(exc)
+        for text in overrides or ():
+            section, key, _ = parse_override(text)
+            if re.search(rf"(^|[^\w.]){re.escape(section)}\.{re.escape(key)}(\W|$)", message):
+                raise InputError(f"--set {text}: {message}") from None
+        if not message.startswith(str(path)):
+            raise InputError(f"{path}: {message}") from None
+        raise
 
 
 def build_scene(config: dict, path: Path) -> Scene:
@@ -323,8 +355,17 @@ def build_scene(config: dict, path: Path) -> Scene:
     for key in ("latitude", "longitude", "time"):
         if key not in site:
             raise InputError(f"{path}: missing site.{key}")
-    lat, lon, elev = validate_site(site["latitude"], site["longitude"], site.get("elevation", 0.0))
-    time = parse_time(site["time"], site.get("timezone"))
+    lat, lon, elev = validate_site(site["latitude"], site["longitude"], site.get("elevation", 0.0),
+                                   ("site.latitude", "site.longitude", "site.elevation"))
+    try:
+        time = parse_time(site["time"], site.get("timezone"))
+    except InputError as exc:
+        raise InputError(f"site.{exc}") from None
+    atmosphere = config.get("atmosphere", {})
+    if "P" in atmosphere or "monthly_P" in atmosphere:  # checked here, so that its error names the file
+        from .seasonal import resolve_transmittance
+
+        resolve_transmittance(atmosphere, lat, lon, time.month)
     materials, mat_names = _materials(config, path)
 
     vertices, triangles, tri_obj, objects = [], [], [], []
@@ -365,6 +406,9 @@ def build_scene(config: dict, path: Path) -> Scene:
         v, f, colour = _object_geometry(obj, where, base_dir)
         M = object_transform(obj, where)
         v = v @ M[:3, :3].T + M[:3, 3]
+        if not np.all(np.isfinite(v)) or np.abs(v).max() > MAX_COORDINATE_M:
+            raise InputError(f"{where}: placed vertices reach {np.abs(v).max():.3g} m from the origin "
+                             f"(at most {MAX_COORDINATE_M:.0e} m)")
         if np.linalg.det(M[:3, :3]) < 0:
             f = f[:, ::-1]
         if "material" not in obj and colour is not None:
@@ -397,12 +441,24 @@ def build_scene(config: dict, path: Path) -> Scene:
         O = np.concatenate(tri_obj)
     else:
         V, T, O = np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros(0, np.int32)
-    # Degenerate triangles (zero area, repeated vertices) cover nothing and have no normal.
-    area2 = np.linalg.norm(np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]]), axis=1) if len(T) else np.zeros(0)
-    scale = max(float(np.abs(V).max()) if len(V) else 1.0, 1e-9)
-    good = area2 > (scale * 1e-12) ** 2
-    removed = int((~good).sum())
+    # Degenerate triangles (zero area, repeated vertices, needles) cover nothing and have no
+    # normal: judged by each triangle's own size, so that a far vertex elsewhere changes nothing.
+    removed = 0
+    if len(T):
+        a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+        longest2 = np.maximum.reduce([((b - a) ** 2).sum(1), ((c - b) ** 2).sum(1), ((a - c) ** 2).sum(1)])
+        area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        good = area2 > DEGENERATE_RATIO * longest2
+        removed = int((~good).sum())
     if removed:
+        dropped = np.bincount(O[~good], minlength=len(objects))
+        names = [f"{objects[k].name} ({int(n)})" for k in np.nonzero(dropped)[0][:5] for n in [dropped[k]]]
+        more = "" if np.count_nonzero(dropped) <= 5 else f" and {np.count_nonzero(dropped) - 5} more objects"
+        if removed == len(T):
+            notice(f"{path}: every triangle is degenerate (zero area or a needle): all {removed} dropped, "
+                   f"the scene has no geometry left ({', '.join(names)}{more})")
+        else:
+            notice(f"{path}: {removed} degenerate triangles dropped (zero area or needles): {', '.join(names)}{more}")
         T, O = T[good], O[good]
         first = 0
         for index, obj in enumerate(objects):

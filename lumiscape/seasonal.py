@@ -93,8 +93,8 @@ def resolve_transmittance(config: dict, latitude, longitude, month):
 
 def check_transmittance(value, name="P"):
     """P must lie in (0, 1]; P = 1 is a vacuum (no sky), tiny P a nearly opaque atmosphere."""
-    p = require_range(name, value, 0.0, 1.0)
-    if p <= 0.0:
+    p = require_range(name, value)
+    if not 0.0 < p <= 1.0:
         raise InputError(f"{name} = {value!r}: out of range (0, 1]")
     return p
 

@@ -37,12 +37,13 @@ import os
 import sys
 import threading
 import time as _time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, notice
 
 #: The sky factor's task key in results and the cache (not a time).
 SKY_FACTOR_STEP = "sky_factor"
@@ -54,6 +55,9 @@ class StudyFailed(RuntimeError):
 
 
 # ---------------------------------------------------------------------------- time window
+
+#: Most time steps a study runs without --max-steps (one a minute over a day is 1,441).
+MAX_STEPS = 1441
 
 def parse_step(text) -> float:
     """Seconds from ``10min``, ``600s``, ``0.5h`` or a bare number of minutes; 1 s to 24 h."""
@@ -120,8 +124,10 @@ class StudyWindow:
     solar_time: bool = False
 
     @classmethod
-    def build(cls, date, start_h, end_h, step_s, tz, latitude=0.0, longitude=0.0, solar_time=False):
-        """Samples from `start_h` to `end_h` (hours of the day, clock or true solar time)."""
+    def build(cls, date, start_h, end_h, step_s, tz, latitude=0.0, longitude=0.0, solar_time=False,
+              max_steps=MAX_STEPS):
+        """Samples from `start_h` to `end_h` (hours of the day, clock or true solar time); at
+        most `max_steps` of them (each is a full set of occlusion passes)."""
         if end_h <= start_h:
             raise InputError(f"--to must be after --from (got {start_h:g} h to {end_h:g} h)")
         step_h = step_s / 3600.0
@@ -129,8 +135,9 @@ class StudyWindow:
         hours = start_h + step_h * np.arange(n + 1)
         if end_h - hours[-1] > 1e-9:
             hours = np.append(hours, end_h)  # a shorter last interval ends the window exactly
-        if len(hours) > 100_000:
-            raise InputError(f"--step: {len(hours)} steps in the window (at most 100000)")
+        if len(hours) > max_steps:
+            raise InputError(f"--step {step_s:g} s: {len(hours)} steps in the window (at most {max_steps}; "
+                             f"give --max-steps {len(hours)} to run them all)")
         dt = np.diff(hours)
         weights = np.zeros(len(hours))
         weights[:-1] += dt / 2
@@ -295,10 +302,12 @@ class Study:
         try:
             with np.load(path) as data:
                 out = {k: data[k] for k in data.files}
-        except (OSError, ValueError, EOFError):
-            return None  # a damaged file is computed again
-        n = len(self.setup.points)
-        if any(v.ndim == 1 and len(v) != n for v in out.values()):
+            n = len(self.setup.points)
+            damaged = any(v.ndim == 1 and len(v) != n for v in out.values())
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+            damaged = True  # truncated, garbage or not an archive of ours
+        if damaged:
+            notice(f"step cache {path} is damaged: computing that step again")
             return None
         return out
 
@@ -477,19 +486,74 @@ def pin_worker_threads(cpus):
     return sorted(os.sched_getaffinity(0))
 
 
+#: Seconds to reach a `--scheduler` and finish Dask's handshake with it (a server that accepts
+#: the connection and never answers would otherwise hold the study for ever).
+CONNECT_TIMEOUT_S = 15.0
+#: Seconds to wait for a scheduler to have at least one worker.
+WORKER_WAIT_S = 30.0
+
+
+def scheduler_address(text: str) -> str:
+    """`text` checked as a Dask address, ``tcp://HOST:PORT`` (``tls://``, ``ws://``, ``wss://``,
+    ``inproc://`` too) or ``HOST:PORT``; an InputError names what is wrong."""
+    from urllib.parse import urlsplit
+
+    text = str(text).strip()
+    address = text if "://" in text else f"tcp://{text}"
+    parts = urlsplit(address)
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if parts.scheme == "inproc" and parts.netloc:
+        return address
+    if parts.scheme not in ("tcp", "tls", "ws", "wss") or not parts.hostname or port is None or parts.path not in ("", "/"):
+        raise InputError(f"--scheduler {text!r}: expected a Dask address such as tcp://HOST:PORT")
+    return address
+
+
 def connect(workers=None, scheduler=None):
     """(client, cluster): a client of the cluster at `scheduler` (cluster None), or of a new
-    `local_cluster` of `workers` processes (default: one per core)."""
+    `local_cluster` of `workers` processes (default: one per core). Connecting to a scheduler
+    takes at most `CONNECT_TIMEOUT_S` (handshake included) and waiting for its first worker at
+    most `WORKER_WAIT_S`; each failure is an InputError that says what is wrong."""
     import logging
 
     from distributed import Client
 
-    logging.getLogger("distributed").setLevel(logging.ERROR)
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
     if scheduler:
+        address = scheduler_address(scheduler)
+        box = {}
+
+        def attempt():
+            try:
+                box["client"] = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
+            except BaseException as exc:  # noqa: BLE001 - reported below, whatever it is
+                box["error"] = exc
+
+        # distributed's own timeout covers the TCP connection, not a peer that never answers
+        # the handshake: bound the whole attempt from outside.
+        thread = threading.Thread(target=attempt, daemon=True, name="lumiscape-connect")
+        thread.start()
+        thread.join(CONNECT_TIMEOUT_S + 2.0)
+        if thread.is_alive():
+            raise InputError(f"--scheduler {scheduler}: no Dask scheduler answered within {CONNECT_TIMEOUT_S:g} s")
+        if "error" in box:
+            exc = box["error"]
+            if isinstance(exc, (OSError, TimeoutError)):
+                reason = f"cannot connect ({' '.join(str(exc).split()) or type(exc).__name__})"
+            else:  # e.g. an HTTP server: its reply read as a message length (MemoryError)
+                reason = f"not a Dask scheduler ({type(exc).__name__})"
+            raise InputError(f"--scheduler {scheduler}: {reason}")
+        client = box["client"]
         try:
-            return Client(scheduler, timeout="20s"), None
-        except (OSError, TimeoutError) as exc:
-            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+            client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+        except Exception:  # noqa: BLE001 - distributed raises TimeoutError (of several kinds)
+            client.close()
+            raise InputError(f"--scheduler {scheduler}: the scheduler has no workers "
+                             f"(none joined within {WORKER_WAIT_S:g} s)") from None
+        return client, None
     n = (os.cpu_count() or 1) if workers is None else int(workers)
     if not 1 <= n <= 512:
         raise InputError(f"--workers {n}: expected 0 (no Dask) to 512")

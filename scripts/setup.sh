@@ -23,7 +23,7 @@ PY="${PYTHON:-python3}"
 if [ ! -x .venv/bin/python ]; then
     "$PY" -m venv .venv
 fi
-if ! .venv/bin/python -c "import lumiscape, moderngl, pytest, hypothesis, distributed" 2>/dev/null; then
+if ! .venv/bin/python -c "import lumiscape.shaders, moderngl, pytest, hypothesis, distributed" 2>/dev/null; then
     .venv/bin/python -m pip install -q --upgrade pip
     .venv/bin/python -m pip install -q -e ".[test]"
 fi
@@ -40,6 +40,8 @@ case "$action" in
             echo "=== tests on GL backend: $backend" >&2
             LUMISCAPE_GL="$backend" .venv/bin/python -m pytest -q -p no:cacheprovider || status=1
         done
+        echo "=== the wheel in a fresh virtual environment" >&2
+        bash scripts/check_wheel.sh || status=1
         exit "$status"
         ;;
     *)

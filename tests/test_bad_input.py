@@ -195,3 +195,144 @@ def test_random_geometry_gives_finite_light(gl, vertices, normals, altitude, met
     lit = light_points(gl, scene, illum, pts, n, options, Timings(), candidates=cand)
     assert np.all(np.isfinite(lit.E_sky)) and np.all(lit.E_sky >= 0)
     assert np.all(np.isfinite(lit.E_sun)) and np.all((0 <= lit.sun_fraction) & (lit.sun_fraction <= 1))
+
+
+# ---------------------------------------------------------------- hardening (issue: hardening)
+
+def _run(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "lumiscape", *map(str, args)], capture_output=True, text=True)
+
+
+def _one_line(err):
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_far_vertex_is_an_error_naming_the_object(tmp_path):
+    text = HEAD + "[[object]]\nname = 'far'\nvertices = [[0,0,0],[10,0,0],[0,10,0],[1e30,0,0]]\ntriangles = [[0,1,2]]\n"
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises(InputError, match=r"object\[0\].*1e\+30 m.*at most 1e\+08 m"):
+        build_scene(__import__("tomllib").loads(text), tmp_path / "s.toml")
+
+
+def test_degeneracy_is_relative_to_each_triangle(capsys):
+    # A normal 10 m triangle beside a huge one and a needle: only the needle and the repeated
+    # vertex are dropped, and said once.
+    cfg = {"site": {"latitude": 10.0, "longitude": 0.0, "time": "2026-03-21T12:00:00+00:00"},
+           "object": [{"name": "house", "vertices": [[0, 0, 0], [10, 0, 0], [0, 10, 0]], "triangles": [[0, 1, 2]]},
+                      {"name": "big", "vertices": [[0, 0, 0], [1e7, 0, 0], [0, 1e7, 0]], "triangles": [[0, 1, 2]]},
+                      {"name": "bad", "vertices": [[0, 0, 0], [10, 0, 0], [5, 1e-12, 0], [1, 1, 1]],
+                       "triangles": [[0, 1, 2], [3, 3, 0]]}]}
+    scene = build_scene(cfg, Path("/tmp/d.toml"))
+    assert scene.n_polygons == 2 and scene.removed_degenerate == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "2 degenerate triangles dropped" in err and "bad (2)" in err
+    cfg["object"] = cfg["object"][2:]
+    scene = build_scene(cfg, Path("/tmp/d.toml"))
+    assert scene.n_polygons == 0 and "no geometry left" in capsys.readouterr().err
+
+
+def test_huge_receiver_normal_is_normalised(tmp_path):
+    from lumiscape.cli import read_points_csv
+
+    (tmp_path / "p.csv").write_text("x,y,z,nx,ny,nz\n0,0,1,0,0,1e308\n0,0,1,1e-320,0,0\n")
+    _, normals = read_points_csv(tmp_path / "p.csv")
+    assert np.allclose(normals, [[0, 0, 1], [1, 0, 0]])
+
+
+def test_offset_conflicting_with_timezone(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(HEAD.replace('time = "2026-06-21T12:00:00+09:00"',
+                              'time = "2026-06-21T12:00:00+01:00"\ntimezone = "Asia/Tokyo"'))
+    assert main(["render", str(p), "-o", str(tmp_path / "x.png")]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert str(p) in line and "site.time" in line and "+01:00" in line and "+09:00" in line
+    p.write_text(HEAD.replace('time = "2026-06-21T12:00:00+09:00"',
+                              'time = "2026-01-21T12:00:00+01:00"\ntimezone = "Europe/Paris"'))
+    from lumiscape.scene import load_scene
+    from lumiscape.sun import clock_name
+
+    scene = load_scene(p)
+    assert clock_name(scene.time.tzinfo) == "Europe/Paris"
+    # A study date in summer follows the zone's daylight saving time, not January's +01:00.
+    from lumiscape.study import StudyWindow
+    import datetime as dt
+
+    w = StudyWindow.build(dt.date(2026, 7, 1), 12.0, 13.0, 3600.0, scene.time.tzinfo)
+    assert w.times[0].utcoffset() == dt.timedelta(hours=2)
+    assert "fixed offset" in clock_name(dt.timezone(dt.timedelta(hours=1)))
+
+
+def test_step_count_is_limited(tmp_path, capsys):
+    args = ["study", str(tmp_path / "nope.toml"), "--grid", "ground:0,0,1,1,1,1", "-o", str(tmp_path / "o.csv"),
+            "--step", "1s", "--from", "06:00", "--to", "16:00"]
+    (tmp_path / "nope.toml").write_text(HEAD)
+    assert main(args + ["--workers", "0"]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "36001 steps" in line and "--max-steps" in line
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_messages_name_file_key_value_and_source(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(HEAD.replace("latitude = 35.0", "latitude = 91"))
+    assert main(["render", str(p), "-o", str(tmp_path / "x.png")]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert str(p) in line and "site.latitude = 91" in line
+    p.write_text(HEAD)
+    assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--set", "render.foo=1"]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "--set" in line and "render.foo" in line and str(p) not in line
+    assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--set", "render.N1=10"]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert line.count("--set render.N1=10") == 1 and "odd" in line
+    for value in ("0", "1.5"):
+        assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--set", f"atmosphere.P={value}"]) == 2
+        assert "out of range (0, 1]" in _one_line(capsys.readouterr().err)
+
+
+@pytest.mark.gl
+def test_framebuffer_beyond_the_device_says_the_limit(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(HEAD + "[[object]]\nprimitive = 'box'\nsize = [1, 1, 1]\n")
+    assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--width", "16384", "--height", "16384"]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "16384 x 16384" in line and ("limit" in line or "cannot make" in line)
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_command_line_a_user_expects():
+    from lumiscape import __version__
+
+    r = _run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"lumiscape {__version__}"
+    r = _run("sun", "--lat", 35.68, "--lon", 139.77, "--time", "2026-01-21T12:00", "--timezone", "Asia/Tokyo", "--json")
+    assert r.returncode == 0, r.stderr
+    r = _run("sky", "--lat", 35.68, "--lon", 139.77, "--time", "2026-01-21T12:00", "--timezone", "Asia/Tokyo")
+    assert r.returncode == 0, r.stderr
+    r = _run("sun", "--lat", 35.68, "--lon", 139.77, "--time", "2026-01-21T12:00+09:00", "--elevation", "-1e6")
+    assert r.returncode == 2 and "--elevation = -1000000.0: out of range" in _one_line(r.stderr)
+    r = _run("render", "x.toml", "-o", "x.png", "--method", "fast")
+    assert r.returncode == 2 and "choose from 'proposed', 'conventional'" in _one_line(r.stderr)
+    for command in ("render", "irradiance", "sun", "sky", "season", "study", "info"):
+        text = _run(command, "--help").stdout
+        options = [w for w in text.split() if w.startswith("--") and w not in ("--help",)]
+        assert options, command
+    import argparse
+
+    from lumiscape.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            assert action.help, f"{name} {action.option_strings or action.dest}: no help text"
+
+
+def test_empty_grid_is_a_clear_error(capsys):
+    assert main(["irradiance", "scene.toml", "--grid", ""]) == 2
+    assert "--grid" in _one_line(capsys.readouterr().err)

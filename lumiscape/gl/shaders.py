@@ -1,20 +1,35 @@
-"""Shaders live as files in the repository's ``shaders/`` folder and are loaded by name."""
+"""Shaders live as files in the repository's ``shaders/`` folder and are loaded by name.
+
+The folder is the package ``lumiscape.shaders`` (pyproject's ``package-dir``), so the same files
+are found in a checkout, an editable install and a wheel, through importlib.resources.
+``LUMISCAPE_SHADERS`` names another folder (for trying edited shaders without reinstalling).
+"""
 from __future__ import annotations
 
 import os
 import weakref
 from functools import lru_cache
+from importlib import resources
 from pathlib import Path
 
-SHADER_DIR = Path(os.environ.get("LUMISCAPE_SHADERS", Path(__file__).resolve().parents[2] / "shaders"))
+
+def shader_folder():
+    """The folder the shaders are read from (a Path or an importlib.resources Traversable)."""
+    if os.environ.get("LUMISCAPE_SHADERS"):
+        return Path(os.environ["LUMISCAPE_SHADERS"])
+    try:
+        return resources.files("lumiscape.shaders")
+    except ModuleNotFoundError:  # a checkout on sys.path, not installed: the folder beside the package
+        return Path(__file__).resolve().parents[2] / "shaders"
 
 
 @lru_cache(maxsize=None)
 def shader_source(name: str) -> str:
     """Source text of ``shaders/NAME`` (e.g. ``occlusion.vert``)."""
-    path = SHADER_DIR / name
+    folder = shader_folder()
+    path = folder / name
     if not path.is_file():
-        raise FileNotFoundError(f"shader {name!r} not found in {SHADER_DIR}")
+        raise FileNotFoundError(f"shader {name!r} not found in {folder}")
     return path.read_text()
 
 

@@ -1,0 +1,2 @@
+"""The GLSL sources of lumiscape, installed as the package ``lumiscape.shaders`` and read by
+name with importlib.resources (`lumiscape.gl.shaders`)."""
