@@ -254,6 +254,7 @@ def _receiver_args(p):
 
 def cmd_irradiance(args):
     from .gl import create_context
+    from .receivers import inside_solids
     from .output import write_csv
     from .pipeline import Timings, light_points, moment_illumination
 
@@ -272,16 +273,18 @@ def cmd_irradiance(args):
     candidates = _candidates(scene, illum, options, points, normals, timings)
     lit = light_points(gl, scene, illum, points, normals, options, timings, quiet=args.quiet, candidates=candidates)
     E_sky, E_sun = lit.E_sky.sum(1), lit.E_sun.sum(1)
-    header = ["x", "y", "z", "nx", "ny", "nz", "E_sky", "E_sun", "sun_fraction", "E_total", "lux"]
-    write_csv(args.output, header, [points, normals, E_sky, E_sun, lit.sun_fraction, E_sky + E_sun, lit.lux],
+    inside = inside_solids(scene, points, (E_sky == 0) & (lit.sun_fraction == 0))
+    header = ["x", "y", "z", "nx", "ny", "nz", "E_sky", "E_sun", "sun_fraction", "E_total", "lux", "inside"]
+    write_csv(args.output, header, [points, normals, E_sky, E_sun, lit.sun_fraction, E_sky + E_sun, lit.lux, inside],
               stream=sys.stdout)
     if args.map:
         from .maps import write_map
 
-        write_map(args.map, lit.lux, grid.shape)
+        write_map(args.map, lit.lux, grid.shape, inside=inside)
     timings["total"] = time.perf_counter() - t0
     if args.stats:
         counts = dict(lit.counts)
+        counts["inside_receivers"] = int(inside.sum())
         effects = counts.pop("effects")
         _write_json(args.stats, {"timings": dict(timings), "counts": counts, "effects": effects, "method": options.method})
     gl.release()
@@ -425,6 +428,7 @@ def cmd_study(args):
     import datetime as dt
 
     from .output import write_csv
+    from .receivers import inside_solids
     from .study import MAX_STEPS, Study, StudyFailed, StudyWindow, parse_clock, parse_step, scheduler_address
     from .sun import clock_name
 
@@ -440,6 +444,8 @@ def cmd_study(args):
         raise InputError("--workers and --scheduler: give one (the scheduler's cluster has its own workers)")
     if args.scheduler is not None:
         scheduler_address(args.scheduler)  # a malformed address fails before any work
+    if args.workers is not None and not 0 <= args.workers <= 512:
+        raise InputError(f"--workers {args.workers}: expected 0 (no Dask) to 512")
     if args.max_steps is not None and not 1 <= args.max_steps <= 1_000_000:
         raise InputError(f"--max-steps {args.max_steps}: expected 1 to 1000000")
     try:
@@ -453,7 +459,7 @@ def cmd_study(args):
     points, normals, grid = _receivers(args)
     scene, box, options = _load(args)
     try:
-        date = dt.date.fromisoformat(args.date) if args.date else scene.time.date()
+        date = dt.date.fromisoformat(args.date) if args.date is not None else scene.time.date()
     except ValueError:
         raise InputError(f"--date {args.date!r}: expected YYYY-MM-DD") from None
     window = StudyWindow.build(date, start, end, step, scene.time.tzinfo, scene.latitude, scene.longitude,
@@ -474,8 +480,9 @@ def cmd_study(args):
     except StudyFailed as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 1
+    inside = inside_solids(scene, points, (result.sky_factor == 0) & (result.sun_hours == 0))
     header, columns = result.columns()
-    write_csv(out, header, columns)
+    write_csv(out, header + ["inside"], columns + [inside])
     if args.maps:
         from .maps import write_map
 
@@ -491,13 +498,14 @@ def cmd_study(args):
                 ("irradiation_sky", result.H_sky, "Wh/m2", None, ()),
                 ("sky_factor", 100.0 * result.sky_factor, "%", 100.0, ())):
             title = f"{name.replace('_', ' ')} {day}"
-            write_map(folder / f"{name}.png", values, grid.shape, unit=unit, vmax=vmax, contours=lines, title=title)
+            write_map(folder / f"{name}.png", values, grid.shape, unit=unit, vmax=vmax, contours=lines, title=title,
+                      inside=inside)
     st = result.stats
     print(f"study: {len(window.times)} time steps and the sky factor: {st['computed']} tasks computed, "
           f"{st['reused']} reused from {cache}, {len(st['retried'])} retried, {st['seconds']:.1f} s; wrote {out}"
           + (f" and maps in {args.maps}" if args.maps else ""), file=sys.stderr)
     if args.stats:
-        _write_json(args.stats, {**st, "clock": clock, "times": [t.isoformat() for t in window.times],
+        _write_json(args.stats, {**st, "clock": clock, "inside_receivers": int(inside.sum()), "times": [t.isoformat() for t in window.times],
                                  "weights_h": window.weights_h.tolist(), "method": options.method})
     return 0
 

@@ -34,8 +34,8 @@ def require_range(name: str, value, low=None, high=None, *, integer=False, odd=F
 
     Raises InputError naming `name`, the value and the allowed range.
     """
-    if isinstance(value, bool):
-        raise InputError(f"{name} = {value!r}: expected a number")
+    if isinstance(value, (bool, str)) or value is None:  # TOML's "5" is text, not a number
+        raise InputError(f"{name} = {value!r}: expected {'an integer' if integer else 'a number'}")
     try:
         number = int(value) if integer else float(value)
     except (TypeError, ValueError):

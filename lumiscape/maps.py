@@ -124,16 +124,30 @@ def _label(value, vmax):
     return f"{value:.0f}" if vmax >= 10 else f"{value:.3g}"
 
 
-def map_image(values, shape, cell_px=None, unit="lx", vmax=None, contours=(), title=None):
+#: Colour of receivers inside solids (`receivers.inside_solids`): neither light nor shade.
+INSIDE_GREY = np.array([0.62, 0.62, 0.62])
+
+
+def map_image(values, shape, cell_px=None, unit="lx", vmax=None, contours=(), title=None, inside=None):
     """(H, W, 3) uint8 false-colour map of `values` (n,) on `shape` (rows, cols), with a
     colour legend in `unit` (0 to `vmax`, default the largest value rounded up), black contour
-    lines labelled at the levels in `contours`, and an optional title above."""
+    lines labelled at the levels in `contours`, and an optional title above. `inside` (n,)
+    bool: receivers inside solids, drawn grey, left out of the legend's range and of the
+    contour lines."""
     rows, cols = shape
     cell = cell_px or max(1, min(16, 480 // max(rows, cols)))
     values = np.asarray(values, float).reshape(rows, cols)
-    vmax = nice_max(float(np.max(values))) if vmax is None else float(vmax)
-    smooth = upsample(values, cell) if contours else None
+    inside = np.zeros((rows, cols), bool) if inside is None else np.asarray(inside, bool).reshape(rows, cols)
+    shown = values[~inside]
+    vmax = nice_max(float(shown.max()) if shown.size else 0.0) if vmax is None else float(vmax)
+    # Inside cells take their neighbours' mean, so that no contour line runs around them.
+    filled = values.copy()
+    if inside.any() and shown.size:
+        filled[inside] = float(shown.mean())
+    smooth = upsample(filled, cell) if contours else None
     field = colour(np.repeat(np.repeat(values, cell, 0), cell, 1), vmax)
+    grey = np.repeat(np.repeat(inside, cell, 0), cell, 1)
+    field[grey] = INSIDE_GREY
     h, w = field.shape[:2]
     top = 24 if title else 10
     height = max(h, 140)
@@ -142,7 +156,7 @@ def map_image(values, shape, cell_px=None, unit="lx", vmax=None, contours=(), ti
     canvas[top:top + h, 10:10 + w] = field
     ink = np.zeros(canvas.shape[:2])
     for level in contours:
-        mask = contour_mask(smooth, level)
+        mask = contour_mask(smooth, level) & ~grey
         if not mask.any():
             continue
         ink[top:top + h, 10:10 + w][mask] = 1.0
@@ -164,6 +178,9 @@ def map_image(values, shape, cell_px=None, unit="lx", vmax=None, contours=(), ti
         ink[y, bx + 14:bx + 20] = 1.0
         draw_text(ink, bx + 24, max(y - 5, 0), _label(value, vmax), 1.0)
     draw_text(ink, bx + 24, top + 10 + bar_h + 8, unit, 1.0)
+    if inside.any():  # the grey swatch's key, under the field
+        canvas[top + h + 6:top + h + 16, 10:20] = INSIDE_GREY
+        draw_text(ink, 24, top + h + 6, "inside", 1.0)
     canvas[ink > 0] = 0.0
     return np.round(canvas * 255).astype(np.uint8)
 

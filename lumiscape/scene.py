@@ -42,6 +42,8 @@ KNOWN_KEYS = {
 }
 #: Largest vertex coordinate, metres (a projected national grid's northings reach 1e7 m).
 MAX_COORDINATE_M = 1e8
+#: Largest magnitude of a scale factor (a model in micrometres scaled to kilometres is 1e9).
+MAX_SCALE = 1e9
 #: A triangle is degenerate when twice its area is at most this share of its longest edge
 #: squared: its height is under 1e-10 of its length (zero area included).
 DEGENERATE_RATIO = 1e-10
@@ -208,7 +210,8 @@ def object_transform(obj: dict, where: str) -> np.ndarray:
     else:
         M = np.eye(4)
         scale = obj.get("scale", 1.0)
-        s = vector(scale, f"{where}.scale") if isinstance(scale, list) else np.full(3, require_range(f"{where}.scale", scale))
+        s = vector(scale, f"{where}.scale", 3, -MAX_SCALE, MAX_SCALE) if isinstance(scale, list) else \
+            np.full(3, require_range(f"{where}.scale", scale, -MAX_SCALE, MAX_SCALE))
         if np.any(s == 0):
             raise InputError(f"{where}.scale = {scale!r}: must be non-zero")
         R = _euler(*vector(obj.get("rotate_deg", [0, 0, 0]), f"{where}.rotate_deg"))
@@ -225,6 +228,8 @@ def object_transform(obj: dict, where: str) -> np.ndarray:
 
 def _primitive(obj, where):
     kind = obj["primitive"]
+    if not isinstance(kind, str) or kind not in ("box", "plane"):
+        raise InputError(f"{where}.primitive = {kind!r}: expected 'box' or 'plane'")
     size = vector(obj.get("size", [1, 1, 1] if kind == "box" else [1, 1]), f"{where}.size",
                   3 if kind == "box" else 2, 0.0)
     if kind == "box":
@@ -361,8 +366,13 @@ def build_scene(config: dict, path: Path) -> Scene:
         time = parse_time(site["time"], site.get("timezone"))
     except InputError as exc:
         raise InputError(f"site.{exc}") from None
+    if not isinstance(site.get("name", ""), str):
+        raise InputError(f"site.name = {site['name']!r}: expected a string")
     atmosphere = config.get("atmosphere", {})
-    if "P" in atmosphere or "monthly_P" in atmosphere:  # checked here, so that its error names the file
+    from .skymodels import sky_model_settings
+
+    sky_model_settings(atmosphere)  # checked here, so that its errors name the file
+    if "P" in atmosphere or "monthly_P" in atmosphere:
         from .seasonal import resolve_transmittance
 
         resolve_transmittance(atmosphere, lat, lon, time.month)
@@ -417,6 +427,8 @@ def build_scene(config: dict, path: Path) -> Scene:
             mat_names[mname] = len(materials)
             materials.append(Material(mname, colour))
         mname = obj.get("material", mname if "material" not in obj and colour is not None else materials[0].name)
+        if not isinstance(mname, str):
+            raise InputError(f"{where}.material = {mname!r}: expected a material name")
         if mname not in mat_names:
             raise InputError(f"{where}.material = {mname!r}: no such material (known: {', '.join(mat_names)})")
         group = obj.get("group", "")
@@ -433,7 +445,10 @@ def build_scene(config: dict, path: Path) -> Scene:
             if not isinstance(raw, list) or not raw:
                 raise InputError(f"{where}.path_translate: expected a list of [dx, dy, dz], one per camera.path frame")
             offsets = np.array([vector(t, f"{where}.path_translate") for t in raw])
-        add(obj.get("name", f"object{i}"), [g for g in group.split("/") if g], mat_names[mname], v, f, moving, offsets)
+        name = obj.get("name", f"object{i}")
+        if not isinstance(name, str):
+            raise InputError(f"{where}.name = {name!r}: expected a string")
+        add(name, [g for g in group.split("/") if g], mat_names[mname], v, f, moving, offsets)
 
     if vertices:
         V = np.concatenate(vertices)

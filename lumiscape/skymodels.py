@@ -160,33 +160,54 @@ class PhysicalSky:
 SKY_MODELS = ("single-scattering", "uniform", "cie-overcast", "cie-general")
 
 
-def make_sky_model(config: dict, sun, elevation_m=0.0):
-    """Build the sky model named by ``config['model']`` (the scene's ``[atmosphere]`` table).
+PHYSICAL_KEYS = ("wavelengths_nm", "band_irradiance_Wm2", "aerosol_scattering", "aerosol_single_scattering_albedo",
+                 "aerosol_asymmetry", "rayleigh_scale_height_m", "aerosol_scale_height_m")
 
-    `sun` is a `SunPosition`. Keys are validated; errors name the key and allowed values.
-    """
+
+def sky_model_settings(config: dict):
+    """(model name, settings dict) from the scene's ``[atmosphere]`` table, every given key
+    checked whichever model it belongs to (an InputError names the key, the value and what is
+    allowed): for the physical sky an `AtmosphereParameters`, for the standard skies the
+    scale key and value, the direct normal irradiance and the CIE type."""
     name = config.get("model", "single-scattering")
-    if name not in SKY_MODELS:
+    if not isinstance(name, str) or name not in SKY_MODELS:
         raise InputError(f"atmosphere.model = {name!r}: expected one of {', '.join(SKY_MODELS)}")
+    keys = {k: config[k] for k in PHYSICAL_KEYS if k in config}
+    for k in ("wavelengths_nm", "band_irradiance_Wm2"):
+        if k in keys:
+            if not isinstance(keys[k], (list, tuple)) or len(keys[k]) != 3:
+                raise InputError(f"atmosphere.{k} = {keys[k]!r}: expected a list of three numbers (r, g, b)")
+            keys[k] = tuple(float(require_range(f"atmosphere.{k}", v)) for v in keys[k])
+    for k in PHYSICAL_KEYS[2:]:
+        if k in keys:
+            keys[k] = require_range(f"atmosphere.{k}", keys[k])
+    params = AtmosphereParameters(**keys)
+    for k in ("zenith_radiance", "horizontal_irradiance"):
+        if k in config:
+            require_range(f"atmosphere.{k}", config[k], 0.0, 1e5)
+    direct = require_range("atmosphere.direct_normal_Wm2", config.get("direct_normal_Wm2", 0.0), 0.0, 2000.0)
+    sky_type = require_range("atmosphere.type", config.get("type", 12), 1, 15, integer=True)
+    if "seasonal_correction" in config and not isinstance(config["seasonal_correction"], bool):
+        raise InputError(f"atmosphere.seasonal_correction = {config['seasonal_correction']!r}: expected true or false")
     if name == "single-scattering":
-        keys = {k: config[k] for k in ("wavelengths_nm", "band_irradiance_Wm2", "aerosol_scattering",
-                                       "aerosol_single_scattering_albedo", "aerosol_asymmetry",
-                                       "rayleigh_scale_height_m", "aerosol_scale_height_m") if k in config}
-        for k in ("wavelengths_nm", "band_irradiance_Wm2"):
-            if k in keys:
-                if not isinstance(keys[k], (list, tuple)):
-                    raise InputError(f"atmosphere.{k} = {keys[k]!r}: expected a list of three numbers")
-                keys[k] = tuple(float(require_range(f"atmosphere.{k}", v)) for v in keys[k])
-        return PhysicalSky(sun, elevation_m, AtmosphereParameters(**keys))
+        return name, {"params": params}
     has_z, has_h = "zenith_radiance" in config, "horizontal_irradiance" in config
     if has_z == has_h:
         raise InputError(f"atmosphere: model {name!r} needs exactly one of zenith_radiance or horizontal_irradiance")
     key = "zenith_radiance" if has_z else "horizontal_irradiance"
-    value = require_range(f"atmosphere.{key}", config[key], 0.0, 1e5)
-    direct = require_range("atmosphere.direct_normal_Wm2", config.get("direct_normal_Wm2", 0.0), 0.0, 2000.0)
+    return name, {"key": key, "value": float(config[key]), "direct": direct, "type": sky_type}
+
+
+def make_sky_model(config: dict, sun, elevation_m=0.0):
+    """Build the sky model named by ``config['model']`` (the scene's ``[atmosphere]`` table).
+
+    `sun` is a `SunPosition`. Keys are validated (`sky_model_settings`).
+    """
+    name, s = sky_model_settings(config)
+    if name == "single-scattering":
+        return PhysicalSky(sun, elevation_m, s["params"])
     if name == "uniform":
-        return UniformSky(sun.direction, key, value, direct)
+        return UniformSky(sun.direction, s["key"], s["value"], s["direct"])
     if name == "cie-overcast":
-        return CIEOvercastSky(sun.direction, key, value, direct)
-    sky_type = require_range("atmosphere.type", config.get("type", 12), 1, 15, integer=True)
-    return CIEGeneralSky(sun.direction, sky_type, key, value, direct)
+        return CIEOvercastSky(sun.direction, s["key"], s["value"], s["direct"])
+    return CIEGeneralSky(sun.direction, s["type"], s["key"], s["value"], s["direct"])

@@ -69,7 +69,7 @@ def test_irradiance_csv(tmp_path, gl_backend):
     r = run("irradiance", scene, "--points", pts, "--gl", gl_backend)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.strip().splitlines()
-    assert lines[0] == "x,y,z,nx,ny,nz,E_sky,E_sun,sun_fraction,E_total,lux"
+    assert lines[0] == "x,y,z,nx,ny,nz,E_sky,E_sun,sun_fraction,E_total,lux,inside"
     open_e = float(lines[1].split(",")[6])
     assert open_e == pytest.approx(np.pi, rel=2e-9)  # the CSV keeps 10 digits
 

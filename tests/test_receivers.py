@@ -1,0 +1,57 @@
+"""Receivers inside solids are found, marked and left out of the maps (issue: hardening)."""
+import csv
+
+import numpy as np
+import pytest
+
+from helpers import write_scene
+from lumiscape.cli import main
+from lumiscape.receivers import enclosed_everywhere
+
+BUILDING = """
+[[object]]
+primitive = "box"
+size = [10, 10, 10]
+translate = [0, 0, 5]
+[[object]]
+name = "canopy"
+primitive = "box"
+size = [8, 8, 0.3]
+translate = [30, 0, 4]
+[[object]]
+name = "ground"
+primitive = "plane"
+size = [200, 200]
+"""
+
+
+def test_enclosed_everywhere_against_cases():
+    # A closed unit cube: its centre is enclosed, a point beside it or under an open canopy is not.
+    v = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], float)
+    f = np.array([[0, 2, 3], [0, 3, 1], [4, 5, 7], [4, 7, 6], [0, 1, 5], [0, 5, 4], [2, 6, 7], [2, 7, 3],
+                  [0, 4, 6], [0, 6, 2], [1, 3, 7], [1, 7, 5]])
+    out = enclosed_everywhere(v, f, [[0.5, 0.5, 0.5], [0.5, 0.5, 0.999], [2.0, 0.5, 0.5], [0.5, 0.5, -0.5]])
+    assert out.tolist() == [True, True, False, False]
+    assert not enclosed_everywhere(v, f, [[0.5, 0.5, 0.5]], distance=0.4).any()  # walls beyond reach
+
+
+@pytest.mark.gl
+def test_irradiance_marks_inside_receivers_and_greys_them_on_the_map(tmp_path):
+    scene = write_scene(tmp_path, objects=BUILDING, time="2026-06-21T12:00:00+00:00", lat=35.0,
+                        atmosphere='model = "uniform"\nzenith_radiance = 1.0\ndirect_normal_Wm2 = 800.0')
+    out, png = tmp_path / "e.csv", tmp_path / "e.png"
+    # 16 x 1 receivers 1 m above the ground along y = 0, x = -17.5 to 57.5 every 5 m: two inside
+    # the building, two under the open canopy (shaded, not inside), the rest in the open.
+    assert main(["irradiance", str(scene), "--grid", "ground:-20,-1,60,1,16,1,1", "-o", str(out), "--map", str(png),
+                 "--quiet"]) == 0
+    rows = list(csv.DictReader(out.open()))
+    inside = [int(float(r["inside"])) for r in rows]
+    x = [float(r["x"]) for r in rows]
+    assert inside == [int(abs(xi) < 5) for xi in x] and sum(inside) == 2
+    canopy = [r for r in rows if 26 < float(r["x"]) < 34]
+    assert len(canopy) == 2 and all(float(r["inside"]) == 0 and float(r["E_sky"]) > 0 for r in canopy)
+    import OpenImageIO as oiio
+
+    img = oiio.ImageInput.open(str(png)).read_image("uint8")
+    grey = (np.abs(img.astype(int) - 158) <= 1).all(axis=2)
+    assert grey.sum() > 0
