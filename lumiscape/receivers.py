@@ -3,53 +3,72 @@
 A receiver placed inside a building (a grid laid over a town puts many there) gets no light,
 and would count as 0 lx and as full shade hours, which makes a shadow-hours map wrong. The rule:
 a receiver is *inside* when the GL passes found it fully enclosed (no sky element and no part
-of the sun disc visible) and an independent CPU ray cast confirms it: every one of the 26
-directions toward the faces, edges and corners of a cube about it meets a triangle within
-`INSIDE_DISTANCE_M`. A receiver in a real, open courtyard or under a bridge has some direction
-free and stays a receiver; one in a closed room of a model also counts as inside (no daylight
-can reach it either way). Frame: world, metres.
+of the sun disc visible) and an independent CPU ray cast confirms that it lies inside a
+solid along each of the five axis rays +-x, +-y and +z (not -z: the ground under a building
+is met from its front): counting the surfaces each ray meets in order, +1 for one it leaves a
+solid through (seen from behind: the normal points along the ray) and -1 for one it enters
+one through, the count becomes positive (`behind_every_axis_surface`). That is the inside of
+closed meshes with outward-facing triangles, as trimesh's primitives, the generated town and
+well-formed models have, overlapping or not. A receiver under an open canopy or a bridge deck
+meets the deck's underside from the front and stays a receiver; a mesh with flipped windings
+is not recognised (its receivers count as shade, as before). Frame: world, metres.
 """
 from __future__ import annotations
 
 import numpy as np
 
-#: How far (m) every direction must be hidden for a receiver to count as inside a solid:
-#: larger than the buildings of a town, much smaller than an open street's view.
-INSIDE_DISTANCE_M = 50.0
+#: The axis rays of the test (axis, sign).
+RAYS = ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0))
 
-_CUBE = np.array([(x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1) if (x, y, z) != (0, 0, 0)], float)
-DIRECTIONS = _CUBE / np.linalg.norm(_CUBE, axis=1, keepdims=True)  # (26, 3) unit vectors
+AXES = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, 0, 1.0], [0, 0, -1.0]])
 
 
-def enclosed_everywhere(vertices, triangles, points, distance=INSIDE_DISTANCE_M) -> np.ndarray:
-    """(n,) bool: every one of `DIRECTIONS` from each of `points` (n, 3) meets one of the
-    `triangles` within `distance` m (float64 Moller-Trumbore over the triangles whose bounding
-    box reaches the cube of that size about the point)."""
+def behind_every_axis_surface(vertices, triangles, points) -> np.ndarray:
+    """(n,) bool: each of `points` (n, 3) lies inside the solids by the module's rule: along
+    each of the five axis rays +-x, +-y, +z, counting the triangles met in order of distance,
+    +1 for one seen from behind (leaving a solid) and -1 for one seen from the front (entering
+    one), the count becomes positive somewhere. From outside, every solid is entered before it
+    is left, so the count never does; overlapping closed meshes (the town's houses overlap,
+    and each is walls plus a roof) and open surfaces met later (terrain) change nothing.
+    Float64; candidates are the triangles whose bounding box the ray crosses."""
     points = np.asarray(points, float)
     out = np.zeros(len(points), bool)
     if len(points) == 0 or len(triangles) == 0:
         return out
     corners = np.asarray(vertices, float)[np.asarray(triangles)]
     lo, hi = corners.min(axis=1), corners.max(axis=1)
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     for k, p in enumerate(points):
-        near = np.nonzero(((lo <= p + distance) & (hi >= p - distance)).all(axis=1))[0]
-        if len(near) == 0:
-            continue
-        a = corners[near, 0] - p
-        e1, e2 = corners[near, 1] - corners[near, 0], corners[near, 2] - corners[near, 0]
-        d = DIRECTIONS[:, None, :]                     # (26, 1, 3) against (t, 3) triangles
-        q = np.cross(d, e2[None])                      # (26, t, 3)
-        det = (q * e1[None]).sum(-1)
-        ok = np.abs(det) > 1e-300
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        s = -a                                         # origin - first corner, (t, 3)
-        u = (q * s[None]).sum(-1) * inv
-        r = np.cross(s, e1)                            # (t, 3): independent of the ray
-        v = (d * r[None]).sum(-1) * inv
-        t = (e2 * r).sum(-1)[None] * inv
-        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9) & (t <= distance)
-        out[k] = bool(hit.any(axis=1).all())
+        inside = True
+        for axis, sign in RAYS:
+            u, v = [b for b in range(3) if b != axis]
+            ahead = hi[:, axis] >= p[axis] if sign > 0 else lo[:, axis] <= p[axis]
+            cand = np.nonzero((lo[:, u] <= p[u]) & (hi[:, u] >= p[u]) & (lo[:, v] <= p[v]) & (hi[:, v] >= p[v])
+                              & ahead)[0]
+            t, facing = _axis_hits(corners[cand], normals[cand], p, axis, u, v, sign)
+            hit = np.isfinite(t) & (t > 1e-9)
+            steps = np.sign(facing[hit])[np.argsort(t[hit], kind="stable")]
+            if not (np.cumsum(steps) > 0).any():  # never more solids left than entered
+                inside = False
+                break
+        out[k] = inside
     return out
+
+
+def _axis_hits(corners, normals, p, axis, u, v, sign):
+    """Distances t along the axis ray p + t sign e_axis to each triangle's plane where the ray
+    passes through the triangle (inf elsewhere), and the normals' component along the ray."""
+    a, b, c = (corners[:, i] - p for i in range(3))
+    # 2-D edge functions of the origin against the triangle projected on the (u, v) plane.
+    e0 = a[:, u] * b[:, v] - a[:, v] * b[:, u]
+    e1 = b[:, u] * c[:, v] - b[:, v] * c[:, u]
+    e2 = c[:, u] * a[:, v] - c[:, v] * a[:, u]
+    within = ((e0 >= 0) & (e1 >= 0) & (e2 >= 0)) | ((e0 <= 0) & (e1 <= 0) & (e2 <= 0))
+    along = normals[:, axis] * sign
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (normals * a).sum(axis=1) / along
+    t = np.where(within & (along != 0) & np.isfinite(t), t, np.inf)
+    return t, along
 
 
 def inside_solids(scene, points, enclosed_by_gl) -> np.ndarray:
@@ -60,5 +79,5 @@ def inside_solids(scene, points, enclosed_by_gl) -> np.ndarray:
     out = np.zeros(len(points), bool)
     candidates = np.nonzero(np.asarray(enclosed_by_gl, bool))[0]
     if len(candidates):
-        out[candidates] = enclosed_everywhere(scene.vertices, scene.triangles, points[candidates])
+        out[candidates] = behind_every_axis_surface(scene.vertices, scene.triangles, points[candidates])
     return out

@@ -6,7 +6,7 @@ import pytest
 
 from helpers import write_scene
 from lumiscape.cli import main
-from lumiscape.receivers import enclosed_everywhere
+from lumiscape.receivers import behind_every_axis_surface
 
 BUILDING = """
 [[object]]
@@ -25,14 +25,19 @@ size = [200, 200]
 """
 
 
-def test_enclosed_everywhere_against_cases():
-    # A closed unit cube: its centre is enclosed, a point beside it or under an open canopy is not.
+def test_inside_rule_against_cases():
+    # A closed unit cube with outward windings: points in it are inside, points beside or under it not.
     v = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], float)
     f = np.array([[0, 2, 3], [0, 3, 1], [4, 5, 7], [4, 7, 6], [0, 1, 5], [0, 5, 4], [2, 6, 7], [2, 7, 3],
                   [0, 4, 6], [0, 6, 2], [1, 3, 7], [1, 7, 5]])
-    out = enclosed_everywhere(v, f, [[0.5, 0.5, 0.5], [0.5, 0.5, 0.999], [2.0, 0.5, 0.5], [0.5, 0.5, -0.5]])
-    assert out.tolist() == [True, True, False, False]
-    assert not enclosed_everywhere(v, f, [[0.5, 0.5, 0.5]], distance=0.4).any()  # walls beyond reach
+    pts = [[0.5, 0.5, 0.5], [0.5, 0.5, 0.999], [0.2, 0.7, 0.1], [2.0, 0.5, 0.5], [0.5, 0.5, -0.5]]
+    assert behind_every_axis_surface(v, f, pts).tolist() == [True, True, True, False, False]
+    assert not behind_every_axis_surface(v, f[:, ::-1], pts[:1]).any()      # inward windings: not a solid
+    # Inside two overlapping boxes, and inside one of them only: inside.
+    big = np.vstack([v * 3 - 1, v + 0.5])
+    faces = np.vstack([f, f + 8])
+    assert behind_every_axis_surface(big, faces, [[1.2, 1.2, 1.2], [0.0, 0.0, 0.0], [3.0, 3.0, 3.0]]).tolist() == \
+        [True, True, False]
 
 
 @pytest.mark.gl
