@@ -20,9 +20,6 @@ import numpy as np
 #: The axis rays of the test (axis, sign).
 RAYS = ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0))
 
-AXES = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, 0, 1.0], [0, 0, -1.0]])
-
-
 def behind_every_axis_surface(vertices, triangles, points) -> np.ndarray:
     """(n,) bool: each of `points` (n, 3) lies inside the solids by the module's rule: along
     each of the five axis rays +-x, +-y, +z, counting the triangles met in order of distance,

@@ -467,7 +467,7 @@ def build_scene(config: dict, path: Path) -> Scene:
         removed = int((~good).sum())
     if removed:
         dropped = np.bincount(O[~good], minlength=len(objects))
-        names = [f"{objects[k].name} ({int(n)})" for k in np.nonzero(dropped)[0][:5] for n in [dropped[k]]]
+        names = [f"{objects[k].name} ({int(dropped[k])})" for k in np.nonzero(dropped)[0][:5]]
         more = "" if np.count_nonzero(dropped) <= 5 else f" and {np.count_nonzero(dropped) - 5} more objects"
         if removed == len(T):
             notice(f"{path}: every triangle is degenerate (zero area or a needle): all {removed} dropped, "
