@@ -189,13 +189,15 @@ def moment_illumination(scene, box_settings, when=None) -> Illumination:
 
 
 def light_points(gl, scene, illum: Illumination, points, normals, options: RenderOptions, timings: Timings,
-                 mirror=None, shininess=None, quiet=True, candidates=None, plan=None) -> PointLighting:
+                 mirror=None, shininess=None, quiet=True, candidates=None, plan=None, progress=None) -> PointLighting:
     """Sky and sun irradiance at world points with unit normals (eq. 1, §3 (1)).
 
     mirror, shininess: mirror directions and Phong exponents of the points that need sky
     specular light (None: no specular work). candidates: a `culling.CandidateSelector`
     (the proposed method) or None (every polygon is a candidate: the conventional method).
     plan: an `effects.EffectPlan` (default: decided here, without specular light).
+    progress: a callable given the number of points each skylight batch finished (instead of
+    the passes' own progress bars).
     """
     plan = plan or plan_effects(scene, illum, options.forced_effects, None)
     box = illum.box
@@ -231,7 +233,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options: Rende
                                      max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
                                      triangle_cull=candidates is not None and options.triangle_cull)
         row = "sky" if name == "skylight" else "direct"
-        bar = Progress(len(point_ids), name, quiet)
+        bar = progress if progress is not None and row == "sky" else Progress(len(point_ids), name, quiet or progress is not None)
         batches = renderer.render_batches(eyes[point_ids], normals[point_ids], mask, draw, overlap=options.overlap)
         # with overlap, each batch's illuminance is computed on a worker thread while the next
         # batches are drawn (batches write disjoint rows); the row books only the final wait
@@ -363,7 +365,8 @@ def geometry_layers(vis, camera: Camera) -> dict:
     of `Camera.world_to_camera`), ``P.X P.Y P.Z`` world position (m), ``N.X N.Y N.Z`` world unit
     normal turned toward the camera, ``A`` 1 on scene pixels and 0 on sky and background,
     ``object_id`` the index of the scene's object (its order in the scene, from 0) plus 1, 0 on
-    the background. Background pixels hold 0 in Z, P and N."""
+    the background, ``albedo.R albedo.G albedo.B`` the linear diffuse reflectance (material x
+    vertex colour x texture). Background pixels hold 0 in Z, P, N and albedo."""
     H, W = camera.height, camera.width
     out = {}
 
@@ -379,6 +382,8 @@ def geometry_layers(vis, camera: Camera) -> dict:
         out[f"N.{name}"] = image(vis.normals[:, axis])
     out["A"] = image(1.0)
     out["object_id"] = image(vis.object_index + 1.0)
+    for axis, name in enumerate("RGB"):
+        out[f"albedo.{name}"] = image(vis.albedo[:, axis])
     return out
 
 
@@ -415,7 +420,7 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     with timings("visible_surfaces"):
         vis = extract_visible_surfaces(gl, scene, camera)
     mats = scene.triangle_material[vis.primitive.ravel()[vis.pixels]] if len(vis.pixels) else np.zeros(0, int)
-    diffuse = np.array([m.diffuse for m in scene.materials])[mats] if len(mats) else np.zeros((0, 3))
+    diffuse = vis.albedo  # the material's reflectance x vertex colour x texture at each pixel (visible pass)
     ks = np.array([m.specular for m in scene.materials])[mats] if len(mats) else np.zeros(0)
     shin = np.array([m.shininess for m in scene.materials])[mats] if len(mats) else np.zeros(0)
     to_camera = -vis.rays

@@ -1,9 +1,10 @@
 """Scene files (SPEC §9): TOML with ``[site]``, ``[atmosphere]``, ``[camera]``, ``[render]``,
 ``[[material]]``, ``[[object]]`` and lumiscape's ``[generate]`` (a procedural landscape).
 
-Geometry is read through trimesh (OBJ with MTL, glTF/GLB, PLY, STL, ...), or given inline
-(``vertices`` and ``triangles``), or as a primitive (``primitive = "box" | "plane"``), then
-placed by ``up_axis`` ("z" or "y": a y-up file is turned so that its +y becomes world +z),
+Geometry is read through trimesh as parts with their own materials (`models`: OBJ with MTL,
+glTF/GLB, PLY, STL, ...), or given inline (``vertices`` and ``triangles``), or as a primitive
+(``primitive = "box" | "plane"``), then placed by ``up_axis`` ("z" or "y": a y-up file is
+turned so that its +y becomes world +z; the default by format, `models.DEFAULT_UP_AXIS`),
 ``scale``, ``rotate_deg`` (about x, then y, then z) and ``translate``, or a 4x4 ``matrix``.
 World frame: metres, x east, y north, z up. Mesh paths are relative to the scene file.
 
@@ -16,12 +17,13 @@ import copy
 import datetime as _dt
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InputError, notice, require_range
+from .models import NEUTRAL_REFLECTANCE, ModelPart, default_up_axis, load_model
 from .sun import parse_time, validate_site
 
 KNOWN_KEYS = {
@@ -37,7 +39,7 @@ KNOWN_KEYS = {
                "near_first", "near_distance", "triangle_cull", "overlap"},
     "generate": {"kind", "polygons", "seed", "extent"},
     "material": {"name", "diffuse", "specular", "shininess"},
-    "object": {"name", "mesh", "primitive", "size", "vertices", "triangles", "group", "material",
+    "object": {"name", "mesh", "primitive", "size", "vertices", "triangles", "group", "material", "materials",
                "translate", "rotate_deg", "scale", "matrix", "up_axis", "moving", "path_translate"},
 }
 #: Largest vertex coordinate, metres (a projected national grid's northings reach 1e7 m).
@@ -53,12 +55,15 @@ ARRAYS = {"material", "object"}
 
 @dataclass
 class Material:
-    """Diffuse reflectance (r, g, b in [0, 1]), specular reflectance ks in [0, 1] and Phong exponent."""
+    """Diffuse reflectance (r, g, b in [0, 1], linear), specular reflectance ks in [0, 1] and
+    Phong exponent; texture: index into `Scene.textures` of a colour texture that the diffuse
+    reflectance multiplies (-1: none)."""
 
     name: str
     diffuse: np.ndarray
     specular: float = 0.0
     shininess: float = 50.0
+    texture: int = -1
 
 
 @dataclass
@@ -78,7 +83,8 @@ class SceneObject:
 class Scene:
     """A loaded scene. Geometry in world metres (float64); see the module docstring.
 
-    vertices (V, 3), triangles (T, 3) int64, triangle_object (T,) int32, objects, materials.
+    vertices (V, 3), triangles (T, 3) int64, triangle_object (T,) int32, objects, materials;
+    per vertex also uv and vertex_colour (see `models`), and the colour textures.
     origin: centre of the geometry's bounding box, subtracted before anything goes to float32.
     """
 
@@ -94,6 +100,9 @@ class Scene:
     longitude: float
     elevation: float
     removed_degenerate: int = 0
+    uv: np.ndarray | None = None             # (V, 2) float32 texture coordinates (0 where a part has none)
+    vertex_colour: np.ndarray | None = None  # (V, 3) float32 linear factors of the diffuse reflectance (1: none)
+    textures: list = field(default_factory=list)  # models.TextureImage, indexed by Material.texture
 
     @property
     def bounds(self):
@@ -217,7 +226,7 @@ def object_transform(obj: dict, where: str) -> np.ndarray:
         R = _euler(*vector(obj.get("rotate_deg", [0, 0, 0]), f"{where}.rotate_deg"))
         M[:3, :3] = R @ np.diag(s)
         M[:3, 3] = vector(obj.get("translate", [0, 0, 0]), f"{where}.translate")
-    up = obj.get("up_axis", "z")
+    up = obj.get("up_axis", default_up_axis(str(obj["mesh"])) if isinstance(obj.get("mesh"), str) else "z")
     if up not in ("z", "y"):
         raise InputError(f"{where}.up_axis = {up!r}: expected 'z' or 'y'")
     if up == "y":
@@ -244,60 +253,68 @@ def _primitive(obj, where):
     raise InputError(f"{where}.primitive = {kind!r}: expected 'box' or 'plane'")
 
 
-def mesh_colour(loaded):
-    """The file's own diffuse colour (r, g, b in [0, 1]) when it has one (an MTL's Kd, a glTF
-    base colour, vertex or face colours), else None."""
-    visual = getattr(loaded, "visual", None)
-    if visual is None or getattr(visual, "kind", None) is None:
-        return None
-    material = getattr(visual, "material", None)
-    colour = getattr(material, "main_color", None) if material is not None else getattr(visual, "main_color", None)
-    if colour is None:
-        return None
-    return np.clip(np.asarray(colour, float)[:3] / 255.0, 0.0, 1.0)
-
-
-def load_mesh_file(path: Path, where: str):
-    """(vertices, faces, colour or None) of a mesh file through trimesh; a clear error if it
-    can't be read."""
-    import trimesh
-
-    if not path.is_file():
-        raise InputError(f"{where}.mesh: file not found: {path}")
-    try:
-        loaded = trimesh.load(str(path), force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise InputError(f"{where}.mesh: cannot read {path} ({type(exc).__name__}: {str(exc)[:120]})") from None
-    vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=float)
-    faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64)
-    return vertices, faces, mesh_colour(loaded)
-
-
-def _object_geometry(obj, where, base_dir):
+def _object_parts(obj, where, base_dir) -> list:
+    """The `models.ModelPart`s of an [[object]]: a model file's parts, or one part for a
+    primitive or inline geometry (no file material), each checked for size and indices."""
     sources = [k for k in ("mesh", "primitive", "vertices") if k in obj]
     if len(sources) != 1:
         raise InputError(f"{where}: give exactly one of mesh, primitive or vertices (+ triangles)")
-    colour = None
     if "mesh" in obj:
-        v, f, colour = load_mesh_file((base_dir / str(obj["mesh"])).resolve(), where)
+        if not isinstance(obj["mesh"], str):
+            raise InputError(f"{where}.mesh = {obj['mesh']!r}: expected a file path")
+        parts = load_model((base_dir / obj["mesh"]).resolve(), where)
     elif "primitive" in obj:
-        v, f = _primitive(obj, where)
+        parts = [ModelPart(obj["primitive"] if isinstance(obj["primitive"], str) else "primitive", *_primitive(obj, where))]
     else:
         try:
             v = np.array(obj["vertices"], dtype=float).reshape(-1, 3)
             f = np.array(obj.get("triangles", []), dtype=np.int64).reshape(-1, 3)
         except (TypeError, ValueError):
             raise InputError(f"{where}.vertices/triangles: expected lists of 3-number lists") from None
-    if len(v) == 0 or len(f) == 0:
-        raise InputError(f"{where}: mesh is empty (no vertices or no triangles)")
-    if not np.all(np.isfinite(v)):
-        raise InputError(f"{where}: mesh has NaN or Inf vertex coordinates")
-    if np.abs(v).max() > MAX_COORDINATE_M:
-        raise InputError(f"{where}: a vertex coordinate is {np.abs(v).max():.3g} m from the origin "
-                         f"(at most {MAX_COORDINATE_M:.0e} m before placement)")
-    if f.min() < 0 or f.max() >= len(v):
-        raise InputError(f"{where}: triangle indices out of range [0, {len(v) - 1}]")
-    return v, f, colour
+        parts = [ModelPart("vertices", v, f)]
+    for part in parts:
+        v, f = part.vertices, part.faces
+        if len(v) == 0 or len(f) == 0:
+            raise InputError(f"{where}: mesh is empty (no vertices or no triangles)")
+        if not np.all(np.isfinite(v)):
+            raise InputError(f"{where}: mesh has NaN or Inf vertex coordinates")
+        if np.abs(v).max() > MAX_COORDINATE_M:
+            raise InputError(f"{where}: a vertex coordinate is {np.abs(v).max():.3g} m from the origin "
+                             f"(at most {MAX_COORDINATE_M:.0e} m before placement)")
+        if f.min() < 0 or f.max() >= len(v):
+            raise InputError(f"{where}: triangle indices out of range [0, {len(v) - 1}]")
+    return parts
+
+
+def _part_materials(obj, where, parts, mat_names) -> list:
+    """The scene material name of each part, or None where the file's own material (or the
+    neutral grey) applies: ``materials = {PART = NAME}`` by part name (or the part's
+    material name in the file), then ``material = NAME`` for the rest."""
+    chosen, source = [None] * len(parts), [None] * len(parts)
+    table = obj.get("materials", {})
+    if not isinstance(table, dict):
+        raise InputError(f"{where}.materials = {table!r}: expected a table {{part = material name}}")
+    known = list(dict.fromkeys(n for p in parts for n in (p.name, *p.aliases)))
+    for key, name in table.items():
+        hits = [k for k, p in enumerate(parts) if key in (p.name, *p.aliases)]
+        if not hits:
+            raise InputError(f"{where}.materials.{key}: no such part in the file (parts: {', '.join(known)})")
+        for k in hits:
+            chosen[k], source[k] = name, f"materials.{key}"
+    if "material" in obj:
+        whole = obj["material"]
+        if not isinstance(whole, str) or whole not in mat_names:  # checked even where materials covers every part
+            what = "expected a material name" if not isinstance(whole, str) else f"no such material (known: {', '.join(mat_names)})"
+            raise InputError(f"{where}.material = {whole!r}: {what}")
+        for k in range(len(parts)):
+            if chosen[k] is None:
+                chosen[k], source[k] = obj["material"], "material"
+    for name, key in zip(chosen, source):
+        if name is not None and not isinstance(name, str):
+            raise InputError(f"{where}.{key} = {name!r}: expected a material name")
+        if name is not None and name not in mat_names:
+            raise InputError(f"{where}.{key} = {name!r}: no such material (known: {', '.join(mat_names)})")
+    return chosen
 
 
 def _materials(config, path):
@@ -315,9 +332,6 @@ def _materials(config, path):
             raise InputError(f"{where}.name = {name!r}: duplicate material name")
         names[name] = len(out)
         out.append(Material(name, diffuse, ks, shininess))
-    if not out:
-        out.append(Material("default", np.full(3, 0.5)))
-        names["default"] = 0
     return out, names
 
 
@@ -378,17 +392,39 @@ def build_scene(config: dict, path: Path) -> Scene:
         resolve_transmittance(atmosphere, lat, lon, time.month)
     materials, mat_names = _materials(config, path)
 
-    vertices, triangles, tri_obj, objects = [], [], [], []
+    vertices, triangles, tri_obj, objects, uvs, colours, textures = [], [], [], [], [], [], []
     n_vertices = 0
 
-    def add(name, group, material, v, f, moving=False, path_translate=None):
+    def add(name, group, material, v, f, moving=False, path_translate=None, uv=None, colour=None):
         nonlocal n_vertices
         objects.append(SceneObject(name, tuple(group), material, sum(len(t) for t in triangles), len(f), moving,
                                    n_vertices, len(v), path_translate))
         vertices.append(v)
         triangles.append(f + n_vertices)
         tri_obj.append(np.full(len(f), len(objects) - 1, np.int32))
+        uvs.append(np.zeros((len(v), 2)) if uv is None else uv)
+        colours.append(np.ones((len(v), 3)) if colour is None else colour)
         n_vertices += len(v)
+
+    def builtin_material(name, reflectance):
+        """The index of a material lumiscape adds itself (named in brackets, so that no scene
+        material can be taken for it), made when first used."""
+        if name not in mat_names:
+            mat_names[name] = len(materials)
+            materials.append(Material(name, np.full(3, reflectance)))
+        return mat_names[name]
+
+    def file_material(fm, prefix):
+        """The scene material made of a model file's material (one per file material)."""
+        key = f"{prefix}:{fm.name}"
+        if key not in mat_names:
+            texture = -1
+            if fm.texture is not None:
+                textures.append(fm.texture)
+                texture = len(textures) - 1
+            mat_names[key] = len(materials)
+            materials.append(Material(key, np.asarray(fm.diffuse, float), fm.specular, fm.shininess, texture))
+        return mat_names[key]
 
     if "generate" in config:
         from .landscape import generate_landscape
@@ -411,26 +447,15 @@ def build_scene(config: dict, path: Path) -> Scene:
             add(obj.name, obj.group, base[obj.material], obj.vertices, obj.faces)
 
     base_dir = path.parent
+    grey = []  # objects with parts that have no colour anywhere
     for i, obj in enumerate(config.get("object", [])):
         where = f"{path}: object[{i}]"
-        v, f, colour = _object_geometry(obj, where, base_dir)
+        name = obj.get("name", f"object{i}")
+        if not isinstance(name, str):
+            raise InputError(f"{where}.name = {name!r}: expected a string")
+        parts = _object_parts(obj, where, base_dir)
         M = object_transform(obj, where)
-        v = v @ M[:3, :3].T + M[:3, 3]
-        if not np.all(np.isfinite(v)) or np.abs(v).max() > MAX_COORDINATE_M:
-            raise InputError(f"{where}: placed vertices reach {np.abs(v).max():.3g} m from the origin "
-                             f"(at most {MAX_COORDINATE_M:.0e} m)")
-        if np.linalg.det(M[:3, :3]) < 0:
-            f = f[:, ::-1]
-        if "material" not in obj and colour is not None:
-            # no material named: the mesh file's own colour (an MTL's Kd, say), diffuse only
-            mname = f"{obj.get('name', f'object{i}')}:file"
-            mat_names[mname] = len(materials)
-            materials.append(Material(mname, colour))
-        mname = obj.get("material", mname if "material" not in obj and colour is not None else materials[0].name)
-        if not isinstance(mname, str):
-            raise InputError(f"{where}.material = {mname!r}: expected a material name")
-        if mname not in mat_names:
-            raise InputError(f"{where}.material = {mname!r}: no such material (known: {', '.join(mat_names)})")
+        chosen = _part_materials(obj, where, parts, mat_names)
         group = obj.get("group", "")
         if not isinstance(group, str):
             raise InputError(f"{where}.group = {group!r}: expected a path like 'district/block'")
@@ -445,17 +470,42 @@ def build_scene(config: dict, path: Path) -> Scene:
             if not isinstance(raw, list) or not raw:
                 raise InputError(f"{where}.path_translate: expected a list of [dx, dy, dz], one per camera.path frame")
             offsets = np.array([vector(t, f"{where}.path_translate") for t in raw])
-        name = obj.get("name", f"object{i}")
-        if not isinstance(name, str):
-            raise InputError(f"{where}.name = {name!r}: expected a string")
-        add(name, [g for g in group.split("/") if g], mat_names[mname], v, f, moving, offsets)
+        groups = [g for g in group.split("/") if g] + ([name] if len(parts) > 1 else [])
+        uncoloured = []
+        for part, scene_material in zip(parts, chosen):
+            v = part.vertices @ M[:3, :3].T + M[:3, 3]
+            if not np.all(np.isfinite(v)) or np.abs(v).max() > MAX_COORDINATE_M:
+                raise InputError(f"{where}: placed vertices reach {np.abs(v).max():.3g} m from the origin "
+                                 f"(at most {MAX_COORDINATE_M:.0e} m)")
+            f = part.faces[:, ::-1] if np.linalg.det(M[:3, :3]) < 0 else part.faces
+            colour = part.vertex_colour
+            if scene_material is not None:
+                index = mat_names[scene_material]
+                colour = None  # a scene material replaces the file's colours, vertex colours too
+            elif part.material is not None:
+                index = file_material(part.material, name)
+            elif colour is not None:
+                index = builtin_material("(vertex colours)", 1.0)  # reflectance 1 x the vertex colours
+            else:
+                index = builtin_material("(neutral)", NEUTRAL_REFLECTANCE)
+                uncoloured.append(part.name)
+            uv = part.uv if materials[index].texture >= 0 else None
+            add(f"{name}/{part.name}" if len(parts) > 1 else name, groups, index, v, f, moving, offsets, uv, colour)
+        if uncoloured:
+            grey.append(name if len(parts) == 1 else f"{name} ({len(uncoloured)} of its {len(parts)} parts)")
+    if grey:  # one line for the scene, naming the objects
+        more = f" and {len(grey) - 5} more" if len(grey) > 5 else ""
+        notice(f"{path}: no material in the scene or the file for {', '.join(grey[:5])}{more}: "
+               f"neutral grey reflectance {NEUTRAL_REFLECTANCE} used (give material = NAME)")
 
     if vertices:
         V = np.concatenate(vertices)
         T = np.concatenate(triangles).astype(np.int64)
         O = np.concatenate(tri_obj)
+        UV, C = np.concatenate(uvs).astype(np.float32), np.concatenate(colours).astype(np.float32)
     else:
         V, T, O = np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros(0, np.int32)
+        UV, C = np.zeros((0, 2), np.float32), np.zeros((0, 3), np.float32)
     # Degenerate triangles (zero area, repeated vertices, needles) cover nothing and have no
     # normal: judged by each triangle's own size, so that a far vertex elsewhere changes nothing.
     removed = 0
@@ -479,4 +529,4 @@ def build_scene(config: dict, path: Path) -> Scene:
         for index, obj in enumerate(objects):
             obj.first_triangle, obj.n_triangles = first, int((O == index).sum())
             first += obj.n_triangles
-    return Scene(path, config, V, T, O, objects, materials, time, lat, lon, elev, removed)
+    return Scene(path, config, V, T, O, objects, materials, time, lat, lon, elev, removed, UV, C, textures)

@@ -28,6 +28,7 @@ import numpy as np
 
 from .errors import InputError
 from .gl.shaders import program
+from .models import WRAP_MODES, srgb_to_linear
 
 # Near plane as a fraction of the camera's distance to the nearest triangle: anything nearer
 # than the nearest triangle would be empty space, and float depth loses nothing by a small
@@ -35,15 +36,29 @@ from .gl.shaders import program
 NEAR_FRACTION = 0.5
 # Camera on (or within rounding of) a surface: the near plane still needs a positive distance.
 MIN_NEAR_M = 1e-6
-# G-buffer bytes per pixel: primitive i32, position and normal 4 x f32, ids 2 x i32, f32 depth.
-GBUFFER_BYTES_PER_PIXEL = 4 + 16 + 16 + 8 + 4
+# G-buffer bytes per pixel: primitive i32, position, normal and base colour 4 x f32, ids 2 x
+# i32, texture coordinates 2 x f32, f32 depth.
+GBUFFER_BYTES_PER_PIXEL = 4 + 16 + 16 + 8 + 16 + 8 + 4
+# The G-buffer's colour targets: (components, dtype) of primitive, position, normal, ids,
+# base colour, texture coordinates (the fragment shader's locations 0-5).
+GBUFFER_TARGETS = ((1, "i4"), (4, "f4"), (4, "f4"), (2, "i4"), (4, "f4"), (2, "f4"))
+# Textures: every colour texture of the scene, decoded to linear half floats and resampled
+# to one square side, in one texture array, so that the whole scene is one draw whatever the
+# number of textures (an atlas would need padding against mipmap bleeding and could not
+# repeat a texture across a face). The side is the largest texture's, as a power of two, at
+# most MAX_TEXTURE_SIDE, and smaller where the array would exceed TEXTURE_BUDGET_BYTES.
+MAX_TEXTURE_SIDE = 2048
+TEXTURE_BUDGET_BYTES = 512 << 20
+TEXTURE_DEFINES = {"WRAP_REPEAT": WRAP_MODES.index("repeat"), "WRAP_CLAMP": WRAP_MODES.index("clamp"),
+                   "WRAP_MIRROR": WRAP_MODES.index("mirror"), "NO_TEXTURE": -1}
 
 
 @dataclass
 class VisibleSurfaces:
     """primitive (H, W) int64 triangle index or -1; points (n, 3) world m; normals (n, 3)
     world unit vectors turned toward the camera; pixels (n,) flat pixel index of each point
-    (rows top to bottom); rays (n, 3) unit view directions; depth (n,) distance along the
+    (rows top to bottom); rays (n, 3) unit view directions; albedo (n, 3) the base colour
+    (material factor x vertex colour x texture sampled at the pixel, mipmapped); depth (n,) distance along the
     camera's viewing axis, m (OpenEXR's Z); near_m the near plane used, m; object_index (n,)
     the scene object of each point."""
 
@@ -56,6 +71,7 @@ class VisibleSurfaces:
     depth: np.ndarray | None = None
     near_m: float = 0.0
     object_index: np.ndarray | None = None
+    albedo: np.ndarray | None = None  # (n, 3) linear diffuse reflectance at each point (texture included)
 
 
 def triangle_normals(vertices, triangles) -> np.ndarray:
@@ -82,6 +98,63 @@ def nearest_triangle_distance(vertices_rel, triangles) -> float:
     return float(np.maximum(box_distance[near], np.where(length > 0, plane, 0.0)).min())
 
 
+def texture_side(textures, max_side) -> int:
+    """The common side (texels) of the scene's texture array (see TEXTURE_BUDGET_BYTES)."""
+    if not textures:
+        return 1
+    side = 1
+    while side < min(max(max(t.pixels.shape[:2]) for t in textures), max_side):
+        side *= 2
+    # half floats, four channels, a third more for the mipmaps
+    while side > 1 and len(textures) * side * side * 8 * 4 / 3 > TEXTURE_BUDGET_BYTES:
+        side //= 2
+    return min(side, max_side)
+
+
+def texture_layers(textures, side) -> np.ndarray:
+    """(layers, side, side, 4) float16 linear RGBA of `textures` (`models.TextureImage`),
+    each decoded from sRGB and resampled (in linear values) to side x side; row 0 is the
+    bottom of the image, as GL's t = 0 (trimesh's texture coordinates)."""
+    from PIL import Image
+
+    out = np.empty((max(len(textures), 1), side, side, 4), np.float16)
+    out[0] = 1.0
+    for k, tex in enumerate(textures):
+        linear = srgb_to_linear(tex.pixels[..., :3] / 255.0).astype(np.float32)
+        channels = [linear[..., c] for c in range(3)] + [(tex.pixels[..., 3] / 255.0).astype(np.float32)]
+        if linear.shape[:2] != (side, side):
+            channels = [np.asarray(Image.fromarray(c, mode="F").resize((side, side), Image.Resampling.LANCZOS
+                                   if max(linear.shape[:2]) > side else Image.Resampling.BILINEAR)) for c in channels]
+        out[k] = np.clip(np.stack(channels, axis=-1), 0.0, 1.0)[::-1]
+    return out
+
+
+def material_table(scene) -> np.ndarray:
+    """The fragment shader's Materials buffer: per material, (r, g, b, 0) float32 then
+    (texture layer or -1, wrap s, wrap t, 0) int32, as raw bytes of a (m, 8) int32 array."""
+    m = max(len(scene.materials), 1)
+    table = np.zeros((m, 8), np.int32)
+    factors = table[:, :4].view(np.float32)
+    for k, mat in enumerate(scene.materials):
+        factors[k, :3] = mat.diffuse
+        tex = scene.textures[mat.texture] if mat.texture >= 0 else None
+        table[k, 4] = mat.texture if tex is not None else -1
+        table[k, 5:7] = [WRAP_MODES.index(w) for w in tex.wrap] if tex is not None else 0
+    return table
+
+
+def _texture_array(gl, scene):
+    ctx = gl.ctx
+    limit = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
+    side = texture_side(scene.textures, min(MAX_TEXTURE_SIDE, limit))
+    layers = texture_layers(scene.textures, side)
+    tex = ctx.texture_array((side, side, len(layers)), 4, layers.tobytes(), dtype="f2")
+    tex.build_mipmaps()
+    tex.filter = (ctx.LINEAR_MIPMAP_LINEAR, ctx.LINEAR)
+    tex.repeat_x = tex.repeat_y = True
+    return tex, side
+
+
 def _gbuffer_targets(gl, W, H):
     """The G-buffer's targets, depth and framebuffer; an image the device cannot hold is an
     InputError that says the limit (not a GL error from deep inside)."""
@@ -91,17 +164,17 @@ def _gbuffer_targets(gl, W, H):
         raise InputError(f"image {W} x {H}: beyond the GL device's limit of {limit} pixels a side ({gl.backend})")
     made = []
     try:
-        for comps, dtype in ((1, "i4"), (4, "f4"), (4, "f4"), (2, "i4")):
+        for comps, dtype in GBUFFER_TARGETS:
             made.append(ctx.texture((W, H), comps, dtype=dtype))
         made.append(gl.float_depth_renderbuffer((W, H)))
-        fbo = ctx.framebuffer(color_attachments=made[:4], depth_attachment=made[4])
+        fbo = ctx.framebuffer(color_attachments=made[:-1], depth_attachment=made[-1])
     except Exception as exc:  # moderngl raises plain Errors for a framebuffer the device cannot make
         for obj in made:
             obj.release()
         mib = W * H * GBUFFER_BYTES_PER_PIXEL / 2 ** 20
         raise InputError(f"image {W} x {H}: the GL device cannot make its {mib:,.0f} MiB G-buffer "
                          f"({' '.join(str(exc).split())}); use a smaller --width/--height") from None
-    return made[:4], made[4], fbo
+    return made[:-1], made[-1], fbo
 
 
 def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
@@ -113,24 +186,33 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
     near = 0.0
     if scene.n_polygons:
         near = max(NEAR_FRACTION * nearest_triangle_distance(rel, scene.triangles), MIN_NEAR_M)
-        prog = program(ctx, "visible")
+        prog = program(ctx, "visible", TEXTURE_DEFINES)
         # moderngl writes a numpy matrix row by row; GLSL reads it column by column: transpose.
         prog["view_projection"].write(np.ascontiguousarray(camera.reversed_z_projection(near).T, dtype="f4").tobytes())
         vbo = ctx.buffer(np.ascontiguousarray(rel, dtype="f4").tobytes())
+        uv_vbo = ctx.buffer(np.ascontiguousarray(_per_vertex(scene.uv, len(rel), 0.0, 2), dtype="f4").tobytes())
+        colour_vbo = ctx.buffer(np.ascontiguousarray(_per_vertex(scene.vertex_colour, len(rel), 1.0, 3), dtype="f4").tobytes())
         ibo = ctx.buffer(np.ascontiguousarray(scene.triangles, dtype="u4").tobytes())
         tri_n = np.zeros((scene.n_polygons, 4), "f4")
         tri_n[:, :3] = triangle_normals(scene.vertices, scene.triangles)
         ids = np.stack([scene.triangle_material, scene.triangle_object], 1).astype("i4")
         normals_ssbo, ids_ssbo = ctx.buffer(tri_n.tobytes()), ctx.buffer(ids.tobytes())
+        materials_ssbo = ctx.buffer(material_table(scene).tobytes())
         normals_ssbo.bind_to_storage_buffer(0)
         ids_ssbo.bind_to_storage_buffer(1)
-        vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position")], index_buffer=ibo, index_element_size=4)
+        materials_ssbo.bind_to_storage_buffer(2)
+        textures, side = _texture_array(gl, scene)
+        textures.use(0)
+        prog["base_colour_textures"].value = 0
+        prog["texel_half"].value = (0.5 / side, 0.5 / side)
+        vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position"), (uv_vbo, "2f", "in_uv"),
+                                      (colour_vbo, "3f", "in_colour")], index_buffer=ibo, index_element_size=4)
         targets, depth, fbo = _gbuffer_targets(gl, W, H)
         try:
             fbo.use()
             fbo.viewport = (0, 0, W, H)
             fbo.clear(depth=0.0)
-            for tex, comps, dtype in zip(targets, (1, 4, 4, 2), ("i4", "f4", "f4", "i4")):
+            for tex, (comps, dtype) in zip(targets, GBUFFER_TARGETS):
                 tex.write(np.zeros((H, W, comps), dtype=dtype).tobytes())
             gl.clip_depth_zero_to_one(True)
             ctx.enable(ctx.DEPTH_TEST)
@@ -150,11 +232,13 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
         prim = read(0, 1, "i4")[..., 0].astype(np.int64) - 1
         ids_img = read(3, 2, "i4")
         gbuffer = {"position": read(1, 4, "f4")[..., :3], "normal": read(2, 4, "f4")[..., :3],
-                   "material": ids_img[..., 0], "object": ids_img[..., 1], "primitive": prim}
-        for obj in [vao, vbo, ibo, fbo, depth, normals_ssbo, ids_ssbo] + targets:  # (prog: shared, cached)
+                   "material": ids_img[..., 0], "object": ids_img[..., 1], "primitive": prim,
+                   "albedo": read(4, 4, "f4")[..., :3], "uv": read(5, 2, "f4")}
+        for obj in [vao, vbo, uv_vbo, colour_vbo, ibo, fbo, depth, normals_ssbo, ids_ssbo, materials_ssbo,
+                    textures] + targets:  # (prog: shared, cached)
             obj.release()
     else:
-        gbuffer = {"primitive": prim}
+        gbuffer = {"primitive": prim, "albedo": np.zeros((H, W, 3), np.float32)}
     rays = camera.pixel_rays().reshape(-1, 3)
     pixels = np.nonzero(prim.ravel() >= 0)[0]
     tri = prim.ravel()[pixels]
@@ -167,4 +251,12 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
     points = camera.position + t[:, None] * d
     n = np.where((denom > 0)[:, None], -n, n)
     axis_depth = t * (d @ camera.basis()[2])
-    return VisibleSurfaces(prim, pixels, points, n, d, gbuffer, axis_depth, near, scene.triangle_object[tri])
+    albedo = gbuffer["albedo"].reshape(-1, 3)[pixels].astype(float)
+    return VisibleSurfaces(prim, pixels, points, n, d, gbuffer, axis_depth, near, scene.triangle_object[tri], albedo)
+
+
+def _per_vertex(values, n, fill, width):
+    """(n, width) per-vertex values, `fill` where the scene has none (built without them)."""
+    if values is None or len(values) != n:
+        return np.full((n, width), fill)
+    return values

@@ -230,7 +230,8 @@ def test_degeneracy_is_relative_to_each_triangle(capsys):
     scene = build_scene(cfg, Path("/tmp/d.toml"))
     assert scene.n_polygons == 2 and scene.removed_degenerate == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "2 degenerate triangles dropped" in err and "bad (2)" in err
+    dropped = [line for line in err.splitlines() if "degenerate" in line]
+    assert len(dropped) == 1 and "2 degenerate triangles dropped" in err and "bad (2)" in err
     cfg["object"] = cfg["object"][2:]
     scene = build_scene(cfg, Path("/tmp/d.toml"))
     assert scene.n_polygons == 0 and "no geometry left" in capsys.readouterr().err
@@ -298,7 +299,7 @@ def test_messages_name_file_key_value_and_source(tmp_path, capsys):
 @pytest.mark.gl
 def test_framebuffer_beyond_the_device_says_the_limit(tmp_path, capsys):
     p = tmp_path / "s.toml"
-    p.write_text(HEAD + "[[object]]\nprimitive = 'box'\nsize = [1, 1, 1]\n")
+    p.write_text(HEAD + "[[material]]\nname = 'm'\n[[object]]\nprimitive = 'box'\nsize = [1, 1, 1]\nmaterial = 'm'\n")
     assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--width", "16384", "--height", "16384"]) == 2
     line = _one_line(capsys.readouterr().err)
     assert "16384 x 16384" in line and ("limit" in line or "cannot make" in line)

@@ -49,7 +49,8 @@ def test_render_default_scene_exr_and_stats(tmp_path, gl_backend):
     names = list(img.spec().channelnames)
     assert names[:3] == ["R", "G", "B"]  # EXR keeps other channels in alphabetical order
     assert sorted(names[3:]) == sorted(["E_sky", "E_sun", "sun_fraction", "illuminance_lux", "Z", "A", "object_id",
-                                        "P.X", "P.Y", "P.Z", "N.X", "N.Y", "N.Z"])
+                                        "P.X", "P.Y", "P.Z", "N.X", "N.Y", "N.Z",
+                                        "albedo.R", "albedo.G", "albedo.B"])
     px = img.get_pixels(oiio.FLOAT)
     assert np.all(np.isfinite(px)) and px[..., :3].min() >= 0
     f = px[..., names.index("sun_fraction")]

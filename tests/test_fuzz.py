@@ -31,6 +31,7 @@ VALID = {
     "generate": {"kind": "landscape", "polygons": 300, "seed": 1, "extent": 50.0},
     "material": {"name": "stone", "diffuse": [0.5, 0.5, 0.5], "specular": 0.1, "shininess": 20.0},
     "object": {"name": "b", "primitive": "box", "size": [1.0, 1.0, 1.0], "group": "a/b", "material": "stone",
+               "materials": {"box": "stone"},
                "translate": [0.0, 0.0, 0.5], "rotate_deg": [0.0, 0.0, 10.0], "scale": 1.0, "up_axis": "z", "moving": False},
 }
 #: Keys whose wrong values need a context the generic fuzz does not build (checked elsewhere):

@@ -19,7 +19,9 @@ def test_mesh_formats_and_placement(tmp_path, ext):
     scene = build_scene(cfg, tmp_path / "s.toml")
     assert scene.n_polygons == 12
     lo, hi = scene.bounds
-    assert lo == pytest.approx([9, -2, -3]) and hi == pytest.approx([11, 2, 3])
+    # glTF is y-up by its specification: the file's y (2 m) becomes the world's z
+    half = [1, 3, 2] if ext == "glb" else [1, 2, 3]
+    assert lo == pytest.approx(np.array([10, 0, 0]) - half) and hi == pytest.approx(np.array([10, 0, 0]) + half)
     assert scene.objects[0].group == ("d", "b")
 
 

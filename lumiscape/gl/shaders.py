@@ -45,10 +45,23 @@ def _cached(ctx, key, make):
     return programs[key]
 
 
-def program(ctx, name: str):
-    """``NAME.vert`` + ``NAME.frag`` as a moderngl program, compiled once per context."""
-    return _cached(ctx, ("program", name), lambda: ctx.program(
-        vertex_shader=shader_source(f"{name}.vert"), fragment_shader=shader_source(f"{name}.frag")))
+def with_defines(source: str, defines: dict | None) -> str:
+    """`source` with ``#define NAME VALUE`` lines after its ``#version`` line: constants that
+    Python and GLSL share have their one source in Python."""
+    if not defines:
+        return source
+    head, _, rest = source.partition("\n")
+    lines = "".join(f"#define {k} {v}\n" for k, v in sorted(defines.items()))
+    return f"{head}\n{lines}#line 2\n{rest}"
+
+
+def program(ctx, name: str, defines: dict | None = None):
+    """``NAME.vert`` + ``NAME.frag`` as a moderngl program, compiled once per context (and
+    set of `defines`, see `with_defines`)."""
+    key = ("program", name, tuple(sorted((defines or {}).items())))
+    return _cached(ctx, key, lambda: ctx.program(
+        vertex_shader=with_defines(shader_source(f"{name}.vert"), defines),
+        fragment_shader=with_defines(shader_source(f"{name}.frag"), defines)))
 
 
 def compute(ctx, name: str):
