@@ -254,9 +254,9 @@ def _receiver_args(p):
 
 def cmd_irradiance(args):
     from .gl import create_context
-    from .receivers import inside_solids
-    from .output import write_csv
-    from .pipeline import Timings, light_points, moment_illumination
+    from .output import write_csv_chunks
+    from .pipeline import Timings, moment_illumination
+    from .receivers import add_counts, light_receivers
 
     _check_writable(args.output, (".csv",) if args.output else None)
     _check_writable(args.stats, (".json",))
@@ -270,22 +270,27 @@ def cmd_irradiance(args):
     with timings("sky_distribution"):
         illum = moment_illumination(scene, box)
     gl = create_context(args.gl)
-    candidates = _candidates(scene, illum, options, points, normals, timings)
-    lit = light_points(gl, scene, illum, points, normals, options, timings, quiet=args.quiet, candidates=candidates)
-    E_sky, E_sun = lit.E_sky.sum(1), lit.E_sun.sum(1)
-    inside = inside_solids(scene, points, (E_sky == 0) & (lit.sun_fraction == 0))
     header = ["x", "y", "z", "nx", "ny", "nz", "E_sky", "E_sun", "sun_fraction", "E_total", "lux", "inside"]
-    write_csv(args.output, header, [points, normals, E_sky, E_sun, lit.sun_fraction, E_sky + E_sun, lit.lux, inside],
-              stream=sys.stdout)
+    lux = np.zeros(len(points)) if args.map else None
+    inside = np.zeros(len(points), bool) if args.map else None
+    counts = {}
+
+    def rows():
+        # chunk by chunk: only one chunk's candidate lists and results are held at a time
+        for c in light_receivers(gl, scene, illum, points, normals, options, timings, quiet=args.quiet):
+            add_counts(counts, {**c.counts, "inside_receivers": int(c.inside.sum())})
+            if lux is not None:
+                lux[c.rows], inside[c.rows] = c.lux, c.inside
+            yield [points[c.rows], normals[c.rows], c.E_sky, c.E_sun, c.sun_fraction, c.E_sky + c.E_sun, c.lux, c.inside]
+
+    write_csv_chunks(args.output, header, rows(), stream=sys.stdout)
     if args.map:
         from .maps import write_map
 
-        write_map(args.map, lit.lux, grid.shape, inside=inside)
+        write_map(args.map, lux, grid.shape, inside=inside)
     timings["total"] = time.perf_counter() - t0
     if args.stats:
-        counts = dict(lit.counts)
-        counts["inside_receivers"] = int(inside.sum())
-        effects = counts.pop("effects")
+        effects = counts.pop("effects", {})
         _write_json(args.stats, {"timings": dict(timings), "counts": counts, "effects": effects, "method": options.method})
     gl.release()
     return 0

@@ -218,6 +218,23 @@ def write_render(path, radiance, layers: dict, white_radiance, exposure=1.0, att
         write_image(path, display_image(radiance, white_radiance, exposure), ["R", "G", "B"], oiio.UINT8, text)
 
 
+def write_csv_chunks(path, header, chunks, stream=None):
+    """CSV with a header row from an iterable of column lists (one per chunk of rows), written
+    as the chunks come: to `path` atomically (the real name appears only once every chunk is
+    written), or to `stream` when path is None. Numbers as in `write_csv`."""
+    def write(fh):
+        fh.write(",".join(header) + "\n")
+        for columns in chunks:
+            np.savetxt(fh, np.column_stack(columns), fmt="%.10g", delimiter=",")
+
+    if path is None:
+        write(stream)
+        return
+    with atomic_path(path) as tmp:
+        with open(tmp, "w") as fh:
+            write(fh)
+
+
 def write_csv(path, header, columns, stream=None):
     """CSV with a header row; to `path` atomically, or to `stream` when path is None."""
     rows = np.column_stack(columns)

@@ -1,4 +1,5 @@
-"""Receivers that lie inside solids (issue: hardening).
+"""Receivers: irradiance at many points in chunks (`light_receivers`), and receivers that lie
+inside solids (issue: hardening).
 
 A receiver placed inside a building (a grid laid over a town puts many there) gets no light,
 and would count as 0 lx and as full shade hours, which makes a shadow-hours map wrong. The rule:
@@ -14,6 +15,9 @@ meets the deck's underside from the front and stays a receiver; a mesh with flip
 is not recognised (its receivers count as shade, as before). Frame: world, metres.
 """
 from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -78,3 +82,74 @@ def inside_solids(scene, points, enclosed_by_gl) -> np.ndarray:
     if len(candidates):
         out[candidates] = behind_every_axis_surface(scene.vertices, scene.triangles, points[candidates])
     return out
+
+
+#: Receivers lit together: bounds the memory of the candidate structures and of the results
+#: of one chunk (a million receivers run as 20 chunks; the culling index is shared).
+RECEIVER_CHUNK = 50_000
+#: The occlusion framebuffer's side for receivers unless render.framebuffer_size says: the
+#: renderer's 4096 holds many small batches' tiles that receivers do not fill, and Mesa's
+#: binning memory grows with its area. Measured on 10,000 ground receivers of the default
+#: scene (llvmpipe, 2 cores): 4096: 21.4 s, 1.71 GB peak; 2048: 18.0 s, 1.13 GB; 1024: 16.1 s,
+#: 0.61 GB. (The tiles' places in the framebuffer move some edge pixels' coverage: 79 of the
+#: 10,000 E_sky values differ, by a median 0.1%.)
+RECEIVER_FRAMEBUFFER_SIZE = 1024
+
+
+@dataclass
+class ReceiverChunk:
+    """The results of one chunk of receivers: rows (a slice of the receivers), E_sky, E_sun
+    (n,) broadband W/m^2, sun_fraction (n,), lux (n,), inside (n,) bool, counts."""
+
+    rows: slice
+    E_sky: np.ndarray
+    E_sun: np.ndarray
+    sun_fraction: np.ndarray
+    lux: np.ndarray
+    inside: np.ndarray
+    counts: dict
+
+
+def light_receivers(gl, scene, illum, points, normals, options, timings, quiet=True, chunk=RECEIVER_CHUNK):
+    """Irradiance at receivers (n, 3) world m with unit normals, chunk by chunk (a generator
+    of `ReceiverChunk`s in order): the culling index is built once, each chunk gets its own
+    candidate lists, passes and inside test, and only its results are kept. One progress bar
+    on stderr follows the skylight passes over all receivers."""
+    from .culling import CandidateSelector, CullingIndex
+    from .pipeline import Progress, light_points
+
+    points, normals = np.asarray(points, float), np.asarray(normals, float)
+    if options.framebuffer_size is None:
+        options = dataclasses.replace(options, framebuffer_size=RECEIVER_FRAMEBUFFER_SIZE)
+    bar = Progress(len(points), "receivers", quiet)
+    index = None
+    for start in range(0, len(points), chunk):
+        rows = slice(start, min(start + chunk, len(points)))
+        candidates = None
+        if options.method == "proposed" and scene.n_polygons:
+            with timings("candidate_limitation"):
+                index = index or CullingIndex(scene, illum.box, options)
+                candidates = CandidateSelector(scene, illum.box, options, points[rows], normals[rows], None, index=index)
+            candidates.booked = candidates.seconds
+        reported = [0]
+
+        def advance(n):
+            reported[0] += n
+            bar(n)
+
+        lit = light_points(gl, scene, illum, points[rows], normals[rows], options, timings, candidates=candidates,
+                           progress=advance)
+        bar(rows.stop - rows.start - reported[0])  # chunks without skylight passes
+        E_sky, E_sun = lit.E_sky.sum(1), lit.E_sun.sum(1)
+        inside = inside_solids(scene, points[rows], (E_sky == 0) & (lit.sun_fraction == 0))
+        yield ReceiverChunk(rows, E_sky, E_sun, lit.sun_fraction, lit.lux, inside, lit.counts)
+
+
+def add_counts(total: dict, counts: dict) -> dict:
+    """Chunk counts added up (numbers summed; "points" too; other values kept from the last)."""
+    for key, value in counts.items():
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and key != "polygons":
+            total[key] = total.get(key, 0) + value
+        else:
+            total[key] = value
+    return total

@@ -60,3 +60,29 @@ def test_irradiance_marks_inside_receivers_and_greys_them_on_the_map(tmp_path):
     img = oiio.ImageInput.open(str(png)).read_image("uint8")
     grey = (np.abs(img.astype(int) - 158) <= 1).all(axis=2)
     assert grey.sum() > 0
+
+
+@pytest.mark.gl
+def test_receivers_in_chunks_match_one_chunk(gl, tmp_path):
+    """`light_receivers` in chunks of 37 gives the rows in order and the values of one chunk
+    (the tiles' places in the framebuffer move at most a few edge pixels' coverage), and the
+    same inside flags."""
+    from lumiscape.pipeline import Timings, moment_illumination, options_from_config
+    from lumiscape.receivers import light_receivers
+    from lumiscape.scene import load_scene
+
+    scene = load_scene(write_scene(tmp_path, objects=BUILDING, atmosphere='model = "single-scattering"', lat=35.0))
+    box, options = options_from_config({"N1": 5, "Nc": 1, "N2": 3, "N3": 3})
+    x, y = np.meshgrid(np.linspace(-12, 40, 15), np.linspace(-12, 12, 10))
+    points = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.05)])
+    normals = np.tile([0.0, 0.0, 1.0], (len(points), 1))
+    illum = moment_illumination(scene, box)
+    whole = list(light_receivers(gl, scene, illum, points, normals, options, Timings(), chunk=10 ** 6))
+    parts = list(light_receivers(gl, scene, illum, points, normals, options, Timings(), chunk=37))
+    assert len(whole) == 1 and len(parts) == 5
+    assert [p.rows.start for p in parts] == [0, 37, 74, 111, 148] and parts[-1].rows.stop == len(points)
+    joined = {k: np.concatenate([getattr(p, k) for p in parts]) for k in ("E_sky", "E_sun", "sun_fraction", "inside")}
+    assert np.array_equal(joined["inside"], whole[0].inside) and whole[0].inside.sum() >= 4
+    assert np.array_equal(joined["sun_fraction"], whole[0].sun_fraction)
+    rel = np.abs(joined["E_sky"] - whole[0].E_sky) / np.maximum(whole[0].E_sky, 1.0)
+    assert np.mean(rel > 0) < 0.05 and rel.max() < 0.05
