@@ -20,14 +20,14 @@ import time
 import numpy as np
 
 from _common import RESULTS, ROOT, image_parser, markdown, save
-from lumiscape.camera import Camera
-from lumiscape.gl import create_context
-from lumiscape.occlusion import lift_offset
+from lumiscape.scene.camera import Camera
+from lumiscape.gpu import create_context
+from lumiscape.gpu.occlusion import lift_offset
 from lumiscape.output import display_image
-from lumiscape.pipeline import QUALITY_PRESETS, Timings, light_points, moment_illumination, options_from_config, render
+from lumiscape.render.pipeline import QUALITY_PRESETS, Timings, light_points, moment_illumination, options_from_config, render
 from lumiscape.reference import RayCaster, first_hits, sky_reference, sun_reference
-from lumiscape.scene import load_scene
-from lumiscape.visible import extract_visible_surfaces
+from lumiscape.scene.loader import load_scene
+from lumiscape.render.visible import extract_visible_surfaces
 
 SETTINGS = [
     ("point_stride=2", {"point_stride": 2}), ("point_stride=3", {"point_stride": 3}),

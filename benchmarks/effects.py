@@ -9,11 +9,11 @@ import dataclasses
 import numpy as np
 
 from _common import ROOT, image_parser, markdown, save
-from lumiscape.camera import Camera
-from lumiscape.gl import create_context
+from lumiscape.scene.camera import Camera
+from lumiscape.gpu import create_context
 from lumiscape.output import display_image
-from lumiscape.pipeline import options_from_config, render
-from lumiscape.scene import load_scene
+from lumiscape.render.pipeline import options_from_config, render
+from lumiscape.scene.loader import load_scene
 
 
 def timed(gl, scene, cam, render_cfg):

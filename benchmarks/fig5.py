@@ -10,10 +10,10 @@ to benchmarks/results/.
 import numpy as np
 
 from _common import RESULTS, ROOT, image_parser, markdown, save
-from lumiscape.camera import Camera
-from lumiscape.gl import create_context
-from lumiscape.pipeline import options_from_config, render
-from lumiscape.scene import load_scene
+from lumiscape.scene.camera import Camera
+from lumiscape.gpu import create_context
+from lumiscape.render.pipeline import options_from_config, render
+from lumiscape.scene.loader import load_scene
 
 COUNTS = (1000, 3000, 10000, 27403, 100000, 250000)
 

@@ -16,10 +16,10 @@ from _common import ROOT, markdown, save
 CHILD = r"""
 import json, resource, sys, time
 sys.path.insert(0, {root!r})
-from lumiscape.camera import Camera
-from lumiscape.gl import create_context
-from lumiscape.pipeline import options_from_config, render
-from lumiscape.scene import load_scene
+from lumiscape.scene.camera import Camera
+from lumiscape.gpu import create_context
+from lumiscape.render.pipeline import options_from_config, render
+from lumiscape.scene.loader import load_scene
 scene = load_scene({scene!r}, ["generate.polygons={n}"])
 box, options = options_from_config({{**scene.section("render"), "supersample": 1}})
 cam = Camera.from_config(scene.section("camera"), {w}, {h})

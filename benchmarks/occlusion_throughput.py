@@ -12,18 +12,18 @@ import time
 import numpy as np
 
 from _common import ROOT, image_parser, markdown, save
-from lumiscape.camera import Camera
-from lumiscape.gl import create_context
-from lumiscape.pipeline import TIMING_ROWS, options_from_config, render
-from lumiscape.scene import load_scene
-from lumiscape.visible import extract_visible_surfaces
+from lumiscape.scene.camera import Camera
+from lumiscape.gpu import create_context
+from lumiscape.render.pipeline import TIMING_ROWS, options_from_config, render
+from lumiscape.scene.loader import load_scene
+from lumiscape.render.visible import extract_visible_surfaces
 
 
 def bare_draw(gl, scene, illum, points, normals):
     """The same tiles as the pipeline's skylight pass (same records, shader and framebuffer),
     drawn by one plain instanced draw of every triangle, read back once: no indirect commands,
     no coverage bookkeeping, no Python per batch."""
-    from lumiscape.occlusion import OcclusionRenderer, lift_offset
+    from lumiscape.gpu.occlusion import OcclusionRenderer, lift_offset
 
     box = illum.box
     lift = lift_offset(scene.radius)

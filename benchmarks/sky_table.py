@@ -10,10 +10,10 @@ import time
 import numpy as np
 
 from _common import markdown, save
-from lumiscape.atmosphere import AtmosphereParameters, OpticalDepthTable, SingleScatteringSky
-from lumiscape.lighting import build_illumination
-from lumiscape.parallelepiped import BoxSettings
-from lumiscape.sun import solar_position
+from lumiscape.sky.atmosphere import AtmosphereParameters, OpticalDepthTable, SingleScatteringSky
+from lumiscape.box.lighting import build_illumination
+from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.sky.sun import solar_position
 
 
 def main():

@@ -17,14 +17,14 @@ import time
 import numpy as np
 
 from _common import ROOT, markdown, save
-from lumiscape.atmosphere import optical_depth_table
-from lumiscape.camera import Camera
-from lumiscape.gl import create_context
-from lumiscape.occlusion import OcclusionRenderer, lift_offset
+from lumiscape.sky.atmosphere import optical_depth_table
+from lumiscape.scene.camera import Camera
+from lumiscape.gpu import create_context
+from lumiscape.gpu.occlusion import OcclusionRenderer, lift_offset
 from lumiscape.output import display_image
-from lumiscape.pipeline import TIMING_ROWS, options_from_config, render
-from lumiscape.scene import load_scene
-from lumiscape.visible import extract_visible_surfaces
+from lumiscape.render.pipeline import TIMING_ROWS, options_from_config, render
+from lumiscape.scene.loader import load_scene
+from lumiscape.render.visible import extract_visible_surfaces
 
 PAPER = {  # Table 1, seconds: (conventional, proposed)
     "sky_distribution": (3.9, 3.5), "visible_surfaces": (3.4, 4.8), "candidate_limitation": (None, 69.6),
@@ -163,7 +163,7 @@ def main():
         for k, t in targets) + "."
     if not args.no_embree:
         vis = extract_visible_surfaces(gl, scene, camera)
-        from lumiscape.pipeline import moment_illumination
+        from lumiscape.render.pipeline import moment_illumination
 
         box, _ = options_from_config({**scene.section("render"), "supersample": 1}, "proposed")
         illum = moment_illumination(scene, box)

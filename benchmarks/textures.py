@@ -18,11 +18,11 @@ import numpy as np
 from _common import ROOT, image_parser, markdown, save
 
 sys.path.insert(0, str(ROOT / "tests"))
-from lumiscape.camera import Camera  # noqa: E402
-from lumiscape.gl import create_context  # noqa: E402
-from lumiscape.models import TextureImage  # noqa: E402
-from lumiscape.pipeline import options_from_config, render  # noqa: E402
-from lumiscape.scene import load_scene  # noqa: E402
+from lumiscape.scene.camera import Camera  # noqa: E402
+from lumiscape.gpu import create_context  # noqa: E402
+from lumiscape.scene.models import TextureImage  # noqa: E402
+from lumiscape.render.pipeline import options_from_config, render  # noqa: E402
+from lumiscape.scene.loader import load_scene  # noqa: E402
 from model_files import brick_pixels  # noqa: E402
 
 

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .gl.context import BACKENDS
+from lumiscape.errors import InputError
+from lumiscape.gpu.context import BACKENDS
 
 PROG = "lumiscape"
 CLI_SITE_NAMES = ("--lat", "--lon", "--elevation")
@@ -107,10 +107,10 @@ def build_parser():
 
 
 def _load(args):
-    from .pipeline import options_from_config
-    from .scene import blame_source, load_scene
+    from lumiscape.render.pipeline import options_from_config
+    from lumiscape.scene.loader import blame_source, load_scene
 
-    from .pipeline import QUALITY_PRESETS
+    from lumiscape.render.pipeline import QUALITY_PRESETS
 
     preset = QUALITY_PRESETS[args.quality] if args.quality else None
     scene = load_scene(args.scene, args.overrides, preset)
@@ -120,24 +120,24 @@ def _load(args):
 
 
 def _check_writable(path, formats):
-    from .output import check_output_path
+    from lumiscape.output import check_output_path
 
     return None if path is None else check_output_path(path, formats)
 
 
 def _write_json(path, data):
-    from .output import atomic_path
+    from lumiscape.output import atomic_path
 
     with atomic_path(path) as tmp:
         Path(tmp).write_text(json.dumps(data, indent=2, default=float) + "\n")
 
 
 def cmd_render(args):
-    from .camera import Camera
-    from .gl import create_context
-    from .output import image_attributes, write_render
-    from .pipeline import path_cameras, render
-    from .scene import blame_source
+    from lumiscape.scene.camera import Camera
+    from lumiscape.gpu import create_context
+    from lumiscape.output import image_attributes, write_render
+    from lumiscape.render.pipeline import path_cameras, render
+    from lumiscape.scene.loader import blame_source
 
     out = _check_writable(args.output, (".png", ".exr"))
     _check_writable(args.stats, (".json",))
@@ -166,9 +166,9 @@ def cmd_render(args):
 
 def _render_frames(args, out, scene, box, options, cameras):
     """A camera path: OUT_0000.png, OUT_0001.png, ... and per-frame stats."""
-    from .gl import create_context
-    from .output import image_attributes, write_render
-    from .pipeline import render_path
+    from lumiscape.gpu import create_context
+    from lumiscape.output import image_attributes, write_render
+    from lumiscape.render.pipeline import render_path
 
     gl = create_context(args.gl)
     frames = []
@@ -239,7 +239,7 @@ def unit_vector(v):
 def _receivers(args):
     """(points, normals, grid or None) from ``--grid`` or ``--points``."""
     if args.grid is not None:
-        from .maps import parse_grid
+        from lumiscape.studies.maps import parse_grid
 
         grid = parse_grid(args.grid)
         return grid.points, grid.normals, grid
@@ -253,10 +253,10 @@ def _receiver_args(p):
 
 
 def cmd_irradiance(args):
-    from .gl import create_context
-    from .output import write_csv_chunks
-    from .pipeline import Timings, moment_illumination
-    from .receivers import add_counts, light_receivers
+    from lumiscape.gpu import create_context
+    from lumiscape.output import write_csv_chunks
+    from lumiscape.render.pipeline import Timings, moment_illumination
+    from lumiscape.render.receivers import add_counts, light_receivers
 
     _check_writable(args.output, (".csv",) if args.output else None)
     _check_writable(args.stats, (".json",))
@@ -285,7 +285,7 @@ def cmd_irradiance(args):
 
     write_csv_chunks(args.output, header, rows(), stream=sys.stdout)
     if args.map:
-        from .maps import write_map
+        from lumiscape.studies.maps import write_map
 
         write_map(args.map, lux, grid.shape, inside=inside)
     timings["total"] = time.perf_counter() - t0
@@ -299,14 +299,14 @@ def cmd_irradiance(args):
 def _candidates(scene, illum, options, points, normals, timings):
     if options.method != "proposed" or scene.n_polygons == 0:
         return None
-    from .culling import CandidateSelector
+    from lumiscape.culling.candidates import CandidateSelector
 
     with timings("candidate_limitation"):
         return CandidateSelector(scene, illum.box, options, points, normals, None)
 
 
 def cmd_sun(args):
-    from .sun import parse_time, solar_position, validate_site
+    from lumiscape.sky.sun import parse_time, solar_position, validate_site
 
     validate_site(args.lat, args.lon, args.elevation, CLI_SITE_NAMES)
     sun = solar_position(args.lat, args.lon, parse_time(args.time, args.timezone), args.elevation)
@@ -322,10 +322,10 @@ def cmd_sun(args):
 
 def sky_report(latitude, longitude, time_text, elevation=0.0, P=None, timezone=None):
     """The `lumiscape sky` numbers as a dict (SPEC §9)."""
-    from .lighting import build_illumination
-    from .parallelepiped import BoxSettings
-    from .seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
-    from .sun import parse_time, solar_position
+    from lumiscape.box.lighting import build_illumination
+    from lumiscape.box.parallelepiped import BoxSettings
+    from lumiscape.sky.seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
+    from lumiscape.sky.sun import parse_time, solar_position
 
     moment = parse_time(time_text, timezone)
     sun = solar_position(latitude, longitude, moment, elevation)
@@ -352,7 +352,7 @@ def sky_report(latitude, longitude, time_text, elevation=0.0, P=None, timezone=N
 
 
 def cmd_sky(args):
-    from .sun import validate_site
+    from lumiscape.sky.sun import validate_site
 
     validate_site(args.lat, args.lon, args.elevation, CLI_SITE_NAMES)
     data = sky_report(args.lat, args.lon, args.time, args.elevation, args.P, args.timezone)
@@ -373,7 +373,7 @@ def cmd_sky(args):
 
 
 def cmd_info(args):
-    from .gl import create_context
+    from lumiscape.gpu import create_context
 
     gl = create_context(args.gl)
     for k, v in gl.info().items():
@@ -385,10 +385,10 @@ def cmd_info(args):
 def cmd_season(args):
     import datetime as dt
 
-    from .camera import Camera
-    from .gl import create_context
-    from .output import atomic_path, write_image, write_render
-    from .seasons import colour_table, sample_points, season_frames, sheet
+    from lumiscape.scene.camera import Camera
+    from lumiscape.gpu import create_context
+    from lumiscape.output import atomic_path, write_image, write_render
+    from lumiscape.studies.seasons import colour_table, sample_points, season_frames, sheet
 
     folder = Path(args.output)
     if folder.exists() and not folder.is_dir():
@@ -432,10 +432,10 @@ def cmd_season(args):
 def cmd_study(args):
     import datetime as dt
 
-    from .output import write_csv
-    from .receivers import inside_solids
-    from .study import MAX_STEPS, Study, StudyFailed, StudyWindow, parse_clock, parse_step, scheduler_address
-    from .sun import clock_name
+    from lumiscape.output import write_csv
+    from lumiscape.render.receivers import inside_solids
+    from lumiscape.studies.study import MAX_STEPS, Study, StudyFailed, StudyWindow, parse_clock, parse_step, scheduler_address
+    from lumiscape.sky.sun import clock_name
 
     out = _check_writable(args.output, (".csv",))
     _check_writable(args.stats, (".json",))
@@ -489,7 +489,7 @@ def cmd_study(args):
     header, columns = result.columns()
     write_csv(out, header + ["inside"], columns + [inside])
     if args.maps:
-        from .maps import write_map
+        from lumiscape.studies.maps import write_map
 
         folder = Path(args.maps)
         folder.mkdir(parents=True, exist_ok=True)
@@ -519,7 +519,7 @@ COMMANDS = {"study": cmd_study, "render": cmd_render, "season": cmd_season, "irr
 
 
 def main(argv=None) -> int:
-    from .output import OutputError, output_unit
+    from lumiscape.output import OutputError, output_unit
 
     try:
         parser = build_parser()

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from lumiscape.errors import InputError
 
 IMAGE_FORMATS = (".png", ".exr")
 

@@ -139,7 +139,7 @@ def sun_reference(caster, sun_direction, radius_rad, point, rel_tol=1e-3, batche
 
 def pinhole_rays(position, look_at, up, fov_deg, width, height):
     """(height, width, 3) unit directions through the pixel centres of a pinhole camera, rows
-    top to bottom, written from the camera's definition alone (not `lumiscape.camera`)."""
+    top to bottom, written from the camera's definition alone (not `lumiscape.scene.camera`)."""
     position, look_at, up = (np.asarray(v, float) for v in (position, look_at, up))
     forward = (look_at - position) / np.linalg.norm(look_at - position)
     right = np.cross(forward, up)

@@ -18,7 +18,7 @@ def gl_backend():
 
 @pytest.fixture(scope="session")
 def gl(gl_backend):
-    from lumiscape.gl import create_context
+    from lumiscape.gpu import create_context
 
     ctx = create_context(gl_backend)
     yield ctx

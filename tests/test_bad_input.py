@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 
 from lumiscape.cli import main
 from lumiscape.errors import GLUnavailableError, InputError
-from lumiscape.pipeline import options_from_config
-from lumiscape.scene import build_scene
+from lumiscape.render.pipeline import options_from_config
+from lumiscape.scene.loader import build_scene
 
 HEAD = """
 [site]
@@ -89,7 +89,7 @@ def test_empty_scene_renders_the_sky(tmp_path):
 
 
 def test_missing_gl_library_names_the_package(monkeypatch):
-    from lumiscape.gl import context
+    from lumiscape.gpu import context
 
     def no_library(name, *a, **k):
         raise OSError(f"{name}: cannot open shared object file")
@@ -102,7 +102,7 @@ def test_missing_gl_library_names_the_package(monkeypatch):
 
 
 def test_unknown_backend():
-    from lumiscape.gl import create_context
+    from lumiscape.gpu import create_context
 
     with pytest.raises(InputError, match="expected one of egl, osmesa"):
         create_context("directx")
@@ -149,7 +149,7 @@ atmos_values = st.fixed_dictionaries({}, optional={
 @given(site_values, atmos_values, st.lists(st.lists(num(-50, 50),
                                                     min_size=3, max_size=3), min_size=0, max_size=6))
 def test_scene_and_sky_clean_error_or_finite(site, atmosphere, vertices):
-    from lumiscape.pipeline import moment_illumination
+    from lumiscape.render.pipeline import moment_illumination
 
     cfg = {"site": site, "atmosphere": atmosphere}
     if vertices:
@@ -173,11 +173,11 @@ def test_scene_and_sky_clean_error_or_finite(site, atmosphere, vertices):
        st.floats(-10, 90), st.sampled_from(["proposed", "conventional"]),
        st.sampled_from([dict(), dict(N1=3, Nc=1, N2=1, N3=1), dict(N1=15, Nc=5, N2=11, N3=5)]))
 def test_random_geometry_gives_finite_light(gl, vertices, normals, altitude, method, grid):
-    from lumiscape.culling import CandidateSelector
-    from lumiscape.lighting import build_illumination
-    from lumiscape.parallelepiped import BoxSettings
-    from lumiscape.pipeline import RenderOptions, Timings, light_points
-    from lumiscape.sun import SunPosition
+    from lumiscape.culling.candidates import CandidateSelector
+    from lumiscape.box.lighting import build_illumination
+    from lumiscape.box.parallelepiped import BoxSettings
+    from lumiscape.render.pipeline import RenderOptions, Timings, light_points
+    from lumiscape.sky.sun import SunPosition
 
     tris = [[i, i + 1, i + 2] for i in range(len(vertices) - 2)]
     cfg = {"site": {"latitude": 10.0, "longitude": 0.0, "time": "2026-03-21T12:00:00+00:00"},
@@ -254,13 +254,13 @@ def test_offset_conflicting_with_timezone(tmp_path, capsys):
     assert str(p) in line and "site.time" in line and "+01:00" in line and "+09:00" in line
     p.write_text(HEAD.replace('time = "2026-06-21T12:00:00+09:00"',
                               'time = "2026-01-21T12:00:00+01:00"\ntimezone = "Europe/Paris"'))
-    from lumiscape.scene import load_scene
-    from lumiscape.sun import clock_name
+    from lumiscape.scene.loader import load_scene
+    from lumiscape.sky.sun import clock_name
 
     scene = load_scene(p)
     assert clock_name(scene.time.tzinfo) == "Europe/Paris"
     # A study date in summer follows the zone's daylight saving time, not January's +01:00.
-    from lumiscape.study import StudyWindow
+    from lumiscape.studies.study import StudyWindow
     import datetime as dt
 
     w = StudyWindow.build(dt.date(2026, 7, 1), 12.0, 13.0, 3600.0, scene.time.tzinfo)

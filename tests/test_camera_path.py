@@ -39,7 +39,7 @@ path_translate = [[0, 0, 0], [10, 0, 0], [20, 0, 0]]
 
 
 def test_frames_and_index_once(tmp_path, gl_backend, monkeypatch):
-    from lumiscape import culling
+    from lumiscape.culling import candidates as culling
 
     built, refreshed = [], []
     real_init, real_refresh = culling.CullingIndex.__init__, culling.CullingIndex.refresh
@@ -60,9 +60,9 @@ def test_frames_and_index_once(tmp_path, gl_backend, monkeypatch):
 
 def test_moving_object_matches_a_static_scene_at_that_pose(tmp_path, gl_backend):
     """Frame 2 of the path equals a still render with the bus placed at its frame-2 position."""
-    from lumiscape.gl import create_context
-    from lumiscape.pipeline import options_from_config, path_cameras, render, render_path
-    from lumiscape.scene import load_scene
+    from lumiscape.gpu import create_context
+    from lumiscape.render.pipeline import options_from_config, path_cameras, render, render_path
+    from lumiscape.scene.loader import load_scene
 
     path = tmp_path / "s.toml"
     path.write_text(SCENE)

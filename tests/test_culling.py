@@ -4,17 +4,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lumiscape.camera import Camera
-from lumiscape import culling
-from lumiscape.culling import CandidateSelector, SceneTree, box_corners, boxes_meet_planes, small_node_bound
-from lumiscape.lighting import build_illumination
+from lumiscape.scene.camera import Camera
+from lumiscape.culling import candidates as culling
+from lumiscape.culling.candidates import CandidateSelector, SceneTree, box_corners, boxes_meet_planes, small_node_bound
+from lumiscape.box.lighting import build_illumination
 from lumiscape.output import display_image
-from lumiscape.parallelepiped import BoxSettings
-from lumiscape.pipeline import RenderOptions, Timings, light_points, render
-from lumiscape.scene import build_scene
-from lumiscape.spherical import polygon_solid_angle
-from lumiscape.sun import SunPosition
-from lumiscape.visible import extract_visible_surfaces
+from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.render.pipeline import RenderOptions, Timings, light_points, render
+from lumiscape.scene.loader import build_scene
+from lumiscape.box.spherical import polygon_solid_angle
+from lumiscape.sky.sun import SunPosition
+from lumiscape.render.visible import extract_visible_surfaces
 
 SITE = {"latitude": 35.68, "longitude": 139.77, "time": "2026-01-21T12:00:00+09:00"}
 CAMERA = {"position": [-70.0, -90.0, 35.0], "look_at": [5.0, 5.0, 0.0], "fov_deg": 50.0}
@@ -101,7 +101,7 @@ def test_overlap_changes_nothing_but_the_order(gl, town, method, monkeypatch):
     # Lists, CPU steps and illuminance on worker threads, two batches in flight: the same
     # numbers and the same work as one thing after another (many small batches, so that the
     # pipeline is full most of the time).
-    import lumiscape.pipeline as pipeline
+    import lumiscape.render.pipeline as pipeline
 
     monkeypatch.setattr(pipeline, "PROPOSED_BATCH_POINTS", 37)
     common = dict(method=method, supersample=2, near_distance=8.0, framebuffer_size=256 if method == "conventional" else None)
@@ -117,7 +117,7 @@ def test_overlap_changes_nothing_but_the_order(gl, town, method, monkeypatch):
 @pytest.mark.gl
 def test_a_failing_list_stops_the_render_with_its_error(gl):
     # an exception on the lists worker comes back to the caller (no hang, no partial result)
-    from lumiscape.occlusion import OcclusionRenderer
+    from lumiscape.gpu.occlusion import OcclusionRenderer
 
     illum = build_illumination(SunPosition(34.37, 182.2, 0.984), {"P": 0.8}, BoxSettings(), 35.68, 139.77, 1)
     verts = np.array([[0.0, 5.0, 1.0], [1.0, 5.0, 1.0], [0.0, 5.0, 2.0]])
@@ -278,7 +278,7 @@ def test_skipped_sun_passes_are_never_wrong(gl, seed):
 @pytest.mark.gl
 def test_a_larger_small_node_factor_draws_fewer_triangles_and_never_more_sky(gl):
     """Boxes contain what they stand for, so drawing more nodes as boxes can only cover more."""
-    from lumiscape.scene import load_scene
+    from lumiscape.scene.loader import load_scene
 
     scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "default.toml", ["generate.polygons=3000"])
     cam = Camera.from_config(scene.section("camera"), 24, 18)

@@ -4,10 +4,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lumiscape.camera import Camera
+from lumiscape.scene.camera import Camera
 from lumiscape.errors import InputError
-from lumiscape.pipeline import options_from_config, render
-from lumiscape.scene import build_scene
+from lumiscape.render.pipeline import options_from_config, render
+from lumiscape.scene.loader import build_scene
 
 pytestmark = pytest.mark.gl
 CAMERA = {"position": [-30.0, -40.0, 20.0], "look_at": [0.0, 0.0, 2.0], "width": 24, "height": 18}

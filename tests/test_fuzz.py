@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from lumiscape.cli import main
-from lumiscape.scene import KNOWN_KEYS
+from lumiscape.scene.loader import KNOWN_KEYS
 
 SITE = {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T12:00:00+09:00", "elevation": 10.0,
         "timezone": "Asia/Tokyo", "name": "here"}

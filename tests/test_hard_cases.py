@@ -6,13 +6,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lumiscape.camera import Camera
-from lumiscape.culling import CandidateSelector
-from lumiscape.lighting import build_illumination
-from lumiscape.parallelepiped import BoxSettings
-from lumiscape.pipeline import RenderOptions, Timings, light_points, moment_illumination, render
-from lumiscape.scene import build_scene
-from lumiscape.sun import SunPosition, solar_position
+from lumiscape.scene.camera import Camera
+from lumiscape.culling.candidates import CandidateSelector
+from lumiscape.box.lighting import build_illumination
+from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.render.pipeline import RenderOptions, Timings, light_points, moment_illumination, render
+from lumiscape.scene.loader import build_scene
+from lumiscape.sky.sun import SunPosition, solar_position
 
 pytestmark = pytest.mark.gl
 UNIFORM = {"model": "uniform", "zenith_radiance": 1.0, "direct_normal_Wm2": 800.0}
@@ -192,7 +192,7 @@ def test_element_grid_extremes(gl, grid):
 
 
 def _small_render(backend):
-    from lumiscape.gl import create_context
+    from lumiscape.gpu import create_context
 
     gl = create_context(backend)
     cfg = {"site": {"latitude": 35.68, "longitude": 139.77, "time": "2026-01-21T12:00:00+09:00"},

@@ -5,11 +5,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lumiscape.camera import Camera
-from lumiscape.interpolation import refinement_mask
-from lumiscape.parallelepiped import BoxSettings
-from lumiscape.pipeline import RenderOptions, render
-from lumiscape.scene import build_scene
+from lumiscape.scene.camera import Camera
+from lumiscape.render.interpolation import refinement_mask
+from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.render.pipeline import RenderOptions, render
+from lumiscape.scene.loader import build_scene
 
 
 def test_refinement_rule():

@@ -5,7 +5,7 @@ import pytest
 from helpers import write_scene
 from lumiscape.cli import main
 from lumiscape.errors import InputError
-from lumiscape.maps import colour, map_image, nice_max, parse_grid
+from lumiscape.studies.maps import colour, map_image, nice_max, parse_grid
 
 
 def test_ground_grid_cells_and_order():

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from lumiscape.camera import Camera
-from lumiscape.models import phong_from_metallic_roughness, srgb_to_linear
-from lumiscape.scene import build_scene, load_scene
+from lumiscape.scene.camera import Camera
+from lumiscape.scene.models import phong_from_metallic_roughness, srgb_to_linear
+from lumiscape.scene.loader import build_scene, load_scene
 
 import model_files as mf
 
@@ -204,7 +204,7 @@ def test_unreadable_material_or_texture_is_an_error_naming_the_file(tmp_path, ca
 # ------------------------------------------------------------------------- rendering
 
 def _render(gl, scene, camera, **render):
-    from lumiscape.pipeline import options_from_config, render as run
+    from lumiscape.render.pipeline import options_from_config, render as run
 
     box, options = options_from_config({"N1": 5, "Nc": 1, "N2": 3, "N3": 3, **render})
     return run(gl, scene, camera, box, options)
@@ -228,7 +228,7 @@ def test_checker_texture_appears_where_its_uvs_say(tmp_path, gl, uv_max, wrap):
     scene = _scene(tmp_path, [{"mesh": "q.glb", "up_axis": "z"}])
     assert scene.textures[0].wrap == modes
     camera = _top_camera((2.0, 2.0), 10.0, 128)
-    from lumiscape.visible import extract_visible_surfaces
+    from lumiscape.render.visible import extract_visible_surfaces
 
     vis = extract_visible_surfaces(gl, scene, camera)
     u, v = vis.points[:, 0] / 4.0 * uv_max, vis.points[:, 1] / 4.0 * uv_max
@@ -301,7 +301,7 @@ def test_site_scene_loads_without_notices_and_hides_its_ground_plane(gl, capfd):
     kinds = {o.name.split("/")[0] for o in scene.objects}
     assert {"terrain", "buildings", "trees", "ground"} <= kinds
     assert len(scene.textures) >= 3
-    from lumiscape.visible import extract_visible_surfaces
+    from lumiscape.render.visible import extract_visible_surfaces
 
     cam = Camera.from_config(scene.section("camera"), 160, 120)
     vis = extract_visible_surfaces(gl, scene, cam)
@@ -333,7 +333,7 @@ def test_site_files_are_what_the_writer_writes(tmp_path):
 def site_render(backend):
     """Radiance and illuminance layers of the site scene (textures, vertex colours, several
     materials per file) at 40 x 30, draft elements: for the cross-backend test."""
-    from lumiscape.gl import create_context
+    from lumiscape.gpu import create_context
 
     scene = load_scene(ROOT / "scenes" / "site.toml")
     cam = Camera.from_config(scene.section("camera"), 40, 30)

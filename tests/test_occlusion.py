@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from helpers import ray_hits
-from lumiscape.illuminance import sky_irradiance
-from lumiscape.lighting import build_illumination
-from lumiscape.occlusion import OcclusionRenderer, lift_offset
-from lumiscape.parallelepiped import BoxSettings
-from lumiscape.pipeline import RenderOptions, Timings, light_points
-from lumiscape.scene import build_scene
-from lumiscape.sun import SunPosition
+from lumiscape.box.illuminance import sky_irradiance
+from lumiscape.box.lighting import build_illumination
+from lumiscape.gpu.occlusion import OcclusionRenderer, lift_offset
+from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.render.pipeline import RenderOptions, Timings, light_points
+from lumiscape.scene.loader import build_scene
+from lumiscape.sky.sun import SunPosition
 
 pytestmark = pytest.mark.gl
 UNIFORM = {"model": "uniform", "zenith_radiance": 1.0}
@@ -163,7 +163,7 @@ def test_penumbra_follows_chord_area(gl):
 
 
 def _element_h(gl_or_backend, out=None):
-    from lumiscape.gl import create_context
+    from lumiscape.gpu import create_context
 
     gl = create_context(gl_or_backend) if isinstance(gl_or_backend, str) else gl_or_backend
     rng = np.random.default_rng(7)
@@ -217,8 +217,8 @@ def test_lift_offset_scales():
 
 
 def test_visible_surface_gbuffer_agrees_with_float64_points(gl):
-    from lumiscape.camera import Camera
-    from lumiscape.visible import extract_visible_surfaces
+    from lumiscape.scene.camera import Camera
+    from lumiscape.render.visible import extract_visible_surfaces
 
     cfg = {"site": {"latitude": 35.68, "longitude": 139.77, "time": "2026-01-21T12:00:00+09:00"},
            "generate": {"polygons": 2000, "seed": 2}}
@@ -244,7 +244,7 @@ def _grazing_soups(box, vols, supersample, rng, tilt):
     'around', random large ones about the eye (many cross the planes through it); 'horizon',
     flat ones within a millimetre of the eye's horizontal plane; 'receiver', small ones within a
     millimetre of the tilted receiver plane through the eye."""
-    from lumiscape.occlusion import pixel_centre_points
+    from lumiscape.gpu.occlusion import pixel_centre_points
 
     tris = []
     for _ in range(400):
@@ -326,7 +326,7 @@ def test_written_coverage_respects_the_receiver_plane_at_its_brink(gl, supersamp
     # fragment shader would discard it. Each eye's receiver plane passes within 1e-5 to 1e-2 rad
     # of the ray through one pixel centre (either side), and small triangles cover that centre
     # at depths 0.05-50 m: the written result must equal the drawn one, element for element.
-    from lumiscape.occlusion import pixel_centre_points
+    from lumiscape.gpu.occlusion import pixel_centre_points
 
     rng = np.random.default_rng(7 + supersample)
     box = illumination(SunPosition(35.0, 160.0)).box

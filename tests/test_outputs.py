@@ -100,7 +100,7 @@ def test_output_unit_renames_all_or_nothing(tmp_path):
 
 
 def test_damaged_step_cache_is_recomputed_and_said(tmp_path, capsys):
-    from lumiscape.study import Study
+    from lumiscape.studies.study import Study
 
     study = Study.__new__(Study)
     study.cache_dir = tmp_path

@@ -20,7 +20,7 @@ def test_wheel_ships_every_shader_and_builds_without_warnings(tmp_path):
 
 
 def test_shaders_are_read_through_the_package(monkeypatch):
-    from lumiscape.gl import shaders
+    from lumiscape.gpu import shaders
 
     monkeypatch.delenv("LUMISCAPE_SHADERS", raising=False)
     folder = shaders.shader_folder()

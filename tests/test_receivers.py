@@ -6,7 +6,7 @@ import pytest
 
 from helpers import write_scene
 from lumiscape.cli import main
-from lumiscape.receivers import behind_every_axis_surface
+from lumiscape.render.receivers import behind_every_axis_surface
 
 BUILDING = """
 [[object]]
@@ -67,9 +67,9 @@ def test_receivers_in_chunks_match_one_chunk(gl, tmp_path):
     """`light_receivers` in chunks of 37 gives the rows in order and the values of one chunk
     (the tiles' places in the framebuffer move at most a few edge pixels' coverage), and the
     same inside flags."""
-    from lumiscape.pipeline import Timings, moment_illumination, options_from_config
-    from lumiscape.receivers import light_receivers
-    from lumiscape.scene import load_scene
+    from lumiscape.render.pipeline import Timings, moment_illumination, options_from_config
+    from lumiscape.render.receivers import light_receivers
+    from lumiscape.scene.loader import load_scene
 
     scene = load_scene(write_scene(tmp_path, objects=BUILDING, atmosphere='model = "single-scattering"', lat=35.0))
     box, options = options_from_config({"N1": 5, "Nc": 1, "N2": 3, "N3": 3})

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from lumiscape.reference import RayCaster, sky_reference, sun_reference
-from lumiscape.skymodels import make_sky_model
-from lumiscape.sun import SunPosition
+from lumiscape.sky.skymodels import make_sky_model
+from lumiscape.sky.sun import SunPosition
 
 SUN = SunPosition(40.0, 180.0)
 

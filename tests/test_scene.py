@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from lumiscape.landscape import generate_landscape
-from lumiscape.scene import build_scene, load_scene
+from lumiscape.scene.landscape import generate_landscape
+from lumiscape.scene.loader import build_scene, load_scene
 
 SITE = {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T12:00:00+09:00"}
 

@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from lumiscape import study
+from lumiscape.studies import study
 from lumiscape.errors import InputError
 
 

@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 
 from lumiscape.errors import InputError
-from lumiscape.lighting import build_illumination
-from lumiscape.parallelepiped import BoxSettings
-from lumiscape.seasonal import (bouguer_direct_normal, climatology_transmittance, nagata_sky_horizontal,
+from lumiscape.box.lighting import build_illumination
+from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.sky.seasonal import (bouguer_direct_normal, climatology_transmittance, nagata_sky_horizontal,
                                 resolve_transmittance, transmittance_from_linke)
-from lumiscape.sun import SunPosition, solar_position
+from lumiscape.sky.sun import SunPosition, solar_position
 
 TOKYO = (35.68, 139.77)
 

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from lumiscape.atmosphere import AtmosphereParameters, SkyRadianceTable, rayleigh_scattering
+from lumiscape.sky.atmosphere import AtmosphereParameters, SkyRadianceTable, rayleigh_scattering
 from lumiscape.errors import InputError
-from lumiscape.parallelepiped import BoxSettings, build_box, box_frame
-from lumiscape.skymodels import PhysicalSky, make_sky_model
-from lumiscape.sun import SunPosition, direction_from_angles
+from lumiscape.box.parallelepiped import BoxSettings, build_box, box_frame
+from lumiscape.sky.skymodels import PhysicalSky, make_sky_model
+from lumiscape.sky.sun import SunPosition, direction_from_angles
 
 
 def hemisphere_quadrature(radiance, n=600):

@@ -12,10 +12,10 @@ import pytest
 from helpers import write_scene
 from lumiscape.cli import main, sky_report
 from lumiscape.errors import InputError
-from lumiscape.pipeline import options_from_config
-from lumiscape.scene import load_scene
-from lumiscape.study import Study, StudyFailed, StudyWindow, compute_step, parse_clock, parse_step, solar_to_clock
-from lumiscape.sun import solar_position, solar_positions
+from lumiscape.render.pipeline import options_from_config
+from lumiscape.scene.loader import load_scene
+from lumiscape.studies.study import Study, StudyFailed, StudyWindow, compute_step, parse_clock, parse_step, solar_to_clock
+from lumiscape.sky.sun import solar_position, solar_positions
 
 TOKYO = dict(lat=35.68, lon=139.77, time="2026-12-21T12:00:00+09:00")
 PHYSICAL = 'model = "single-scattering"\nP = 0.8'
@@ -140,7 +140,7 @@ def test_daily_irradiation_is_the_integral_of_the_sky_command(tmp_path, gl_backe
 @pytest.mark.gl
 def test_sky_factor_is_the_share_of_sky_against_ray_casting(tmp_path, gl_backend):
     from lumiscape.reference import RayCaster, sky_reference
-    from lumiscape.skymodels import make_sky_model
+    from lumiscape.sky.skymodels import make_sky_model
 
     scene = write_scene(tmp_path, atmosphere=PHYSICAL, objects=TOWER, **TOKYO)
     pts = np.array([[0.0, -6.0, 1.0], [0.0, -12.0, 0.0], [14.0, 9.0, 0.0]])

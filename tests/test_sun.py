@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lumiscape.errors import InputError
-from lumiscape.sun import SunPosition, parse_time, solar_position, time_of_altitude
+from lumiscape.sky.sun import SunPosition, parse_time, solar_position, time_of_altitude
 
 TOKYO = (35.68, 139.77)
 

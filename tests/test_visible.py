@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 from helpers import edge_distance_px, first_hits
-from lumiscape.camera import Camera
-from lumiscape.scene import build_scene, load_scene
-from lumiscape.visible import extract_visible_surfaces
+from lumiscape.scene.camera import Camera
+from lumiscape.scene.loader import build_scene, load_scene
+from lumiscape.render.visible import extract_visible_surfaces
 
 pytestmark = pytest.mark.gl
 ROOT = Path(__file__).resolve().parents[1]
@@ -158,7 +158,7 @@ def test_old_near_plane_would_fail(gl, monkeypatch):
     """The check can fail: the old set-up, a near plane at 1e-6 of the far distance over 24-bit
     fixed-point depth, over the ground 5 cm under the terrain. With float depth the same near
     plane changes nothing (float's precision is relative): the depth format was the fault."""
-    import lumiscape.visible as visible
+    import lumiscape.render.visible as visible
 
     scene, cam = hard_case("ground_5cm_under_terrain")
     rel = scene.vertices - cam.position
@@ -183,7 +183,7 @@ def test_near_plane_follows_the_nearest_geometry(gl):
 
 
 def _gbuffer(backend):
-    from lumiscape.gl import create_context
+    from lumiscape.gpu import create_context
 
     gl = create_context(backend)
     out = []
@@ -262,8 +262,8 @@ def _sky_view(caster, point, normal, radiance=None):
 def test_hard_cases_render_without_black_speckle(gl, name):
     """`render` on the hard cases: no pixel whose E_sky is below 1% of the open sky's (pi L)
     while the ray-cast visible point of its pixel sees more than 10% of it."""
-    from lumiscape.parallelepiped import BoxSettings
-    from lumiscape.pipeline import RenderOptions, render
+    from lumiscape.box.parallelepiped import BoxSettings
+    from lumiscape.render.pipeline import RenderOptions, render
     from lumiscape.reference import RayCaster
 
     scene, cam = hard_case(name, 48, 36)
@@ -290,7 +290,7 @@ def test_default_render_black_only_where_no_light_arrives(gl):
     tone map, also gives 0 (before the depth fix: about 7,300 black pixels, mostly points
     behind facades)."""
     from lumiscape.output import display_image
-    from lumiscape.pipeline import options_from_config, render
+    from lumiscape.render.pipeline import options_from_config, render
     from lumiscape.reference import RayCaster, sky_reference, sun_reference
 
     scene = load_scene(ROOT / "scenes" / "default.toml")

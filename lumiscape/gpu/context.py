@@ -15,7 +15,7 @@ import ctypes.util
 import os
 from dataclasses import dataclass
 
-from ..errors import GLUnavailableError, InputError
+from lumiscape.errors import GLUnavailableError, InputError
 
 BACKENDS = ("egl", "osmesa")
 REQUIRED_GL = 430

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .scene import Material
+from lumiscape.scene.loader import Material
 
 MATERIALS = [
     Material("grass", np.array([0.20, 0.32, 0.12]), 0.0, 10.0),

@@ -18,12 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .glyphs import draw_text
-from .lighting import build_illumination
-from .output import display_image
-from .pipeline import render
-from .sun import SunPosition, solar_position, time_of_altitude
+from lumiscape.errors import InputError
+from lumiscape.studies.glyphs import draw_text
+from lumiscape.box.lighting import build_illumination
+from lumiscape.output import display_image
+from lumiscape.render.pipeline import render
+from lumiscape.sky.sun import SunPosition, solar_position, time_of_altitude
 
 @dataclass
 class SeasonFrame:

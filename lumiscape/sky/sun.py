@@ -16,7 +16,7 @@ from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 import numpy as np
 
-from .errors import InputError, require_range
+from lumiscape.errors import InputError, require_range
 
 #: Mean angular radius of the solar disc at 1 au, degrees (959.63 arcsec; PHYSICS.md).
 SUN_ANGULAR_RADIUS_1AU_DEG = 0.2666

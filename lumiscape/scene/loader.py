@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, notice, require_range
-from .models import NEUTRAL_REFLECTANCE, ModelPart, default_up_axis, load_model
-from .sun import parse_time, validate_site
+from lumiscape.errors import InputError, notice, require_range
+from lumiscape.scene.models import NEUTRAL_REFLECTANCE, ModelPart, default_up_axis, load_model
+from lumiscape.sky.sun import parse_time, validate_site
 
 KNOWN_KEYS = {
     "site": {"latitude", "longitude", "elevation", "time", "timezone", "name"},
@@ -383,11 +383,11 @@ def build_scene(config: dict, path: Path) -> Scene:
     if not isinstance(site.get("name", ""), str):
         raise InputError(f"site.name = {site['name']!r}: expected a string")
     atmosphere = config.get("atmosphere", {})
-    from .skymodels import sky_model_settings
+    from lumiscape.sky.skymodels import sky_model_settings
 
     sky_model_settings(atmosphere)  # checked here, so that its errors name the file
     if "P" in atmosphere or "monthly_P" in atmosphere:
-        from .seasonal import resolve_transmittance
+        from lumiscape.sky.seasonal import resolve_transmittance
 
         resolve_transmittance(atmosphere, lat, lon, time.month)
     materials, mat_names = _materials(config, path)
@@ -427,7 +427,7 @@ def build_scene(config: dict, path: Path) -> Scene:
         return mat_names[key]
 
     if "generate" in config:
-        from .landscape import generate_landscape
+        from lumiscape.scene.landscape import generate_landscape
 
         gen = config["generate"]
         kind = gen.get("kind", "landscape")

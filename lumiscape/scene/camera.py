@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyrr
 
-from .errors import InputError, require_range
+from lumiscape.errors import InputError, require_range
 
 
 @dataclass
@@ -23,7 +23,7 @@ class Camera:
 
     @classmethod
     def from_config(cls, cfg: dict, width=None, height=None) -> "Camera":
-        from .scene import vector
+        from lumiscape.scene.loader import vector
 
         for key in ("position", "look_at"):
             if key not in cfg:

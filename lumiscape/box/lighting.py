@@ -11,12 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .atmosphere import SkyRadianceTable
-from .errors import InputError
-from .parallelepiped import BoxSettings, ReceivingBox, build_box
-from .seasonal import LOW_SUN_GUARD_DEG, SeasonalCorrection, resolve_transmittance, seasonal_factors
-from .skymodels import make_sky_model
-from .sun import SunPosition
+from lumiscape.sky.atmosphere import SkyRadianceTable
+from lumiscape.errors import InputError
+from lumiscape.box.parallelepiped import BoxSettings, ReceivingBox, build_box
+from lumiscape.sky.seasonal import LOW_SUN_GUARD_DEG, SeasonalCorrection, resolve_transmittance, seasonal_factors
+from lumiscape.sky.skymodels import make_sky_model
+from lumiscape.sky.sun import SunPosition
 
 
 @dataclass

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .parallelepiped import SEEN_COSINE
-from .seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
+from lumiscape.box.parallelepiped import SEEN_COSINE
+from lumiscape.sky.seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
 
 
 def sky_irradiance(box, visible, normals, chunk=2048) -> np.ndarray:

@@ -42,8 +42,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError, require_range
-from .spherical import clip_quads_above, polygon_moment, polygon_solid_angle, rectangle_solid_angle
+from lumiscape.errors import InputError, require_range
+from lumiscape.box.spherical import clip_quads_above, polygon_moment, polygon_solid_angle, rectangle_solid_angle
 
 SIDE_RULES = ("energy", "uniform")
 #: Samples closer than this cosine to a receiver's plane are not counted by eq. 1 (the shader

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .glyphs import draw_text
+from lumiscape.errors import InputError
+from lumiscape.studies.glyphs import draw_text
 
 VIRIDIS = np.array([[68, 1, 84], [71, 44, 122], [59, 81, 139], [44, 113, 142], [33, 144, 141],
                     [39, 173, 129], [92, 200, 99], [170, 220, 50], [253, 231, 37]], float) / 255.0
@@ -189,6 +189,6 @@ def write_map(path, values, shape, **kw):
     """Write the false-colour map as PNG (atomically); keywords as for `map_image`."""
     import OpenImageIO as oiio
 
-    from .output import write_image
+    from lumiscape.output import write_image
 
     write_image(path, map_image(values, shape, **kw), ["R", "G", "B"], oiio.UINT8)

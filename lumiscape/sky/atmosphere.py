@@ -24,7 +24,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import InputError, require_range
+from lumiscape.errors import InputError, require_range
 
 GROUND_RADIUS_M = 6360e3
 TOP_RADIUS_M = 6420e3

@@ -51,7 +51,7 @@ def sparse_lighting(vis, camera, stride, lighting, scene, sun_term=None, rule="s
     of those points with their own normals, and the fraction with 0 where a face is turned
     from the sun (None: the sun's term is interpolated too).
     """
-    from .pipeline import PointLighting
+    from lumiscape.render.pipeline import PointLighting
 
     H, W = camera.height, camera.width
     point_of_pixel = np.full(H * W, -1, np.int64)

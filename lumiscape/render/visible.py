@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .gl.shaders import program
-from .models import WRAP_MODES, srgb_to_linear
+from lumiscape.errors import InputError
+from lumiscape.gpu.shaders import program
+from lumiscape.scene.models import WRAP_MODES, srgb_to_linear
 
 # Near plane as a fraction of the camera's distance to the nearest triangle: anything nearer
 # than the nearest triangle would be empty space, and float depth loses nothing by a small

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError, require_range
+from lumiscape.errors import InputError, require_range
 
 SOLAR_CONSTANT_WM2 = 1361.0
 LOW_SUN_GUARD_DEG = 3.0

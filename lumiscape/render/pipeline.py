@@ -12,17 +12,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .camera import Camera
-from .effects import parse_forced, plan_effects
-from .errors import InputError, require_range
-from .interpolation import INTERPOLATION_RULES
-from .illuminance import SEEN_COSINE, illuminance_lux, sky_irradiance, sun_irradiance, sun_visible_fraction
-from .lighting import Illumination, build_illumination
-from .occlusion import OcclusionRenderer, lift_offset
-from .parallelepiped import BoxSettings
-from .shading import background_radiance, reflect, sky_specular, surface_radiance
-from .sun import solar_position
-from .visible import extract_visible_surfaces
+from lumiscape.scene.camera import Camera
+from lumiscape.render.effects import parse_forced, plan_effects
+from lumiscape.errors import InputError, require_range
+from lumiscape.render.interpolation import INTERPOLATION_RULES
+from lumiscape.box.illuminance import SEEN_COSINE, illuminance_lux, sky_irradiance, sun_irradiance, sun_visible_fraction
+from lumiscape.box.lighting import Illumination, build_illumination
+from lumiscape.gpu.occlusion import OcclusionRenderer, lift_offset
+from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.render.shading import background_radiance, reflect, sky_specular, surface_radiance
+from lumiscape.sky.sun import solar_position
+from lumiscape.render.visible import extract_visible_surfaces
 
 TIMING_ROWS = ("sky_distribution", "visible_surfaces", "candidate_limitation", "occlusion_sky",
                "illuminance_sky", "occlusion_direct", "illuminance_direct", "other", "total")
@@ -390,7 +390,7 @@ def geometry_layers(vis, camera: Camera) -> dict:
 def provenance(scene, illum: Illumination, camera: Camera, options) -> dict:
     """What an image shows, as string attributes: site, time, sun, transmittance, method and
     version (written into EXR headers and PNG text chunks)."""
-    from . import __version__
+    from lumiscape import __version__
 
     sun = illum.sun
     correction = illum.correction
@@ -434,7 +434,7 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
         and both calls share one culling index (it depends on the sun, not on the points)."""
         candidates = None
         if options.method == "proposed" and scene.n_polygons:
-            from .culling import CandidateSelector, CullingIndex
+            from lumiscape.culling.candidates import CandidateSelector, CullingIndex
 
             with timings("candidate_limitation"):
                 if shared["index"] is None:
@@ -449,7 +449,7 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
                             candidates=candidates, plan=plan), candidates
 
     if options.point_stride > 1 and len(vis.pixels):
-        from .interpolation import sparse_lighting
+        from lumiscape.render.interpolation import sparse_lighting
 
         def sun_term(sel, fraction):
             """E_sun with each pixel's own normal; a face turned from the sun gets no sun (and
@@ -539,7 +539,7 @@ def render_path(gl, scene, cameras, box_settings, options, quiet=True):
                 scene.vertices[sl] = base[sl] + o.path_translate[k]
             index_seconds = 0.0
             if options.method == "proposed" and scene.n_polygons:
-                from .culling import CullingIndex
+                from lumiscape.culling.candidates import CullingIndex
 
                 if index is None:
                     index = CullingIndex(scene, illum.box, options)

@@ -24,8 +24,8 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from .atmosphere import AtmosphereParameters, SingleScatteringSky
-from .errors import InputError, require_range
+from lumiscape.sky.atmosphere import AtmosphereParameters, SingleScatteringSky
+from lumiscape.errors import InputError, require_range
 
 #: CIE Standard General Sky parameters (a, b, c, d, e) by type (ISO 15469:2004, Table 1).
 CIE_GENERAL_PARAMETERS = {

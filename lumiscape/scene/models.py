@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, notice
+from lumiscape.errors import InputError, notice
 
 #: The up axis of each format when an [[object]] does not give ``up_axis``.
 DEFAULT_UP_AXIS = {".gltf": "y", ".glb": "y"}

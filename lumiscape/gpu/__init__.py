@@ -1,4 +1,4 @@
 """OpenGL platform backends (EGL, OSMesa) and the shader loader."""
-from .context import GLContext, create_context, BACKENDS
+from lumiscape.gpu.context import GLContext, create_context, BACKENDS
 
 __all__ = ["GLContext", "create_context", "BACKENDS"]

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .errors import InputError
+from lumiscape.errors import InputError
 
 EFFECTS = ("skylight", "sky_occlusion", "direct_light", "sun_classification", "specular", "seasonal_correction")
 

@@ -51,7 +51,7 @@ import time
 
 import numpy as np
 
-from .occlusion import DrawRanges, lift_offset
+from lumiscape.gpu.occlusion import DrawRanges, lift_offset
 
 LEAF_TRIANGLES = 32
 #: Subtrees of at most this many polygons are drawn whole once they pass the node tests: one
@@ -355,7 +355,7 @@ class CullingIndex:
         self.triangles = np.asarray(scene.triangles, np.int64)
         self._derive(scene, np.arange(self.tree.n_nodes))
         # dS_je: the solid angle of each volume's corner element (its smallest), eq. 2
-        from .spherical import rectangle_solid_angle
+        from lumiscape.box.spherical import rectangle_solid_angle
 
         self.corner_element_solid_angle = np.array([
             float(rectangle_solid_angle(xs[0], xs[1], ys[0], ys[1], vol.distance))

@@ -62,7 +62,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .gl.shaders import compute, program
+from lumiscape.gpu.shaders import compute, program
 
 #: Triangle-tile pairs per indirect draw call: keeps calls short (progress, watchdogs).
 WORK_PER_CALL = 40_000_000
@@ -771,7 +771,7 @@ class OcclusionRenderer:
         beyond the near plane, the bounds of its corners' projections (widened
         PIXEL_CENTRE_MARGIN px) hold the centre of an open pixel (the rasteriser covers centres
         only)."""
-        from .culling import boxes_meet_planes
+        from lumiscape.culling.candidates import boxes_meet_planes
 
         lay = self.layout
         tiles = len(pi)

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, notice
+from lumiscape.errors import InputError, notice
 
 #: The sky factor's task key in results and the cache (not a time).
 SKY_FACTOR_STEP = "sky_factor"
@@ -167,7 +167,7 @@ _WORKER = threading.local()  # one GL context per worker thread (GL contexts are
 
 
 def _worker_context(backend):
-    from .gl import create_context
+    from lumiscape.gpu import create_context
 
     contexts = getattr(_WORKER, "contexts", None)
     if contexts is None:
@@ -181,8 +181,8 @@ def _worker_context(backend):
 
 
 def _lit(scene, setup: StepSetup, illum):
-    from .culling import CandidateSelector
-    from .pipeline import Timings, light_points
+    from lumiscape.culling.candidates import CandidateSelector
+    from lumiscape.render.pipeline import Timings, light_points
 
     timings = Timings()
     gl = _worker_context(setup.gl_backend)
@@ -194,7 +194,7 @@ def _lit(scene, setup: StepSetup, illum):
 
 def compute_step(scene, setup: StepSetup, when: _dt.datetime) -> dict:
     """One time step: broadband E_sky, E_sun (W/m^2) and the sun's visible fraction per point."""
-    from .pipeline import moment_illumination
+    from lumiscape.render.pipeline import moment_illumination
 
     t0 = _time.perf_counter()
     illum = moment_illumination(scene, setup.box_settings, when)
@@ -208,8 +208,8 @@ def compute_step(scene, setup: StepSetup, when: _dt.datetime) -> dict:
 
 def compute_sky_factor(scene, setup: StepSetup) -> dict:
     """Uniform-sky ``E_sky / (pi L)`` per point: the box of a zenith sun, no direct light."""
-    from .lighting import build_illumination
-    from .sun import SunPosition
+    from lumiscape.box.lighting import build_illumination
+    from lumiscape.sky.sun import SunPosition
 
     t0 = _time.perf_counter()
     illum = build_illumination(SunPosition(90.0, 180.0, 1.0), {"model": "uniform", "zenith_radiance": 1.0},
@@ -334,7 +334,7 @@ class Study:
         runs every step in this process without Dask. step_function: replaces
         `compute_step` (tests inject failures with it).
         """
-        from .pipeline import Progress
+        from lumiscape.render.pipeline import Progress
 
         t0 = _time.perf_counter()
         step_function = step_function or compute_step

@@ -115,8 +115,8 @@ def light_receivers(gl, scene, illum, points, normals, options, timings, quiet=T
     of `ReceiverChunk`s in order): the culling index is built once, each chunk gets its own
     candidate lists, passes and inside test, and only its results are kept. One progress bar
     on stderr follows the skylight passes over all receivers."""
-    from .culling import CandidateSelector, CullingIndex
-    from .pipeline import Progress, light_points
+    from lumiscape.culling.candidates import CandidateSelector, CullingIndex
+    from lumiscape.render.pipeline import Progress, light_points
 
     points, normals = np.asarray(points, float), np.asarray(normals, float)
     if options.framebuffer_size is None:

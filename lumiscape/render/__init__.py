@@ -1,0 +1,2 @@
+"""Stage 6, rendering: visible surfaces, calculation points and their lighting, interpolation,
+effects a scene calls for, shading and the render entry; receivers."""
