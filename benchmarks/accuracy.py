@@ -22,9 +22,12 @@ import numpy as np
 from _common import RESULTS, ROOT, image_parser, markdown, save
 from lumiscape.scene.camera import Camera
 from lumiscape.gpu import create_context
-from lumiscape.gpu.occlusion import lift_offset
+from lumiscape.box.parallelepiped import lift_offset
 from lumiscape.output import display_image
-from lumiscape.render.pipeline import QUALITY_PRESETS, Timings, light_points, moment_illumination, options_from_config, render
+from lumiscape.render.options import QUALITY_PRESETS, options_from_config
+from lumiscape.render.pipeline import moment_illumination, render
+from lumiscape.render.points import light_points
+from lumiscape.render.timings import Timings
 from lumiscape.reference import RayCaster, first_hits, sky_reference, sun_reference
 from lumiscape.scene.loader import load_scene
 from lumiscape.render.visible import extract_visible_surfaces

@@ -12,7 +12,8 @@ from _common import ROOT, image_parser, markdown, save
 from lumiscape.scene.camera import Camera
 from lumiscape.gpu import create_context
 from lumiscape.output import display_image
-from lumiscape.render.pipeline import options_from_config, render
+from lumiscape.render.options import options_from_config
+from lumiscape.render.pipeline import render
 from lumiscape.scene.loader import load_scene
 
 

@@ -12,7 +12,8 @@ import numpy as np
 from _common import RESULTS, ROOT, image_parser, markdown, save
 from lumiscape.scene.camera import Camera
 from lumiscape.gpu import create_context
-from lumiscape.render.pipeline import options_from_config, render
+from lumiscape.render.options import options_from_config
+from lumiscape.render.pipeline import render
 from lumiscape.scene.loader import load_scene
 
 COUNTS = (1000, 3000, 10000, 27403, 100000, 250000)

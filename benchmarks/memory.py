@@ -18,7 +18,8 @@ import json, resource, sys, time
 sys.path.insert(0, {root!r})
 from lumiscape.scene.camera import Camera
 from lumiscape.gpu import create_context
-from lumiscape.render.pipeline import options_from_config, render
+from lumiscape.render.options import options_from_config
+from lumiscape.render.pipeline import render
 from lumiscape.scene.loader import load_scene
 scene = load_scene({scene!r}, ["generate.polygons={n}"])
 box, options = options_from_config({{**scene.section("render"), "supersample": 1}})

@@ -14,7 +14,9 @@ import numpy as np
 from _common import ROOT, image_parser, markdown, save
 from lumiscape.scene.camera import Camera
 from lumiscape.gpu import create_context
-from lumiscape.render.pipeline import TIMING_ROWS, options_from_config, render
+from lumiscape.render.options import options_from_config
+from lumiscape.render.pipeline import render
+from lumiscape.render.timings import TIMING_ROWS
 from lumiscape.scene.loader import load_scene
 from lumiscape.render.visible import extract_visible_surfaces
 
@@ -23,7 +25,8 @@ def bare_draw(gl, scene, illum, points, normals):
     """The same tiles as the pipeline's skylight pass (same records, shader and framebuffer),
     drawn by one plain instanced draw of every triangle, read back once: no indirect commands,
     no coverage bookkeeping, no Python per batch."""
-    from lumiscape.gpu.occlusion import OcclusionRenderer, lift_offset
+    from lumiscape.box.parallelepiped import lift_offset
+    from lumiscape.gpu.occlusion import OcclusionRenderer
 
     box = illum.box
     lift = lift_offset(scene.radius)

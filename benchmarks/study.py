@@ -23,7 +23,7 @@ import numpy as np
 
 from _common import ROOT, markdown, save
 from lumiscape.studies.maps import parse_grid
-from lumiscape.render.pipeline import options_from_config
+from lumiscape.render.options import options_from_config
 from lumiscape.scene.loader import load_scene
 from lumiscape.studies.study import Study, StudyWindow, local_cluster, parse_step, pin_worker_threads
 
@@ -43,7 +43,7 @@ def main():
         raise SystemExit("unset LP_NUM_THREADS: the benchmark sets it per configuration")
     from distributed import Client
 
-    from lumiscape.render.pipeline import QUALITY_PRESETS
+    from lumiscape.render.options import QUALITY_PRESETS
 
     scene = load_scene(ROOT / "scenes" / "default.toml", None, QUALITY_PRESETS.get(args.quality))
     box, options = options_from_config(scene.section("render"))

@@ -20,9 +20,12 @@ from _common import ROOT, markdown, save
 from lumiscape.sky.atmosphere import optical_depth_table
 from lumiscape.scene.camera import Camera
 from lumiscape.gpu import create_context
-from lumiscape.gpu.occlusion import OcclusionRenderer, lift_offset
+from lumiscape.box.parallelepiped import lift_offset
+from lumiscape.gpu.occlusion import OcclusionRenderer
 from lumiscape.output import display_image
-from lumiscape.render.pipeline import TIMING_ROWS, options_from_config, render
+from lumiscape.render.options import options_from_config
+from lumiscape.render.pipeline import render
+from lumiscape.render.timings import TIMING_ROWS
 from lumiscape.scene.loader import load_scene
 from lumiscape.render.visible import extract_visible_surfaces
 

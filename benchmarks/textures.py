@@ -21,7 +21,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 from lumiscape.scene.camera import Camera  # noqa: E402
 from lumiscape.gpu import create_context  # noqa: E402
 from lumiscape.scene.models import TextureImage  # noqa: E402
-from lumiscape.render.pipeline import options_from_config, render  # noqa: E402
+from lumiscape.render.options import options_from_config  # noqa: E402
+from lumiscape.render.pipeline import render  # noqa: E402
 from lumiscape.scene.loader import load_scene  # noqa: E402
 from model_files import brick_pixels  # noqa: E402
 

@@ -48,7 +48,7 @@ def _common(p, scene=True):
 
 
 def build_parser():
-    from . import __version__
+    from lumiscape import __version__
 
     parser = _Parser(prog=PROG, description="Headless OpenGL renderer of outdoor scenes under a physical sun and clear sky.")
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
@@ -107,14 +107,17 @@ def build_parser():
 
 
 def _load(args):
-    from lumiscape.render.pipeline import options_from_config
+    from lumiscape.render.options import options_from_config
     from lumiscape.scene.loader import blame_source, load_scene
 
-    from lumiscape.render.pipeline import QUALITY_PRESETS
+    from lumiscape.render.options import QUALITY_PRESETS
 
     preset = QUALITY_PRESETS[args.quality] if args.quality else None
+    from lumiscape.sky.settings import check_atmosphere
+
     scene = load_scene(args.scene, args.overrides, preset)
     with blame_source(scene.path, args.overrides):
+        check_atmosphere(scene)
         box, options = options_from_config(scene.section("render"), args.method)
     return scene, box, options
 
@@ -255,7 +258,8 @@ def _receiver_args(p):
 def cmd_irradiance(args):
     from lumiscape.gpu import create_context
     from lumiscape.output import write_csv_chunks
-    from lumiscape.render.pipeline import Timings, moment_illumination
+    from lumiscape.render.pipeline import moment_illumination
+    from lumiscape.render.timings import Timings
     from lumiscape.render.receivers import add_counts, light_receivers
 
     _check_writable(args.output, (".csv",) if args.output else None)
@@ -306,7 +310,8 @@ def _candidates(scene, illum, options, points, normals, timings):
 
 
 def cmd_sun(args):
-    from lumiscape.sky.sun import parse_time, solar_position, validate_site
+    from lumiscape.scene.site import parse_time, validate_site
+    from lumiscape.sky.sun import solar_position
 
     validate_site(args.lat, args.lon, args.elevation, CLI_SITE_NAMES)
     sun = solar_position(args.lat, args.lon, parse_time(args.time, args.timezone), args.elevation)
@@ -325,7 +330,8 @@ def sky_report(latitude, longitude, time_text, elevation=0.0, P=None, timezone=N
     from lumiscape.box.lighting import build_illumination
     from lumiscape.box.parallelepiped import BoxSettings
     from lumiscape.sky.seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
-    from lumiscape.sky.sun import parse_time, solar_position
+    from lumiscape.scene.site import parse_time
+    from lumiscape.sky.sun import solar_position
 
     moment = parse_time(time_text, timezone)
     sun = solar_position(latitude, longitude, moment, elevation)
@@ -352,7 +358,7 @@ def sky_report(latitude, longitude, time_text, elevation=0.0, P=None, timezone=N
 
 
 def cmd_sky(args):
-    from lumiscape.sky.sun import validate_site
+    from lumiscape.scene.site import validate_site
 
     validate_site(args.lat, args.lon, args.elevation, CLI_SITE_NAMES)
     data = sky_report(args.lat, args.lon, args.time, args.elevation, args.P, args.timezone)
@@ -435,7 +441,7 @@ def cmd_study(args):
     from lumiscape.output import write_csv
     from lumiscape.render.receivers import inside_solids
     from lumiscape.studies.study import MAX_STEPS, Study, StudyFailed, StudyWindow, parse_clock, parse_step, scheduler_address
-    from lumiscape.sky.sun import clock_name
+    from lumiscape.scene.site import clock_name
 
     out = _check_writable(args.output, (".csv",))
     _check_writable(args.stats, (".json",))

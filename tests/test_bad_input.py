@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from lumiscape.cli import main
 from lumiscape.errors import GLUnavailableError, InputError
-from lumiscape.render.pipeline import options_from_config
+from lumiscape.render.options import options_from_config
 from lumiscape.scene.loader import build_scene
 
 HEAD = """
@@ -176,7 +176,9 @@ def test_random_geometry_gives_finite_light(gl, vertices, normals, altitude, met
     from lumiscape.culling.candidates import CandidateSelector
     from lumiscape.box.lighting import build_illumination
     from lumiscape.box.parallelepiped import BoxSettings
-    from lumiscape.render.pipeline import RenderOptions, Timings, light_points
+    from lumiscape.render.options import RenderOptions
+    from lumiscape.render.points import light_points
+    from lumiscape.render.timings import Timings
     from lumiscape.sky.sun import SunPosition
 
     tris = [[i, i + 1, i + 2] for i in range(len(vertices) - 2)]
@@ -255,7 +257,7 @@ def test_offset_conflicting_with_timezone(tmp_path, capsys):
     p.write_text(HEAD.replace('time = "2026-06-21T12:00:00+09:00"',
                               'time = "2026-01-21T12:00:00+01:00"\ntimezone = "Europe/Paris"'))
     from lumiscape.scene.loader import load_scene
-    from lumiscape.sky.sun import clock_name
+    from lumiscape.scene.site import clock_name
 
     scene = load_scene(p)
     assert clock_name(scene.time.tzinfo) == "Europe/Paris"

@@ -61,7 +61,8 @@ def test_frames_and_index_once(tmp_path, gl_backend, monkeypatch):
 def test_moving_object_matches_a_static_scene_at_that_pose(tmp_path, gl_backend):
     """Frame 2 of the path equals a still render with the bus placed at its frame-2 position."""
     from lumiscape.gpu import create_context
-    from lumiscape.render.pipeline import options_from_config, path_cameras, render, render_path
+    from lumiscape.render.options import options_from_config
+    from lumiscape.render.pipeline import path_cameras, render, render_path
     from lumiscape.scene.loader import load_scene
 
     path = tmp_path / "s.toml"

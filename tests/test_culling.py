@@ -10,7 +10,10 @@ from lumiscape.culling.candidates import CandidateSelector, SceneTree, box_corne
 from lumiscape.box.lighting import build_illumination
 from lumiscape.output import display_image
 from lumiscape.box.parallelepiped import BoxSettings
-from lumiscape.render.pipeline import RenderOptions, Timings, light_points, render
+from lumiscape.render.options import RenderOptions
+from lumiscape.render.pipeline import render
+from lumiscape.render.points import light_points
+from lumiscape.render.timings import Timings
 from lumiscape.scene.loader import build_scene
 from lumiscape.box.spherical import polygon_solid_angle
 from lumiscape.sky.sun import SunPosition
@@ -101,7 +104,7 @@ def test_overlap_changes_nothing_but_the_order(gl, town, method, monkeypatch):
     # Lists, CPU steps and illuminance on worker threads, two batches in flight: the same
     # numbers and the same work as one thing after another (many small batches, so that the
     # pipeline is full most of the time).
-    import lumiscape.render.pipeline as pipeline
+    import lumiscape.render.points as pipeline
 
     monkeypatch.setattr(pipeline, "PROPOSED_BATCH_POINTS", 37)
     common = dict(method=method, supersample=2, near_distance=8.0, framebuffer_size=256 if method == "conventional" else None)

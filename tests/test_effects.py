@@ -6,7 +6,8 @@ import pytest
 
 from lumiscape.scene.camera import Camera
 from lumiscape.errors import InputError
-from lumiscape.render.pipeline import options_from_config, render
+from lumiscape.render.options import options_from_config
+from lumiscape.render.pipeline import render
 from lumiscape.scene.loader import build_scene
 
 pytestmark = pytest.mark.gl

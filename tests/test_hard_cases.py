@@ -10,7 +10,10 @@ from lumiscape.scene.camera import Camera
 from lumiscape.culling.candidates import CandidateSelector
 from lumiscape.box.lighting import build_illumination
 from lumiscape.box.parallelepiped import BoxSettings
-from lumiscape.render.pipeline import RenderOptions, Timings, light_points, moment_illumination, render
+from lumiscape.render.options import RenderOptions
+from lumiscape.render.pipeline import moment_illumination, render
+from lumiscape.render.points import light_points
+from lumiscape.render.timings import Timings
 from lumiscape.scene.loader import build_scene
 from lumiscape.sky.sun import SunPosition, solar_position
 

@@ -8,7 +8,8 @@ import pytest
 from lumiscape.scene.camera import Camera
 from lumiscape.render.interpolation import refinement_mask
 from lumiscape.box.parallelepiped import BoxSettings
-from lumiscape.render.pipeline import RenderOptions, render
+from lumiscape.render.options import RenderOptions
+from lumiscape.render.pipeline import render
 from lumiscape.scene.loader import build_scene
 
 

@@ -204,7 +204,8 @@ def test_unreadable_material_or_texture_is_an_error_naming_the_file(tmp_path, ca
 # ------------------------------------------------------------------------- rendering
 
 def _render(gl, scene, camera, **render):
-    from lumiscape.render.pipeline import options_from_config, render as run
+    from lumiscape.render.options import options_from_config
+    from lumiscape.render.pipeline import render as run
 
     box, options = options_from_config({"N1": 5, "Nc": 1, "N2": 3, "N3": 3, **render})
     return run(gl, scene, camera, box, options)

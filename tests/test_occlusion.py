@@ -9,9 +9,12 @@ import pytest
 from helpers import ray_hits
 from lumiscape.box.illuminance import sky_irradiance
 from lumiscape.box.lighting import build_illumination
-from lumiscape.gpu.occlusion import OcclusionRenderer, lift_offset
+from lumiscape.box.parallelepiped import lift_offset
+from lumiscape.gpu.occlusion import OcclusionRenderer
 from lumiscape.box.parallelepiped import BoxSettings
-from lumiscape.render.pipeline import RenderOptions, Timings, light_points
+from lumiscape.render.options import RenderOptions
+from lumiscape.render.points import light_points
+from lumiscape.render.timings import Timings
 from lumiscape.scene.loader import build_scene
 from lumiscape.sky.sun import SunPosition
 

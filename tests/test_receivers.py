@@ -67,7 +67,9 @@ def test_receivers_in_chunks_match_one_chunk(gl, tmp_path):
     """`light_receivers` in chunks of 37 gives the rows in order and the values of one chunk
     (the tiles' places in the framebuffer move at most a few edge pixels' coverage), and the
     same inside flags."""
-    from lumiscape.render.pipeline import Timings, moment_illumination, options_from_config
+    from lumiscape.render.options import options_from_config
+    from lumiscape.render.pipeline import moment_illumination
+    from lumiscape.render.timings import Timings
     from lumiscape.render.receivers import light_receivers
     from lumiscape.scene.loader import load_scene
 

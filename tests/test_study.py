@@ -12,7 +12,7 @@ import pytest
 from helpers import write_scene
 from lumiscape.cli import main, sky_report
 from lumiscape.errors import InputError
-from lumiscape.render.pipeline import options_from_config
+from lumiscape.render.options import options_from_config
 from lumiscape.scene.loader import load_scene
 from lumiscape.studies.study import Study, StudyFailed, StudyWindow, compute_step, parse_clock, parse_step, solar_to_clock
 from lumiscape.sky.sun import solar_position, solar_positions

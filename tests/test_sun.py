@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from lumiscape.errors import InputError
-from lumiscape.sky.sun import SunPosition, parse_time, solar_position, time_of_altitude
+from lumiscape.scene.site import parse_time
+from lumiscape.sky.sun import SunPosition, solar_position, time_of_altitude
 
 TOKYO = (35.68, 139.77)
 

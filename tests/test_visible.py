@@ -263,7 +263,8 @@ def test_hard_cases_render_without_black_speckle(gl, name):
     """`render` on the hard cases: no pixel whose E_sky is below 1% of the open sky's (pi L)
     while the ray-cast visible point of its pixel sees more than 10% of it."""
     from lumiscape.box.parallelepiped import BoxSettings
-    from lumiscape.render.pipeline import RenderOptions, render
+    from lumiscape.render.options import RenderOptions
+    from lumiscape.render.pipeline import render
     from lumiscape.reference import RayCaster
 
     scene, cam = hard_case(name, 48, 36)
@@ -290,7 +291,8 @@ def test_default_render_black_only_where_no_light_arrives(gl):
     tone map, also gives 0 (before the depth fix: about 7,300 black pixels, mostly points
     behind facades)."""
     from lumiscape.output import display_image
-    from lumiscape.render.pipeline import options_from_config, render
+    from lumiscape.render.options import options_from_config
+    from lumiscape.render.pipeline import render
     from lumiscape.reference import RayCaster, sky_reference, sun_reference
 
     scene = load_scene(ROOT / "scenes" / "default.toml")

@@ -331,3 +331,13 @@ def limb_darkening(mu):
     mu = np.asarray(mu, dtype=float)[:, None]
     u, v = LIMB_DARKENING_UV[:, 0], LIMB_DARKENING_UV[:, 1]
     return 1.0 - u * (1.0 - mu) - v * (1.0 - mu * mu)
+
+
+def lift_offset(scene_radius_m: float) -> float:
+    """Offset (m) by which a calculation point is lifted off its surface.
+
+    Scale-aware: 2e-6 of the scene radius (about 16 float32 ulps of the largest scene-frame
+    coordinate, so the lifted eye is always resolvably off its own plane). Purely relative, so
+    a scene scaled by any factor gives the same numbers.
+    """
+    return 2e-6 * float(scene_radius_m)

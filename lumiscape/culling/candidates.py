@@ -51,7 +51,8 @@ import time
 
 import numpy as np
 
-from lumiscape.gpu.occlusion import DrawRanges, lift_offset
+from lumiscape.box.parallelepiped import lift_offset
+from lumiscape.culling.draw_ranges import DrawRanges
 
 LEAF_TRIANGLES = 32
 #: Subtrees of at most this many polygons are drawn whole once they pass the node tests: one

@@ -18,7 +18,7 @@ interpolated visible fraction (exactly 0 or 1 in a uniform cell), so it is exact
 creases; only the skylight is interpolated. Every other pixel is refined: computed by the
 passes like an anchor. The rules are conservative for shadow edges a cell's corners can see,
 and their error is measured by benchmarks/accuracy.py like any other setting. Units follow
-`pipeline.PointLighting`.
+`render.points.PointLighting`.
 """
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ def sparse_lighting(vis, camera, stride, lighting, scene, sun_term=None, rule="s
     of those points with their own normals, and the fraction with 0 where a face is turned
     from the sun (None: the sun's term is interpolated too).
     """
-    from lumiscape.render.pipeline import PointLighting
+    from lumiscape.render.points import PointLighting
 
     H, W = camera.height, camera.width
     point_of_pixel = np.full(H * W, -1, np.int64)

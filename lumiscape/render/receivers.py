@@ -116,7 +116,8 @@ def light_receivers(gl, scene, illum, points, normals, options, timings, quiet=T
     candidate lists, passes and inside test, and only its results are kept. One progress bar
     on stderr follows the skylight passes over all receivers."""
     from lumiscape.culling.candidates import CandidateSelector, CullingIndex
-    from lumiscape.render.pipeline import Progress, light_points
+    from lumiscape.render.points import light_points
+    from lumiscape.render.timings import Progress
 
     points, normals = np.asarray(points, float), np.asarray(normals, float)
     if options.framebuffer_size is None:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lumiscape.scene.loader import Material
+from lumiscape.scene.materials import Material
 
 MATERIALS = [
     Material("grass", np.array([0.20, 0.32, 0.12]), 0.0, 10.0),

@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from lumiscape.errors import InputError, notice, require_range
+from lumiscape.scene.materials import Material
 from lumiscape.scene.models import NEUTRAL_REFLECTANCE, ModelPart, default_up_axis, load_model
-from lumiscape.sky.sun import parse_time, validate_site
+from lumiscape.scene.site import parse_time, validate_site
 
 KNOWN_KEYS = {
     "site": {"latitude", "longitude", "elevation", "time", "timezone", "name"},
@@ -51,19 +52,6 @@ MAX_SCALE = 1e9
 DEGENERATE_RATIO = 1e-10
 TABLES = {"site", "atmosphere", "camera", "render", "generate"}
 ARRAYS = {"material", "object"}
-
-
-@dataclass
-class Material:
-    """Diffuse reflectance (r, g, b in [0, 1], linear), specular reflectance ks in [0, 1] and
-    Phong exponent; texture: index into `Scene.textures` of a colour texture that the diffuse
-    reflectance multiplies (-1: none)."""
-
-    name: str
-    diffuse: np.ndarray
-    specular: float = 0.0
-    shininess: float = 50.0
-    texture: int = -1
 
 
 @dataclass
@@ -382,14 +370,6 @@ def build_scene(config: dict, path: Path) -> Scene:
         raise InputError(f"site.{exc}") from None
     if not isinstance(site.get("name", ""), str):
         raise InputError(f"site.name = {site['name']!r}: expected a string")
-    atmosphere = config.get("atmosphere", {})
-    from lumiscape.sky.skymodels import sky_model_settings
-
-    sky_model_settings(atmosphere)  # checked here, so that its errors name the file
-    if "P" in atmosphere or "monthly_P" in atmosphere:
-        from lumiscape.sky.seasonal import resolve_transmittance
-
-        resolve_transmittance(atmosphere, lat, lon, time.month)
     materials, mat_names = _materials(config, path)
 
     vertices, triangles, tri_obj, objects, uvs, colours, textures = [], [], [], [], [], [], []

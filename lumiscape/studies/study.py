@@ -182,7 +182,8 @@ def _worker_context(backend):
 
 def _lit(scene, setup: StepSetup, illum):
     from lumiscape.culling.candidates import CandidateSelector
-    from lumiscape.render.pipeline import Timings, light_points
+    from lumiscape.render.points import light_points
+    from lumiscape.render.timings import Timings
 
     timings = Timings()
     gl = _worker_context(setup.gl_backend)
@@ -256,7 +257,7 @@ class StudyResult:
 class Study:
     """A study of one scene over receivers and a time window.
 
-    scene: a loaded `scene.Scene`; box_settings, options: from `pipeline.options_from_config`;
+    scene: a loaded `scene.Scene`; box_settings, options: from `render.options.options_from_config`;
     points, normals: (n, 3) world metres and unit vectors; window: a `StudyWindow`.
     cache_dir: folder for finished steps (None: no cache, no resume).
     """
@@ -334,7 +335,7 @@ class Study:
         runs every step in this process without Dask. step_function: replaces
         `compute_step` (tests inject failures with it).
         """
-        from lumiscape.render.pipeline import Progress
+        from lumiscape.render.timings import Progress
 
         t0 = _time.perf_counter()
         step_function = step_function or compute_step

@@ -1,0 +1,104 @@
+"""Render options from a scene's [render] table, and the quality presets (element grids)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.errors import InputError, require_range
+from lumiscape.render.effects import parse_forced
+from lumiscape.render.interpolation import INTERPOLATION_RULES
+
+METHODS = ("proposed", "conventional")
+
+
+@dataclass
+class RenderOptions:
+    """How to compute, beyond the box's element grid (scene ``[render]`` table).
+
+    method: 'proposed' (§4 candidate culling) or 'conventional' (every polygon everywhere).
+    supersample: coverage pixels per element side (1 = the paper's 0/1 H_i; the default 2
+    measured 2.6x more accurate for 3-11% more time, benchmarks/accuracy.py).
+    behind_surface, small_node, cplanes: the three reductions of §4, each switchable.
+    small_node_factor: eq. 2 fires when ``l_R^2 / l_OR^2 < factor * dS`` (1 = the paper; the
+    draft preset's 32 draws many more nodes as their boxes: faster, darker skylight).
+    point_stride, interpolation: sparse calculation points and their rule (`interpolation`).
+    cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
+    near_first: near-first coverage culling in the skylight passes (ours, not the paper's; exact:
+    `occlusion.DrawRanges`); near_distance: metres from a point beyond which candidates wait for
+    the second pass (0 = scene-scale default, `culling.default_near_distance`).
+    triangle_cull: per-triangle culling on the GL device before each proposed-method draw (ours,
+    not the paper's; exact: `occlusion.OcclusionRenderer`).
+    overlap: keep the GL device busy while the CPU works: candidate lists, the CPU steps
+    between passes and each batch's illuminance on worker threads, two batches in flight
+    (`occlusion.OcclusionRenderer.render_batches`); changes no number.
+    """
+
+    method: str = "proposed"
+    supersample: int = 2
+    framebuffer_size: int | None = None
+    exposure: float = 1.0
+    ground_albedo: float = 0.2
+    behind_surface: bool = True
+    small_node: bool = True
+    cplanes: bool = True
+    cplane_spacing: float = 0.0
+    forced_effects: dict = field(default_factory=dict)
+    point_stride: int = 1
+    interpolation: str = "strict"
+    small_node_factor: float = 1.0
+    near_first: bool = True
+    near_distance: float = 0.0
+    triangle_cull: bool = True
+    overlap: bool = True
+
+
+#: Named settings taken from the accuracy benchmark's Pareto front (benchmarks/accuracy.py);
+#: `--quality NAME` applies one, and scene values and `--set` override it.
+QUALITY_PRESETS = {
+    "draft": {"N1": 5, "Nc": 1, "N2": 3, "N3": 5, "supersample": 1, "small_node_factor": 32.0},
+    "default": {"N1": 11, "Nc": 3, "N2": 9, "N3": 9, "supersample": 2},
+    "accurate": {"N1": 15, "Nc": 5, "N2": 11, "N3": 15, "supersample": 4},
+}
+
+
+def _choice(cfg, key, default, allowed):
+    value = cfg.get(key, default)
+    if value not in allowed:
+        raise InputError(f"render.{key} = {value!r}: expected one of {', '.join(allowed)}")
+    return value
+
+
+def _flag(cfg, key, default):
+    value = cfg.get(key, default)
+    if not isinstance(value, bool):
+        raise InputError(f"render.{key} = {value!r}: expected true or false")
+    return value
+
+
+def options_from_config(cfg: dict, method=None):
+    """(BoxSettings, RenderOptions) from a scene's ``[render]`` table (validated)."""
+    box = BoxSettings(
+        N1=cfg.get("N1", 11), Nc=cfg.get("Nc", 3), N2=cfg.get("N2", 9), N3=cfg.get("N3", 9),
+        half_width=cfg.get("box_half_width", 1.0), side_rule=cfg.get("side_rule", "energy"),
+        subcells=cfg.get("subcells", 4), limb_darkening=_flag(cfg, "limb_darkening", False))
+    m = method or cfg.get("method", "proposed")
+    if m not in METHODS:
+        raise InputError(f"method = {m!r}: expected one of {', '.join(METHODS)}")
+    fb = cfg.get("framebuffer_size")
+    opts = RenderOptions(
+        method=m,
+        supersample=require_range("render.supersample", cfg.get("supersample", 2), 1, 8, integer=True),
+        framebuffer_size=None if fb is None else require_range("render.framebuffer_size", fb, 64, 16384, integer=True),
+        exposure=require_range("render.exposure", cfg.get("exposure", 1.0), 1e-6, 1e6),
+        ground_albedo=require_range("render.ground_albedo", cfg.get("ground_albedo", 0.2), 0.0, 1.0),
+        behind_surface=_flag(cfg, "behind_surface", True), small_node=_flag(cfg, "small_node", True),
+        cplanes=_flag(cfg, "cplanes", True),
+        cplane_spacing=require_range("render.cplane_spacing", cfg.get("cplane_spacing", 0.0), 0.0, 1e6),
+        forced_effects=parse_forced(cfg),
+        point_stride=require_range("render.point_stride", cfg.get("point_stride", 1), 1, 16, integer=True),
+        interpolation=_choice(cfg, "interpolation", "strict", INTERPOLATION_RULES),
+        small_node_factor=require_range("render.small_node_factor", cfg.get("small_node_factor", 1.0), 1.0, 1e4),
+        near_first=_flag(cfg, "near_first", True),
+        near_distance=require_range("render.near_distance", cfg.get("near_distance", 0.0), 0.0, 1e7),
+        triangle_cull=_flag(cfg, "triangle_cull", True), overlap=_flag(cfg, "overlap", True))
+    return box, opts
