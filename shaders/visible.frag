@@ -3,7 +3,7 @@
 // and primitive ids (primitive + 1; 0 = no geometry), the base colour (linear diffuse
 // reflectance: material factor x vertex colour x texture) and the texture coordinates.
 // Per-triangle data come from storage buffers indexed by gl_PrimitiveID.
-// WRAP_REPEAT, WRAP_CLAMP, WRAP_MIRROR and NO_TEXTURE are defined by lumiscape.visible.
+// WRAP_PAIRS and NO_TEXTURE are defined by lumiscape.render.visible.
 layout(std430, binding = 0) readonly buffer TriangleNormals { vec4 triangle_normal[]; };
 layout(std430, binding = 1) readonly buffer TriangleIds { ivec2 triangle_ids[]; };  // material, object
 struct Material {
@@ -11,10 +11,10 @@ struct Material {
     ivec4 texture;  // x: layer of base_colour_textures or NO_TEXTURE; y, z: wrap mode of s, t
 };
 layout(std430, binding = 2) readonly buffer Materials { Material materials[]; };
-// Every texture, resampled to one size, in one array: one draw for the whole scene. The
-// sampler repeats; clamp and mirror are applied to the coordinates here, per texture.
-uniform sampler2DArray base_colour_textures;
-uniform vec2 texel_half;  // half a texel of the array, in texture coordinates
+// Every texture, resampled to one size, in one texture array: one draw for the whole scene.
+// The array is bound once per pair of wrap modes (s, t), each unit with a sampler of those
+// modes, so that GL clamps or mirrors at every mipmap level: unit 3 * wrap_s + wrap_t.
+uniform sampler2DArray base_colour_textures[WRAP_PAIRS];
 in vec3 v_position;
 in vec2 v_uv;
 in vec3 v_colour;
@@ -25,13 +25,19 @@ layout(location = 3) out ivec2 f_ids;
 layout(location = 4) out vec4 f_albedo;
 layout(location = 5) out vec2 f_uv;
 
-float wrapped(float x, int mode, float half_texel) {
-    if (mode == WRAP_REPEAT) return x;  // the sampler repeats, filtering across the seam
-    if (mode == WRAP_MIRROR) {
-        float m = mod(x, 2.0);
-        x = m > 1.0 ? 2.0 - m : m;
+vec4 base_colour_texel(int pair, vec3 st, vec2 dx, vec2 dy) {
+    // a sampler array is indexed by constants only where the index varies within a draw
+    switch (pair) {
+        case 0: return textureGrad(base_colour_textures[0], st, dx, dy);
+        case 1: return textureGrad(base_colour_textures[1], st, dx, dy);
+        case 2: return textureGrad(base_colour_textures[2], st, dx, dy);
+        case 3: return textureGrad(base_colour_textures[3], st, dx, dy);
+        case 4: return textureGrad(base_colour_textures[4], st, dx, dy);
+        case 5: return textureGrad(base_colour_textures[5], st, dx, dy);
+        case 6: return textureGrad(base_colour_textures[6], st, dx, dy);
+        case 7: return textureGrad(base_colour_textures[7], st, dx, dy);
+        default: return textureGrad(base_colour_textures[8], st, dx, dy);
     }
-    return clamp(x, half_texel, 1.0 - half_texel);  // clamp to the edge texels' centres
 }
 
 void main() {
@@ -39,9 +45,8 @@ void main() {
     Material m = materials[ids.x];
     vec3 colour = m.diffuse.rgb * v_colour;
     if (m.texture.x != NO_TEXTURE) {
-        vec2 st = vec2(wrapped(v_uv.x, m.texture.y, texel_half.x), wrapped(v_uv.y, m.texture.z, texel_half.y));
-        // derivatives of the unwrapped coordinates: the mip level stays smooth across seams
-        colour *= textureGrad(base_colour_textures, vec3(st, float(m.texture.x)), dFdx(v_uv), dFdy(v_uv)).rgb;
+        int pair = 3 * m.texture.y + m.texture.z;
+        colour *= base_colour_texel(pair, vec3(v_uv, float(m.texture.x)), dFdx(v_uv), dFdy(v_uv)).rgb;
     }
     f_primitive = gl_PrimitiveID + 1;
     f_position = vec4(v_position, 1.0);

@@ -178,7 +178,7 @@ height = 6
 """
 
 
-@pytest.mark.parametrize("case", ["missing_mtl", "missing_texture", "broken_texture", "bad_kd"])
+@pytest.mark.parametrize("case", ["missing_mtl", "missing_texture", "broken_texture", "bad_kd", "nan_kd", "kd_above_1"])
 def test_unreadable_material_or_texture_is_an_error_naming_the_file(tmp_path, case):
     mtl = "newmtl M\nKd 0.5 0.5 0.5\n"
     if case == "missing_texture":
@@ -186,8 +186,8 @@ def test_unreadable_material_or_texture_is_an_error_naming_the_file(tmp_path, ca
     if case == "broken_texture":
         (tmp_path / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")
         mtl += "map_Kd broken.png\n"
-    if case == "bad_kd":
-        mtl = "newmtl M\nKd 0.5 zero 0.5\n"
+    if case in ("bad_kd", "nan_kd", "kd_above_1"):
+        mtl = "newmtl M\nKd 0.5 " + {"bad_kd": "zero", "nan_kd": "nan", "kd_above_1": "2"}[case] + " 0.5\n"
     if case != "missing_mtl":
         (tmp_path / "a.mtl").write_text(mtl)
     (tmp_path / "a.obj").write_text("mtllib a.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n"
@@ -196,7 +196,7 @@ def test_unreadable_material_or_texture_is_an_error_naming_the_file(tmp_path, ca
     r = _cli("render", tmp_path / "s.toml", "-o", tmp_path / "o.png", "--quiet")
     lines = [line for line in r.stderr.splitlines() if line.strip()]
     assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-    needle = {"missing_mtl": "a.mtl", "missing_texture": "nothere.png", "broken_texture": "broken.png", "bad_kd": "Kd"}[case]
+    needle = {"missing_mtl": "a.mtl", "missing_texture": "nothere.png", "broken_texture": "broken.png"}.get(case, "Kd")
     assert needle in lines[0] and "object[0]" in lines[0]
     assert not (tmp_path / "o.png").exists()
 
@@ -351,3 +351,62 @@ def test_textured_scene_is_bit_identical_across_backends(gl_backend, tmp_path):
             f"np.save(r'{tmp_path / 'o.npy'}', site_render('{other}'))")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
     assert np.array_equal(here, np.load(tmp_path / "o.npy"))
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("wrap", [(33071, 33071), (33648, 33648)])
+def test_clamp_and_mirror_hold_at_every_mipmap_level(tmp_path, gl, wrap):
+    """A quadrant texture (red top left, green top right, blue bottom left, white bottom right)
+    seen minified (about 4 texels a pixel, so coarse mipmap levels are sampled) over texture
+    coordinates -0.5..1.5: clamped, the area beyond each corner is that quadrant's colour;
+    mirrored, the quadrant nearest the corner again; no colour of the opposite edge bleeds in."""
+    n = 256
+    pixels = np.zeros((n, n, 3), np.uint8)
+    h = n // 2
+    pixels[:h, :h], pixels[:h, h:], pixels[h:, :h], pixels[h:, h:] = (255, 0, 0), (0, 255, 0), (0, 0, 255), (255, 255, 255)
+    quad = mf.textured_quad(4.0, 1.0, mf.pbr("Quadrants", texture=pixels))
+    quad.visual.uv = np.array([[-0.5, -0.5], [1.5, -0.5], [1.5, 1.5], [-0.5, 1.5]])
+    mf.write_glb(tmp_path / "q.glb", {"quad": quad})
+    mf.set_gltf_wrap(tmp_path / "q.glb", *wrap)
+    scene = _scene(tmp_path, [{"mesh": "q.glb", "up_axis": "z"}])
+    from lumiscape.render.visible import extract_visible_surfaces
+
+    vis = extract_visible_surfaces(gl, scene, _top_camera((2.0, 2.0), 10.0, 128))  # 512 texels over ~96 px
+    u = vis.points[:, 0] / 4.0 * 2.0 - 0.5
+    v = vis.points[:, 1] / 4.0 * 2.0 - 0.5
+    # windows 0.1 clear of the seams and of where mirroring brings back the quadrants' borders
+    low, high = (u > -0.4) & (u < -0.1), (u > 1.1) & (u < 1.4)
+    below, above = (v > -0.4) & (v < -0.1), (v > 1.1) & (v < 1.4)
+    corners = {"top left": (low & above, (1, 0, 0)), "top right": (high & above, (0, 1, 0)),
+               "bottom left": (low & below, (0, 0, 1)), "bottom right": (high & below, (1, 1, 1))}
+    for name, (sel, colour) in corners.items():
+        assert sel.sum() > 30, name
+        assert np.abs(vis.albedo[sel] - colour).max() < 0.02, (wrap, name, vis.albedo[sel].mean(axis=0))
+
+
+def test_gltf_with_a_missing_image_file_is_an_error(tmp_path):
+    from lumiscape.errors import InputError
+
+    mf.write_glb(tmp_path / "q.glb", {"quad": mf.textured_quad(1.0)})
+    mf.edit_glb_json(tmp_path / "q.glb", lambda doc: doc["images"][0].update(uri="nothere.png") or
+                     doc["images"][0].pop("bufferView") and doc["images"][0].pop("mimeType", None))
+    with pytest.raises(InputError, match="nothere.png"):
+        _scene(tmp_path, [{"mesh": "q.glb"}])
+
+
+def test_obj_libraries_paths_and_part_order(tmp_path):
+    """Two MTL files on one mtllib line (the OBJ specification's list), a Windows-style texture
+    path, a 16-bit grey texture scaled (not clipped) to 8 bits, and parts in the file's order."""
+    from PIL import Image
+
+    (tmp_path / "tex").mkdir()
+    grey = np.repeat(np.array([[65535], [16384]], np.uint16), 4, axis=0).repeat(8, axis=1)
+    Image.fromarray(grey).save(tmp_path / "tex" / "grey16.png")
+    (tmp_path / "a.mtl").write_text("newmtl Second\nKd 0.2 0.2 0.2\n")
+    (tmp_path / "b.mtl").write_text("newmtl First\nKd 1 1 1\nmap_Kd tex\\grey16.png\n")
+    (tmp_path / "m.obj").write_text("mtllib a.mtl b.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n"
+                                    "usemtl First\nf 1/1 2/2 3/3\nusemtl Second\nf 2/2 4/1 3/3\n")
+    scene = _scene(tmp_path, [{"mesh": "m.obj", "name": "m"}])
+    assert [o.name for o in scene.objects] == ["m/First", "m/Second"]
+    texture = scene.textures[scene.materials[scene.objects[0].material].texture].pixels
+    assert texture.shape == (8, 8, 4) and texture[0, 0, 0] == 255 and texture[-1, 0, 0] == round(16384 / 65535 * 255)

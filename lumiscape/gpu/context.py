@@ -22,6 +22,8 @@ REQUIRED_GL = 430
 GL_CLIP_DISTANCE0 = 0x3000
 GL_RENDERBUFFER, GL_DEPTH_COMPONENT32F, GL_RENDERBUFFER_INTERNAL_FORMAT = 0x8D41, 0x8CAC, 0x8D44
 GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE, GL_ZERO_TO_ONE = 0x8CA1, 0x935E, 0x935F
+GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE0, GL_SAMPLER_BINDING = 0x2802, 0x2803, 0x84C0, 0x8919
+GL_WRAP_MODES = {"repeat": 0x2901, "clamp": 0x812F, "mirror": 0x8370}  # REPEAT, CLAMP_TO_EDGE, MIRRORED_REPEAT
 GL_SUBPIXEL_BITS = 0x0D50
 
 _INSTALL_HINT = {
@@ -200,6 +202,22 @@ class GLContext:
             raise GLUnavailableError(f"gl backend {self.backend!r}: no 32-bit float depth buffer "
                                      f"(got internal format {value.value:#x})")
         return rb
+
+    def bind_wrap_sampler(self, texture, unit: int, wrap_s: str, wrap_t: str):
+        """Bind `texture` to texture unit `unit` with a new trilinear sampler whose wrap modes
+        are "repeat", "clamp" (to edge) or "mirror" (mirrored repeat) per axis, which GL then
+        applies at every mipmap level. moderngl's samplers know repeat and clamp only and do not
+        expose their GL name: the name is read back from the unit, and the modes set on it."""
+        sampler = self.ctx.sampler(texture=texture, filter=(self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR))
+        sampler.use(unit)
+        self._function("glActiveTexture", ctypes.c_uint)(GL_TEXTURE0 + unit)
+        name = ctypes.c_int(0)
+        self._function("glGetIntegerv", ctypes.c_uint, ctypes.POINTER(ctypes.c_int))(GL_SAMPLER_BINDING, ctypes.byref(name))
+        parameter = self._function("glSamplerParameteri", ctypes.c_uint, ctypes.c_uint, ctypes.c_int)
+        for pname, mode in ((GL_TEXTURE_WRAP_S, wrap_s), (GL_TEXTURE_WRAP_T, wrap_t)):
+            parameter(name.value, pname, GL_WRAP_MODES[mode])
+        self._function("glActiveTexture", ctypes.c_uint)(GL_TEXTURE0)
+        return sampler
 
     def subpixel_bits(self) -> int:
         """GL_SUBPIXEL_BITS: the rasteriser snaps vertex positions to 2^-bits of a pixel."""

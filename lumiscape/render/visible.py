@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lumiscape.errors import InputError
+from lumiscape.errors import InputError, notice
 from lumiscape.gpu.shaders import program
 from lumiscape.scene.models import WRAP_MODES, srgb_to_linear
 
@@ -49,8 +49,7 @@ GBUFFER_TARGETS = ((1, "i4"), (4, "f4"), (4, "f4"), (2, "i4"), (4, "f4"), (2, "f
 # most MAX_TEXTURE_SIDE, and smaller where the array would exceed TEXTURE_BUDGET_BYTES.
 MAX_TEXTURE_SIDE = 2048
 TEXTURE_BUDGET_BYTES = 512 << 20
-TEXTURE_DEFINES = {"WRAP_REPEAT": WRAP_MODES.index("repeat"), "WRAP_CLAMP": WRAP_MODES.index("clamp"),
-                   "WRAP_MIRROR": WRAP_MODES.index("mirror"), "NO_TEXTURE": -1}
+TEXTURE_DEFINES = {"WRAP_PAIRS": len(WRAP_MODES) ** 2, "NO_TEXTURE": -1}
 
 
 @dataclass
@@ -113,20 +112,32 @@ def texture_side(textures, max_side) -> int:
 
 def texture_layers(textures, side) -> np.ndarray:
     """(layers, side, side, 4) float16 linear RGBA of `textures` (`models.TextureImage`),
-    each decoded from sRGB and resampled (in linear values) to side x side; row 0 is the
-    bottom of the image, as GL's t = 0 (trimesh's texture coordinates)."""
+    each decoded from sRGB and resampled to side x side; row 0 is the bottom of the image, as
+    GL's t = 0 (trimesh's texture coordinates). A larger texture is first reduced in its 8-bit
+    values (Lanczos; memory stays that of the 8-bit image) and said once on stderr; a smaller
+    one is enlarged in linear values (bilinear)."""
     from PIL import Image
 
     out = np.empty((max(len(textures), 1), side, side, 4), np.float16)
     out[0] = 1.0
     for k, tex in enumerate(textures):
-        linear = srgb_to_linear(tex.pixels[..., :3] / 255.0).astype(np.float32)
-        channels = [linear[..., c] for c in range(3)] + [(tex.pixels[..., 3] / 255.0).astype(np.float32)]
+        pixels = tex.pixels
+        if max(pixels.shape[:2]) > side:
+            if (tex.name, side) not in _REDUCED:
+                _REDUCED.add((tex.name, side))
+                notice(f"{tex.name}: {pixels.shape[1]} x {pixels.shape[0]} texels resampled to {side} x {side} "
+                       f"(the scene's texture array; at most {MAX_TEXTURE_SIDE} a side, {TEXTURE_BUDGET_BYTES >> 20} MiB)")
+            pixels = np.asarray(Image.fromarray(pixels, mode="RGBA").resize((side, side), Image.Resampling.LANCZOS))
+        linear = srgb_to_linear(pixels[..., :3] / 255.0).astype(np.float32)
+        channels = [linear[..., c] for c in range(3)] + [(pixels[..., 3] / 255.0).astype(np.float32)]
         if linear.shape[:2] != (side, side):
-            channels = [np.asarray(Image.fromarray(c, mode="F").resize((side, side), Image.Resampling.LANCZOS
-                                   if max(linear.shape[:2]) > side else Image.Resampling.BILINEAR)) for c in channels]
+            channels = [np.asarray(Image.fromarray(c, mode="F").resize((side, side), Image.Resampling.BILINEAR))
+                        for c in channels]
         out[k] = np.clip(np.stack(channels, axis=-1), 0.0, 1.0)[::-1]
     return out
+
+
+_REDUCED = set()  # (texture, side) pairs already said
 
 
 def material_table(scene) -> np.ndarray:
@@ -151,8 +162,10 @@ def _texture_array(gl, scene):
     tex = ctx.texture_array((side, side, len(layers)), 4, layers.tobytes(), dtype="f2")
     tex.build_mipmaps()
     tex.filter = (ctx.LINEAR_MIPMAP_LINEAR, ctx.LINEAR)
-    tex.repeat_x = tex.repeat_y = True
-    return tex, side
+    # the array on one unit per pair of wrap modes (the shader's 3 * wrap_s + wrap_t)
+    pairs = [(s, t) for s in WRAP_MODES for t in WRAP_MODES]
+    samplers = [gl.bind_wrap_sampler(tex, unit, s, t) for unit, (s, t) in enumerate(pairs)]
+    return tex, samplers
 
 
 def _gbuffer_targets(gl, W, H):
@@ -201,10 +214,8 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
         normals_ssbo.bind_to_storage_buffer(0)
         ids_ssbo.bind_to_storage_buffer(1)
         materials_ssbo.bind_to_storage_buffer(2)
-        textures, side = _texture_array(gl, scene)
-        textures.use(0)
-        prog["base_colour_textures"].value = 0
-        prog["texel_half"].value = (0.5 / side, 0.5 / side)
+        textures, samplers = _texture_array(gl, scene)  # bound to units 0-8
+        prog["base_colour_textures"].value = list(range(len(samplers)))
         vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position"), (uv_vbo, "2f", "in_uv"),
                                       (colour_vbo, "3f", "in_colour")], index_buffer=ibo, index_element_size=4)
         targets, depth, fbo = _gbuffer_targets(gl, W, H)
@@ -235,7 +246,7 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
                    "material": ids_img[..., 0], "object": ids_img[..., 1], "primitive": prim,
                    "albedo": read(4, 4, "f4")[..., :3], "uv": read(5, 2, "f4")}
         for obj in [vao, vbo, uv_vbo, colour_vbo, ibo, fbo, depth, normals_ssbo, ids_ssbo, materials_ssbo,
-                    textures] + targets:  # (prog: shared, cached)
+                    textures] + samplers + targets:  # (prog: shared, cached)
             obj.release()
     else:
         gbuffer = {"primitive": prim, "albedo": np.zeros((H, W, 3), np.float32)}

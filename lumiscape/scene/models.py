@@ -152,19 +152,32 @@ def _rgba(pixels) -> np.ndarray:
 
 def _obj_material_libraries(path: Path, where: str) -> list:
     """The MTL files an OBJ names (``mtllib``), each checked to exist."""
-    libs = []
+    libs, order, vertices, first_face = [], [], [], {}
+    current = None
     try:
         with open(path, "r", errors="replace") as fh:
             for line in fh:
-                if line.startswith("mtllib"):
-                    for name in line.split(None, 1)[1:]:
-                        libs.append((path.parent / name.strip()).resolve())
-    except OSError as exc:
-        raise InputError(f"{where}: cannot read {path} ({exc.strerror})") from None
+                if line.startswith("v "):
+                    vertices.append(line.split()[1:4])
+                elif line.startswith("f ") and current is not None and current not in first_face:
+                    corners = [int(w.split("/")[0]) for w in line.split()[1:4]]
+                    first_face[current] = [vertices[c - 1 if c > 0 else len(vertices) + c] for c in corners]
+                elif line.startswith("mtllib"):
+                    rest = line.split(None, 1)[1].strip().replace("\\", "/") if len(line.split()) > 1 else ""
+                    # one name with spaces, else several names (the OBJ specification's list)
+                    names = [rest] if (path.parent / rest).is_file() else rest.split()
+                    libs += [(path.parent / name).resolve() for name in names]
+                elif line.startswith("usemtl"):
+                    current = line.split(None, 1)[1].strip() if len(line.split()) > 1 else ""
+                    if current not in order:
+                        order.append(current)
+    except (OSError, ValueError, IndexError) as exc:
+        raise InputError(f"{where}: cannot read {path} ({getattr(exc, 'strerror', None) or exc})") from None
     for lib in libs:
         if not lib.is_file():
             raise InputError(f"{where}: material library not found: {lib} (named by mtllib in {path.name})")
-    return libs
+    faces = {m: np.array(c, float) for m, c in first_face.items() if len(c) == 3}
+    return libs, order, faces
 
 
 def read_mtl(path: Path, where: str) -> dict:
@@ -175,11 +188,16 @@ def read_mtl(path: Path, where: str) -> dict:
         raise InputError(f"{where}: cannot read material library {path} ({exc.strerror})") from None
     found, current = {}, None
 
-    def numbers(values, key):
+    def numbers(values, key, low=0.0, high=1.0):
+        """The statement's numbers, each finite and in [low, high] (reflectances: [0, 1])."""
+        bad = f"{where}: {path.name}: material {current['name']!r}: {key} {' '.join(values)!r}"
         try:
-            return np.array([float(v) for v in values[:3]], float)
+            v = np.array([float(x) for x in values[:3]], float)
         except ValueError:
-            raise InputError(f"{where}: {path.name}: material {current['name']!r}: bad {key} {' '.join(values)!r}") from None
+            raise InputError(f"{bad}: expected numbers") from None
+        if not np.all(np.isfinite(v)) or np.any(v < low) or np.any(v > high):
+            raise InputError(f"{bad}: out of range [{low:g}, {high:g}]")
+        return v
 
     for raw in lines:
         words = raw.split("#", 1)[0].split()
@@ -195,9 +213,10 @@ def read_mtl(path: Path, where: str) -> dict:
             v = numbers(values, key)
             current[key] = np.repeat(v, 3)[:3] if len(v) == 1 else v
         elif key == "Ns" and values:
-            current["Ns"] = float(numbers(values, key)[0])
+            current["Ns"] = float(numbers(values, key, 0.0, 1e5)[0])
         elif key == "map_Kd" and values:
-            current["map_Kd"] = raw.split("#", 1)[0].split(None, 1)[1].strip()
+            # Windows-style separators are common in MTL files exported there
+            current["map_Kd"] = raw.split("#", 1)[0].split(None, 1)[1].strip().replace("\\", "/")
     out = {}
     for name, m in found.items():
         texture = None
@@ -284,7 +303,12 @@ def _gltf_materials(doc: dict | None) -> dict:
 
 
 def _pil_pixels(image):
-    """(h, w, 4) uint8 RGBA of a Pillow image (16-bit and palette images converted)."""
+    """(h, w, 4) uint8 RGBA of a Pillow image: 16-bit and 32-bit grey scaled to 8 bits (Pillow's
+    own conversion clips them), float grey read as [0, 1], palette and CMYK images converted."""
+    if image.mode.startswith("I") or image.mode == "F":
+        values = np.asarray(image, dtype=np.float64)
+        scale = 255.0 if image.mode == "F" else 255.0 / 65535.0  # PNG and TIFF grey: 16 bits
+        return _rgba(np.clip(np.round(values * scale), 0, 255).astype(np.uint8))
     if image.mode not in ("RGBA", "RGB", "L", "LA"):
         image = image.convert("RGBA")
     return _rgba(np.asarray(image))
@@ -304,6 +328,9 @@ def _texture_material(visual, json_materials, where, part):
         wrap = None
         if name in json_materials:
             factor, metallic, roughness, wrap = json_materials[name]
+            for key, value in (("baseColorFactor", factor), ("metallicFactor", metallic), ("roughnessFactor", roughness)):
+                if not np.all(np.isfinite(value)) or np.any(np.asarray(value) < 0) or np.any(np.asarray(value) > 1):
+                    raise InputError(f"{where}: material {name!r}: {key} = {np.asarray(value).tolist()}: out of range [0, 1]")
         elif factor is not None:
             factor = np.asarray(factor, float) / (255.0 if np.asarray(factor).dtype == np.uint8 else 1.0)
         if factor is None and image is None:
@@ -314,8 +341,12 @@ def _texture_material(visual, json_materials, where, part):
                                                               1.0 if roughness is None else roughness)
         texture = None
         if image is not None:
-            texture = TextureImage(f"{where}: material {name!r}: baseColorTexture", _pil_pixels(image),
-                                   wrap or ("repeat", "repeat"))
+            try:
+                pixels = _pil_pixels(image)
+            except (OSError, ValueError) as exc:
+                raise InputError(f"{where}: material {name!r}: cannot read its baseColorTexture "
+                                 f"({' '.join(str(exc).split())[:100]})") from None
+            texture = TextureImage(f"{where}: material {name!r}: baseColorTexture", pixels, wrap or ("repeat", "repeat"))
         return FileMaterial(name, np.clip(diffuse, 0.0, 1.0), ks, exponent, texture)
     return None  # OBJ materials come from the MTL file itself
 
@@ -328,12 +359,22 @@ def load_model(path: Path, where: str) -> list:
     if not path.is_file():
         raise InputError(f"{where}.mesh: file not found: {path}")
     suffix = path.suffix.lower()
-    mtl = {}
+    mtl, usemtl_order = {}, []
     if suffix == ".obj":
-        for lib in _obj_material_libraries(path, f"{where}.mesh"):
+        libs, usemtl_order, first_faces = _obj_material_libraries(path, f"{where}.mesh")
+        for lib in libs:
             mtl.update(read_mtl(lib, f"{where}.mesh"))
     gltf = suffix in (".gltf", ".glb")
-    json_materials = _gltf_materials(_gltf_json(path)) if gltf else {}
+    doc = _gltf_json(path) if gltf else None
+    json_materials = _gltf_materials(doc)
+    for k, image in enumerate((doc or {}).get("images", [])):
+        uri = image.get("uri") if isinstance(image, dict) else None
+        if isinstance(uri, str) and not uri.startswith("data:"):
+            from urllib.parse import unquote
+
+            file = (path.parent / unquote(uri)).resolve()
+            if not file.is_file():  # trimesh would drop the texture without a word
+                raise InputError(f"{where}.mesh: {path.name}: image {k}: texture file not found: {file}")
     try:
         loaded = trimesh.load(str(path), force="scene", process=False)
     except Exception as exc:  # trimesh raises many types for unreadable files
@@ -356,6 +397,12 @@ def load_model(path: Path, where: str) -> list:
         raw_uv = getattr(visual, "uv", None)
         if raw_uv is not None and len(raw_uv) == len(v):
             uv = np.asarray(raw_uv, float)
+        if suffix == ".obj" and first_faces:
+            # trimesh keeps the materials of one library only: a part's usemtl group is the
+            # one whose first face (in the file) is the part's first face
+            own = np.asarray(mesh.vertices, float)[f[0]] if len(f) else None
+            mat_name = next((m for m, c in first_faces.items() if own is not None and
+                             (np.allclose(c, own) or np.allclose(c, own[::-1]))), mat_name)
         if suffix == ".obj" and mat_name in mtl:
             material = mtl[mat_name]
         elif kind == "texture":
@@ -373,8 +420,14 @@ def load_model(path: Path, where: str) -> list:
                 rgba = np.asarray(visual.vertex_colors, float)
             rgb = rgba[:, :3] / 255.0
             colour = rgb if gltf else srgb_to_linear(rgb)  # glTF COLOR_0 is linear
-        aliases = tuple(a for a in dict.fromkeys([str(geometry_name), mat_name]) if a and a != str(node))
-        parts.append(ModelPart(str(node), v, f, uv, colour, material, aliases))
+        # an OBJ part is its usemtl group: named by its material (trimesh's node names are the file's)
+        name = mat_name if suffix == ".obj" and mat_name else str(node)
+        aliases = tuple(a for a in dict.fromkeys([str(node), str(geometry_name), mat_name]) if a and a != name)
+        parts.append(ModelPart(name, v, f, uv, colour, material, aliases))
     if not parts:
         raise InputError(f"{where}: mesh is empty (no vertices or no triangles): {path}")
+    if usemtl_order:
+        # the file's order (where coplanar faces tie, the part drawn first wins), not trimesh's
+        rank = {name: k for k, name in enumerate(usemtl_order)}
+        parts.sort(key=lambda p: min([rank.get(a, len(rank)) for a in (p.name, *p.aliases)]))
     return parts
