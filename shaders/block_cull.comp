@@ -1,7 +1,7 @@
 #version 430
 // First level of triangle culling (ours, exact; occlusion.py, `OcclusionRenderer`): one
-// invocation per unit, a run of at most 16 triangles of one draw range that lies inside one
-// aligned block of 16 triangles of the index pool. The unit survives unless the block's
+// invocation per unit, a run of at most TRIANGLE_CULL_BLOCK triangles of one draw range that
+// lies inside one aligned block of TRIANGLE_CULL_BLOCK triangles of the index pool. The unit survives unless the block's
 // bounding box (exact float32 minima and maxima of its vertices) shows that none of its
 // triangles can produce a fragment that occlusion.frag keeps, by the tests of
 // triangle_cull.comp applied to the box: wholly outside one of the planes through the eye that
@@ -9,42 +9,23 @@
 // pixel centre in the bounds of its projection, or at most MAX_CENTRES there, none of them in
 // a direction that the fragment shader keeps. Survivors go to a list for triangle_cull.comp,
 // whose dispatch size this pass counts up as it goes.
-layout(local_size_x = 64) in;
+layout(local_size_x = BLOCK_CULL_GROUP) in;
 
-const int MAX_CENTRES = 16;
+#include "culling_common.glsl"
 
-struct Unit {
-    uint first;    // index-pool position of the unit's first triangle
-    uint tile;     // instance record of the tile
-    uint command;  // draw command (in this call) that the kept triangles join
-    uint count;    // triangles in the unit (1 to 16)
-};
-
-layout(std430, binding = 2) readonly buffer Records { vec4 records[]; }; // 3 per tile (occlusion.vert)
-layout(std430, binding = 3) readonly buffer Units { Unit units[]; };
-layout(std430, binding = 6) writeonly buffer Survivors { Unit survivors[]; };
-layout(std430, binding = 7) buffer Dispatch { uint dispatch[]; };       // groups x, y, z; survivors; their triangles
-layout(std430, binding = 8) readonly buffer Blocks { vec4 blocks[]; };   // lo, hi per block of 16 triangles
+layout(std430, binding = BINDING_UNITS) readonly buffer Units { Unit units[]; };
+layout(std430, binding = BINDING_SURVIVORS) writeonly buffer Survivors { Unit survivors[]; };
+layout(std430, binding = BINDING_DISPATCH) buffer Dispatch { uint dispatch[]; };  // groups x, y, z; survivors; their triangles
+layout(std430, binding = BINDING_BLOCKS) readonly buffer Blocks { vec4 blocks[]; };  // lo, hi per block of TRIANGLE_CULL_BLOCK triangles
 
 uniform uint n_units;
-uniform mat3 projections[8];  // as in occlusion.vert
-uniform vec2 tile_pixels[8];  // tile size in pixels, per volume slot
-uniform float near;
-uniform float pixel_margin;   // pixels
-uniform bool horizon;
-uniform vec3 window_origin[8];  // as in triangle_cull.comp
-uniform vec3 window_dx[8];
-uniform vec3 window_dy[8];
-uniform float window_loose[8];  // as in triangle_cull.comp
-
-const uint UNITS_PER_GROUP = 16u;  // triangle_cull.comp: 256 invocations = 16 units of 16
 
 void main() {
     uint id = gl_GlobalInvocationID.x;
     if (id >= n_units) return;
     Unit u = units[id];
-    uint block = u.first / 48u;  // 3 indices x 16 triangles
-    vec4 eye = records[3u * u.tile];
+    uint block = u.first / (3u * uint(TRIANGLE_CULL_BLOCK));  // 3 indices a triangle
+    vec4 eye = records[uint(TILE_RECORD_VECS) * u.tile];
     vec3 a = blocks[2u * block].xyz - eye.xyz, b = blocks[2u * block + 1u].xyz - eye.xyz;
     int s = int(eye.w + 0.5);
     mat3 P = projections[s];
@@ -73,7 +54,7 @@ void main() {
         vec2 span = last - first + 1.0;
         if (keep && span.x * span.y <= float(MAX_CENTRES)) {
             // drawable (horizon, receiver plane), as in triangle_cull.comp: linear in the centre
-            vec3 n = records[3u * u.tile + 2u].xyz;
+            vec3 n = records[uint(TILE_RECORD_VECS) * u.tile + 2u].xyz;
             bool plane = dot(n, n) > 0.0;
             vec2 lift_x = vec2(window_dx[s].z, dot(window_dx[s], n));
             vec2 lift_y = vec2(window_dy[s].z, dot(window_dy[s], n));
@@ -93,6 +74,6 @@ void main() {
         uint at = atomicAdd(dispatch[3], 1u);
         survivors[at] = u;
         atomicAdd(dispatch[4], u.count);
-        if (at % UNITS_PER_GROUP == 0u) atomicAdd(dispatch[0], 1u);
+        if (at % uint(UNITS_PER_GROUP) == 0u) atomicAdd(dispatch[0], 1u);
     }
 }

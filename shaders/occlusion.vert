@@ -1,5 +1,5 @@
 #version 430
-// Occlusion pass (SPEC §4): one instance per (calculation point, view volume) tile.
+// Occlusion pass (paper §3): one instance per (calculation point, view volume) tile.
 // The eye sits at the (lifted) calculation point; the view volume's window is mapped into
 // the instance's tile of the framebuffer and clipped to it with four clip distances; a fifth
 // clips at the near plane. Positions are metres in the scene frame (world minus origin).
@@ -8,13 +8,13 @@ in vec4 in_eye;      // eye position (scene frame), view-volume index
 in vec4 in_tile;     // tile centre in NDC (x, y), tile half size in NDC (x, y)
 in vec4 in_normal;   // receiver normal (world), unused w
 
-uniform mat3 projections[8];  // world -> (x w, y w, w) of each view volume's window
+uniform mat3 projections[VOLUME_SLOTS];  // world -> (x w, y w, w) of each view volume's window
 uniform float near;           // near plane, metres along the volume's axis
 
 out vec3 v_relative;
 flat out vec3 v_normal;
 flat out float v_proxy;
-out float gl_ClipDistance[5];
+out float gl_ClipDistance[CLIP_DISTANCES];
 
 void main() {
     vec3 q = in_position.xyz - in_eye.xyz;

@@ -13,63 +13,43 @@
 //  - one beyond the near plane whose projection has no pixel centre of the tile within
 //    `pixel_margin` pixels: none in its bounds, or at most MAX_CENTRES there and each of them
 //    outside one of its edges by more than the margin, or in a direction that the fragment
-//    shader discards (its thresholds loosened by 1e-4 of the tile's longest centre ray).
+//    shader discards (its thresholds loosened by DRAWABLE_SLACK of the tile's longest centre ray).
 // A small real triangle whose every centre in its bounds is surely covered or surely not is
 // neither kept nor dropped: its coverage is stored into the real polygons' target here.
 // The projection is the vertex shader's, in float32; the margin covers its rounding and the
 // rasteriser's sub-pixel snapping. Coverage is a union, so the order of the kept triangles
 // (atomic, arbitrary) does not matter.
-// Second level: the units that block_cull.comp kept, 16 to a work group, one invocation per
+// Second level: the units that block_cull.comp kept, UNITS_PER_GROUP to a work group, one invocation per
 // triangle (the unit table comes from the CPU, so no invocation searches for its command).
-layout(local_size_x = 256) in;
+layout(local_size_x = TRIANGLE_CULL_GROUP) in;  // UNITS_PER_GROUP units of TRIANGLE_CULL_BLOCK
 
-const int MAX_CENTRES = 16;  // pixel centres tested one by one at most (else kept)
-
-struct Unit {
-    uint first;    // index-pool position of the unit's first triangle
-    uint tile;     // instance record of the tile
-    uint command;  // draw command (in this call) that the kept triangles join
-    uint count;    // triangles in the unit (1 to 16)
-};
+#include "culling_common.glsl"
 
 // the vertex record (xyz scene frame, w proxy) of every index-pool entry: positions[pool[k]]
-layout(std430, binding = 10) readonly buffer Corners { vec4 corners[]; };
-layout(std430, binding = 1) readonly buffer Pool { uint pool[]; };            // index pool
-layout(std430, binding = 2) readonly buffer Records { vec4 records[]; };      // 3 per tile (occlusion.vert)
-layout(std430, binding = 4) buffer Indirect { uint indirect[]; };             // 5 per command: count, 1, first, 0, tile
-layout(std430, binding = 5) writeonly buffer Kept { uint kept[]; };           // output index list
-layout(std430, binding = 6) readonly buffer Survivors { Unit survivors[]; };  // from block_cull.comp
-layout(std430, binding = 7) readonly buffer Dispatch { uint dispatch[]; };    // [3]: survivors
+layout(std430, binding = BINDING_CORNERS) readonly buffer Corners { vec4 corners[]; };
+layout(std430, binding = BINDING_POOL) readonly buffer Pool { uint pool[]; };            // index pool
+layout(std430, binding = BINDING_INDIRECT) buffer Indirect { uint indirect[]; };         // COMMAND_WORDS per command: count, 1, first, 0, tile
+layout(std430, binding = BINDING_KEPT) writeonly buffer Kept { uint kept[]; };           // output index list
+layout(std430, binding = BINDING_SURVIVORS) readonly buffer Survivors { Unit survivors[]; };  // from block_cull.comp
+layout(std430, binding = BINDING_DISPATCH) readonly buffer Dispatch { uint dispatch[]; };    // [3]: survivors
 
-uniform mat3 projections[8];  // as in occlusion.vert
-uniform vec2 tile_pixels[8];  // tile size in pixels, per volume slot
-uniform float near;
-uniform float pixel_margin;   // pixels
-uniform bool horizon;
-// direction (world, from the eye; not unit) through tile pixel coordinates (x, y):
-// window_origin + x * window_dx + y * window_dy, per volume slot
-uniform vec3 window_origin[8];
-uniform vec3 window_dx[8];
-uniform vec3 window_dy[8];
-// 1e-4 of the longest ray through a centre of the tile: the drawability tests' slack
-uniform float window_loose[8];
 // Writing coverage (ours, exact): with `write_coverage`, a small real triangle whose every
 // centre is surely covered or surely not (see below) has its coverage stored here, not drawn.
 uniform bool write_coverage;
 uniform float write_margin;    // pixels: "surely" for the edges
-uniform float window_sure[8];  // "surely" for drawability (a larger multiple of the longest ray)
+uniform float window_sure[VOLUME_SLOTS];  // "surely" for drawability (a larger multiple of the longest ray)
 uniform vec2 target_size;      // pixels of the coverage target (the records' NDC are its)
-layout(r8, binding = 0) writeonly uniform image2D coverage;  // the real polygons' channel
-layout(std430, binding = 9) buffer Written { uint written[]; };  // [0]: triangles written
+layout(r8, binding = COVERAGE_IMAGE_UNIT) writeonly uniform image2D coverage;  // the real polygons' channel
+layout(std430, binding = BINDING_WRITTEN) buffer Written { uint written[]; };  // [0]: triangles written
 
 void main() {
-    uint unit = gl_WorkGroupID.x * 16u + gl_LocalInvocationID.x / 16u;
+    uint unit = gl_WorkGroupID.x * uint(UNITS_PER_GROUP) + gl_LocalInvocationID.x / uint(TRIANGLE_CULL_BLOCK);
     if (unit >= dispatch[3]) return;
     Unit c = survivors[unit];
-    uint t = gl_LocalInvocationID.x % 16u;
+    uint t = gl_LocalInvocationID.x % uint(TRIANGLE_CULL_BLOCK);
     if (t >= c.count) return;
     uint base = c.first + 3u * t;
-    vec4 eye = records[3u * c.tile];
+    vec4 eye = records[uint(TILE_RECORD_VECS) * c.tile];
     int s = int(eye.w + 0.5);
     mat3 P = projections[s];
     vec4 v0 = corners[base], v1 = corners[base + 1u], v2 = corners[base + 2u];
@@ -108,7 +88,7 @@ void main() {
             vec3 edge_base = scale * vec3(e0.y * p0.x - e0.x * p0.y, e1.y * p1.x - e1.x * p1.y, e2.y * p2.x - e2.x * p2.y);
             // drawable: d.z (horizon) and d . n (receiver plane) for the ray d through q; a test
             // that does not apply always passes
-            vec3 n = records[3u * c.tile + 2u].xyz;
+            vec3 n = records[uint(TILE_RECORD_VECS) * c.tile + 2u].xyz;
             bool plane = dot(n, n) > 0.0;
             vec2 lift_x = vec2(window_dx[s].z, dot(window_dx[s], n));
             vec2 lift_y = vec2(window_dy[s].z, dot(window_dy[s], n));
@@ -122,7 +102,7 @@ void main() {
             // channel), and depths within a factor 16 (the fragment shader's interpolated
             // position then stays far closer to the centre's ray than `window_sure`).
             float z_min = min(c0.z, min(c1.z, c2.z)), z_max = max(c0.z, max(c1.z, c2.z));
-            bool sure = write_coverage && v0.w < 0.5 && z_max <= 16.0 * z_min;
+            bool sure = write_coverage && v0.w < 0.5 && z_max <= WRITE_DEPTH_RATIO * z_min;
             uint inside_mask = 0u;
             uint bit = 1u;
             keep = false;
@@ -142,7 +122,7 @@ void main() {
             }
             if (keep && sure) {
                 // write the covered centres (every writer stores 1: the order does not matter)
-                vec4 tile = records[3u * c.tile + 1u];
+                vec4 tile = records[uint(TILE_RECORD_VECS) * c.tile + 1u];
                 ivec2 first_pixel = ivec2(round((tile.xy - tile.zw + 1.0) * 0.5 * target_size)) + ivec2(first);
                 int columns = int(span.x);
                 // one pass per covered centre, none for a triangle that covers none: the GPU (and
@@ -159,7 +139,7 @@ void main() {
         }
     }
     if (keep) {
-        uint at = indirect[5u * c.command + 2u] + atomicAdd(indirect[5u * c.command], 3u);
+        uint at = indirect[uint(COMMAND_WORDS) * c.command + 2u] + atomicAdd(indirect[uint(COMMAND_WORDS) * c.command], 3u);
         kept[at] = pool[base];
         kept[at + 1u] = pool[base + 1u];
         kept[at + 2u] = pool[base + 2u];

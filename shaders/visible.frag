@@ -4,13 +4,13 @@
 // reflectance: material factor x vertex colour x texture) and the texture coordinates.
 // Per-triangle data come from storage buffers indexed by gl_PrimitiveID.
 // WRAP_PAIRS and NO_TEXTURE are defined by lumiscape.render.visible.
-layout(std430, binding = 0) readonly buffer TriangleNormals { vec4 triangle_normal[]; };
-layout(std430, binding = 1) readonly buffer TriangleIds { ivec2 triangle_ids[]; };  // material, object
+layout(std430, binding = BINDING_TRIANGLE_NORMALS) readonly buffer TriangleNormals { vec4 triangle_normal[]; };
+layout(std430, binding = BINDING_TRIANGLE_IDS) readonly buffer TriangleIds { ivec2 triangle_ids[]; };  // material, object
 struct Material {
     vec4 diffuse;   // rgb: linear reflectance factor
     ivec4 texture;  // x: layer of base_colour_textures or NO_TEXTURE; y, z: wrap mode of s, t
 };
-layout(std430, binding = 2) readonly buffer Materials { Material materials[]; };
+layout(std430, binding = BINDING_MATERIALS) readonly buffer Materials { Material materials[]; };
 // Every texture, resampled to one size, in one texture array: one draw for the whole scene.
 // The array is bound once per pair of wrap modes (s, t), each unit with a sampler of those
 // modes, so that GL clamps or mirrors at every mipmap level: unit 3 * wrap_s + wrap_t.

@@ -1,5 +1,5 @@
 #version 430
-// Visible-surface pass (SPEC §6): z-buffer from the camera. Positions are relative to the
+// Visible-surface pass (paper §6): z-buffer from the camera. Positions are relative to the
 // camera (metres) so that float32 keeps its precision far from the origin.
 in vec3 in_position;
 in vec2 in_uv;      // texture coordinates ((0, 0) = the image's bottom left)

@@ -75,3 +75,45 @@ def test_no_import_cycles():
         if m not in state:
             visit(m, [m])
     assert not cycles, cycles
+
+
+SHADERS = Path(__file__).resolve().parents[1] / "shaders"
+
+
+def _code(text):
+    """GLSL without its comments."""
+    import re
+
+    return re.sub(r"//[^\n]*|/\*.*?\*/", "", text, flags=re.S)
+
+
+def test_shaders_spell_out_no_shared_constant():
+    """Values that Python and the shaders share come from lumiscape.gpu.constants as #defines:
+    no shader writes a binding, a work-group size or a per-volume array length as a number, nor
+    the value of a shared float or block size (the 8 corners of a box and the 3 corners of a
+    triangle are geometry, not settings)."""
+    import re
+
+    from lumiscape.gpu.constants import SHADER_DEFINES
+
+    floats = {v for v in SHADER_DEFINES.values() if isinstance(v, float)}
+    sizes = {v for k, v in SHADER_DEFINES.items() if isinstance(v, int) and not isinstance(v, bool)
+             and not k.startswith("BINDING") and v > 3 and v != 8}
+    wrong = []
+    for path in sorted(SHADERS.glob("*.*")):
+        if path.suffix == ".py":
+            continue
+        # switch labels, output locations and constant subscripts (an element, not a size)
+        raw = _code(path.read_text())
+        code = re.sub(r"\bcase\s+\d+\s*:|location\s*=\s*\d+|(?<=\w)\[\s*\d+\s*\]", "", raw)
+        for pattern, what in ((r"binding\s*=\s*\d", "a numbered binding"), (r"local_size_[xyz]\s*=\s*\d", "a numbered work-group size"),
+                              (r"uniform\s+\w+\s+\w+\s*\[\s*\d+\s*\]", "a numbered uniform array")):
+            wrong += [f"{path.name}: {what}: {m.group(0)!r}" for m in re.finditer(pattern, raw)]
+        for literal in re.finditer(r"(?<![\w.])(\d+\.?\d*(?:[eE][-+]?\d+)?)(u?)(?![\w.])", code):
+            text = literal.group(1)
+            value = float(text)
+            if ("." in text or "e" in text.lower()) and value in floats:
+                wrong.append(f"{path.name}: the shared value {text}")
+            elif "." not in text and "e" not in text.lower() and int(value) in sizes:
+                wrong.append(f"{path.name}: the shared size {text}{literal.group(2)}")
+    assert not wrong, wrong

@@ -1,4 +1,4 @@
-"""GL occlusion passes: which box elements each calculation point sees (SPEC §4; paper
+"""GL occlusion passes: which box elements each calculation point sees (paper
 §2.1 (2), §3, Table 1 rows "occlusion test").
 
 For every calculation point and every view volume of the receiving parallelepiped (the
@@ -63,6 +63,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from lumiscape.culling.draw_ranges import DrawRanges
+from lumiscape.gpu.constants import (BINDINGS, BLOCK_CULL_GROUP, CLIP_DISTANCES, COMMAND_WORDS, COVERAGE_IMAGE_UNIT, DRAWABLE_SLACK,
+                                     FRONT_COSINE, TRIANGLE_CULL_BLOCK, VOLUME_SLOTS)
 from lumiscape.gpu.shaders import compute, program
 
 #: Triangle-tile pairs per indirect draw call: keeps calls short (progress, watchdogs).
@@ -90,10 +92,6 @@ COVERAGE_WRITE_SLACK = 1e-2
 #: 16 a work group: 62,500 groups, under GL's 65,535). 8M measured a few % faster than 4M.
 TRIANGLE_CULL_PAIRS_PER_CALL = 8_000_000
 TRIANGLE_CULL_UNIT_WEIGHT = 8
-#: Triangles per block of the index pool (block_cull.comp tests each block's box first; the
-#: shaders hard-code it). Measured on the default view (64 x 48): boxes of 8, 16, 32 and 64
-#: triangles would drop 52%, 41%, 27% and 15% of the pairs before the triangle test.
-TRIANGLE_CULL_BLOCK = 16
 #: Batches in flight with `render_batches(overlap=True)`: one drawn while the other waits for
 #: its CPU step (measured: a third adds nothing on the default view).
 IN_FLIGHT = 2
@@ -186,7 +184,7 @@ class OcclusionRenderer:
 
         self.horizon = bool(horizon)
         self.prog = program(self.ctx, "occlusion")  # shared: `_set_uniforms` before each batch
-        proj = np.zeros((8, 3, 3), dtype="f4")
+        proj = np.zeros((VOLUME_SLOTS, 3, 3), dtype="f4")
         for v in active:
             # GLSL mat3 is column-major: upload the transpose so that M * q gives rows . q.
             proj[self.slot_of_volume[v]] = box.volumes[v].projection().T
@@ -204,7 +202,7 @@ class OcclusionRenderer:
         self.full_indices = np.ascontiguousarray(triangles, dtype="u4").ravel()
         pool = self.full_indices if index_pool is None else np.ascontiguousarray(index_pool, dtype="u4")
         self.ibo = self.ctx.buffer(pool.tobytes() or b"\0" * 12)
-        self.indirect = self.ctx.buffer(reserve=20, dynamic=True)
+        self.indirect = self.ctx.buffer(reserve=4 * COMMAND_WORDS, dynamic=True)
         # Two sets of what one batch draws into (target, instance records, vertex arrays): with
         # `render_batches(overlap=True)` a batch is drawn while the one before it waits for its
         # open-pixel test on the worker thread. `_target` is the set the GL calls use.
@@ -245,13 +243,13 @@ class OcclusionRenderer:
         self.cull_pairs_per_call = max(1 << 16, min(TRIANGLE_CULL_PAIRS_PER_CALL, largest // 12))
         self.cull_blocks_pass = compute(self.ctx, "block_cull")
         self.cull = compute(self.ctx, "triangle_cull")
-        pixels = np.zeros((8, 2), dtype="f4")
+        pixels = np.zeros((VOLUME_SLOTS, 2), dtype="f4")
         pixels[:len(self.layout.volumes)] = self.layout.sizes
         # direction through tile pixel coordinates (x, y): origin + x dx + y dy, per slot
-        origin, dx, dy = (np.zeros((8, 3), dtype="f4") for _ in range(3))
-        # the drawability tests' slack: 1e-4 of the longest ray through the tile (the corners'
-        # are the longest), looser than 1e-4 of each centre's own and linear in the centre
-        longest = np.zeros(8, dtype="f4")
+        origin, dx, dy = (np.zeros((VOLUME_SLOTS, 3), dtype="f4") for _ in range(3))
+        # the drawability tests' slack: DRAWABLE_SLACK of the longest ray through the tile (the
+        # corners' are the longest), looser than that of each centre's own and linear in the centre
+        longest = np.zeros(VOLUME_SLOTS, dtype="f4")
         for slot_index, v in enumerate(self.layout.volumes):
             vol = self.box.volumes[v]
             w, h = self.layout.sizes[slot_index]
@@ -260,7 +258,7 @@ class OcclusionRenderer:
             dy[slot_index] = (2.0 * vol.half_j / h) * vol.e_j
             corners = vol.point(np.array([-1.0, 1.0, -1.0, 1.0]) * vol.half_i, np.array([-1.0, -1.0, 1.0, 1.0]) * vol.half_j)
             longest[slot_index] = np.linalg.norm(corners, axis=-1).max()
-        loose = 1e-4 * longest
+        loose = DRAWABLE_SLACK * longest
         common = {"projections": projections.tobytes(), "tile_pixels": pixels.tobytes(), "near": self.near,
                   "pixel_margin": PIXEL_CENTRE_MARGIN, "horizon": self.horizon, "window_origin": origin.tobytes(),
                   "window_dx": dx.tobytes(), "window_dy": dy.tobytes(),
@@ -286,10 +284,10 @@ class OcclusionRenderer:
         boxes[:, 0, :3] = corners.min(axis=1)
         boxes[:, 1, :3] = corners.max(axis=1)
         self.cull_block_boxes = self.ctx.buffer(boxes.tobytes())
-        self.cull_units = self.ctx.buffer(reserve=16 * 64, dynamic=True)
-        self.cull_survivors = self.ctx.buffer(reserve=16 * 64)
+        self.cull_units = self.ctx.buffer(reserve=16 * BLOCK_CULL_GROUP, dynamic=True)
+        self.cull_survivors = self.ctx.buffer(reserve=16 * BLOCK_CULL_GROUP)
         self.cull_dispatch = self.ctx.buffer(reserve=20, dynamic=True)
-        self.cull_indirect = self.ctx.buffer(reserve=20 * 64, dynamic=True)
+        self.cull_indirect = self.ctx.buffer(reserve=4 * COMMAND_WORDS * BLOCK_CULL_GROUP, dynamic=True)
         self.cull_kept = self.ctx.buffer(reserve=12 * 64)
         self.cull_written = self.ctx.buffer(reserve=4)
         self._make_cull_vaos()
@@ -525,7 +523,7 @@ class OcclusionRenderer:
             # draw order: the proxy-only count in the stats must not depend on it
             self.ctx.enable(self.ctx.BLEND)
             self.ctx.blend_equation = self.ctx.MAX
-        self.gl.enable_clip_distances(5)
+        self.gl.enable_clip_distances(CLIP_DISTANCES)
         self._set_uniforms(self.prog, self.uniforms)
         return fbo
 
@@ -686,23 +684,24 @@ class OcclusionRenderer:
             if self._grow("cull_kept", 12 * total, dynamic=False):
                 self._make_cull_vaos()
             self.cull_written.write(np.zeros(1, dtype="u4").tobytes())
-            # the bindings the two culling shaders declare
-            for binding, buf in ((1, self.ibo), (2, self.instance), (3, self.cull_units), (4, self.cull_indirect),
-                                 (5, self.cull_kept), (6, self.cull_survivors), (7, self.cull_dispatch),
-                                 (8, self.cull_block_boxes), (9, self.cull_written), (10, self.cull_corners)):
-                buf.bind_to_storage_buffer(binding)
-            self._textures[0].bind_to_image(0, read=False, write=True)
+            # the bindings the two culling shaders declare (constants.BINDINGS)
+            for name, buf in (("POOL", self.ibo), ("RECORDS", self.instance), ("UNITS", self.cull_units),
+                              ("INDIRECT", self.cull_indirect), ("KEPT", self.cull_kept), ("SURVIVORS", self.cull_survivors),
+                              ("DISPATCH", self.cull_dispatch), ("BLOCKS", self.cull_block_boxes),
+                              ("WRITTEN", self.cull_written), ("CORNERS", self.cull_corners)):
+                buf.bind_to_storage_buffer(BINDINGS[name])
+            self._textures[0].bind_to_image(COVERAGE_IMAGE_UNIT, read=False, write=True)
             self._set_uniforms(self.cull_blocks_pass, {**self.cull_uniforms, "n_units": len(units)})
             self._set_uniforms(self.cull, {**self.cull_uniforms, **self.write_uniforms,
                                            "target_size": (float(self.fb_width), float(self._fb_height))})
             device = self.gl.device  # (no GIL held while the device works: see `render_batches`)
-            device.dispatch(self.cull_blocks_pass, -(-len(units) // 64))
+            device.dispatch(self.cull_blocks_pass, -(-len(units) // BLOCK_CULL_GROUP))
             device.barrier()
             device.dispatch_indirect(self.cull, self.cull_dispatch)
             device.barrier()
             device.draw_indirect(self.cull_vao, self.cull_indirect, len(indirect))
             device.finish()  # before the reads below, which would wait holding the GIL
-            kept = np.frombuffer(self.cull_indirect.read(20 * len(indirect)), dtype="u4").reshape(-1, 5)[:, 0]
+            kept = np.frombuffer(self.cull_indirect.read(4 * COMMAND_WORDS * len(indirect)), dtype="u4").reshape(-1, COMMAND_WORDS)[:, 0]
             drawn += int(kept.sum()) // 3
             written += int(np.frombuffer(self.cull_written.read(4), dtype="u4")[0])
             stats["block_culled_triangle_tiles"] += total - int(np.frombuffer(self.cull_dispatch.read(20), dtype="u4")[4])
@@ -805,7 +804,7 @@ class OcclusionRenderer:
         if self.k > 1 and np.any(normals):
             # judge each element by its samples that the shader can draw: above the horizon (in
             # the skylight passes) and in front of this receiver's plane
-            front = np.einsum("bk,esk->bes", normals.astype(np.float32), self.sample_dirs) > 5e-7
+            front = np.einsum("bk,esk->bes", normals.astype(np.float32), self.sample_dirs) > FRONT_COSINE
             valid = front & self.sample_above[None] if self.horizon else front
             no_plane = ~normals.any(axis=1)  # no receiver plane: every sample above the horizon
             valid[no_plane] = self.sample_above[None] if self.horizon else True

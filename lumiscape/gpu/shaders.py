@@ -7,10 +7,13 @@ are found in a checkout, an editable install and a wheel, through importlib.reso
 from __future__ import annotations
 
 import os
+import re
 import weakref
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
+
+from lumiscape.gpu.constants import SHADER_DEFINE_TEXT
 
 
 def shader_folder():
@@ -25,12 +28,20 @@ def shader_folder():
 
 @lru_cache(maxsize=None)
 def shader_source(name: str) -> str:
-    """Source text of ``shaders/NAME`` (e.g. ``occlusion.vert``)."""
+    """Source text of ``shaders/NAME`` (e.g. ``occlusion.vert``), each ``#include "FILE"`` line
+    replaced by that file of the same folder (GLSL has no includes of its own)."""
     folder = shader_folder()
     path = folder / name
     if not path.is_file():
         raise FileNotFoundError(f"shader {name!r} not found in {folder}")
-    return path.read_text()
+    lines = []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        match = re.match(r'\s*#include\s+"([^"]+)"', line)
+        if match:
+            lines += [shader_source(match.group(1)), f"#line {number + 1}"]
+        else:
+            lines.append(line)
+    return "\n".join(lines) + "\n"
 
 
 _PROGRAMS = weakref.WeakKeyDictionary()  # context -> {(kind, name): program}
@@ -46,10 +57,10 @@ def _cached(ctx, key, make):
 
 
 def with_defines(source: str, defines: dict | None) -> str:
-    """`source` with ``#define NAME VALUE`` lines after its ``#version`` line: constants that
-    Python and GLSL share have their one source in Python."""
-    if not defines:
-        return source
+    """`source` with ``#define NAME VALUE`` lines after its ``#version`` line, for
+    `constants.SHADER_DEFINES` and `defines`: constants that Python and GLSL share have their
+    one source in Python."""
+    defines = {**SHADER_DEFINE_TEXT, **(defines or {})}
     head, _, rest = source.partition("\n")
     lines = "".join(f"#define {k} {v}\n" for k, v in sorted(defines.items()))
     return f"{head}\n{lines}#line 2\n{rest}"
@@ -65,5 +76,6 @@ def program(ctx, name: str, defines: dict | None = None):
 
 
 def compute(ctx, name: str):
-    """``NAME.comp`` as a moderngl compute shader, compiled once per context."""
-    return _cached(ctx, ("compute", name), lambda: ctx.compute_shader(shader_source(f"{name}.comp")))
+    """``NAME.comp`` as a moderngl compute shader (with `constants.SHADER_DEFINES`), compiled
+    once per context."""
+    return _cached(ctx, ("compute", name), lambda: ctx.compute_shader(with_defines(shader_source(f"{name}.comp"), None)))

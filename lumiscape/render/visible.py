@@ -1,4 +1,4 @@
-"""Visible-surface extraction (SPEC §6; Table 1 row "visible surface extraction").
+"""Visible-surface extraction (paper §6; Table 1 row "visible surface extraction").
 
 A z-buffer pass from the camera fills float and integer targets: position relative to the
 camera, geometric normal, material and object ids, and the index of the nearest triangle
@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lumiscape.errors import InputError, notice
+from lumiscape.gpu.constants import VISIBLE_BINDINGS
 from lumiscape.gpu.shaders import program
 from lumiscape.scene.models import WRAP_MODES, srgb_to_linear
 
@@ -211,9 +212,9 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
         ids = np.stack([scene.triangle_material, scene.triangle_object], 1).astype("i4")
         normals_ssbo, ids_ssbo = ctx.buffer(tri_n.tobytes()), ctx.buffer(ids.tobytes())
         materials_ssbo = ctx.buffer(material_table(scene).tobytes())
-        normals_ssbo.bind_to_storage_buffer(0)
-        ids_ssbo.bind_to_storage_buffer(1)
-        materials_ssbo.bind_to_storage_buffer(2)
+        normals_ssbo.bind_to_storage_buffer(VISIBLE_BINDINGS["TRIANGLE_NORMALS"])
+        ids_ssbo.bind_to_storage_buffer(VISIBLE_BINDINGS["TRIANGLE_IDS"])
+        materials_ssbo.bind_to_storage_buffer(VISIBLE_BINDINGS["MATERIALS"])
         textures, samplers = _texture_array(gl, scene)  # bound to units 0-8
         prog["base_colour_textures"].value = list(range(len(samplers)))
         vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position"), (uv_vbo, "2f", "in_uv"),
