@@ -1,7 +1,7 @@
 """lumiscape: headless OpenGL rendering of outdoor scenes under a physical sun and clear sky.
 
 Implements Nakamae, Tadamura, Jiao, Kato & Miyoshi (1998), "High-speed landscape rendering
-with skylight illuminance and solar penumbra effects", IPSJ Journal (see SPEC.md).
+with skylight illuminance and solar penumbra effects", IPSJ Journal (1998).
 
 Modules, in the order data flows through them:
 scene (files, geometry) -> sun, atmosphere, skymodels, seasonal, lighting (sun and sky) ->

@@ -1,4 +1,4 @@
-"""Command line (SPEC §9): ``lumiscape render | irradiance | season | study | sun | sky | info``.
+"""Command line : ``lumiscape render | irradiance | season | study | sun | sky | info``.
 
 Exit status: 0 on success, 2 for bad input (one line on standard error), 1 for an internal
 failure (one line; set LUMISCAPE_DEBUG=1 for the traceback).
@@ -326,7 +326,7 @@ def cmd_sun(args):
 
 
 def sky_report(latitude, longitude, time_text, elevation=0.0, P=None, timezone=None):
-    """The `lumiscape sky` numbers as a dict (SPEC §9)."""
+    """The `lumiscape sky` numbers as a dict (the keys of its --json output)."""
     from lumiscape.box.lighting import build_illumination
     from lumiscape.box.parallelepiped import BoxSettings
     from lumiscape.sky.seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W

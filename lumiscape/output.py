@@ -1,4 +1,4 @@
-"""Image and table output (SPEC §1, §9): linear EXR through OpenImageIO with extra channels,
+"""Image and table output : linear EXR through OpenImageIO with extra channels,
 a display-referred sRGB PNG, and CSV. Every file is written to a temporary name in the
 target folder and renamed, so a failed run never leaves a broken file behind and an
 existing file is untouched until the new one is complete.

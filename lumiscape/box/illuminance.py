@@ -1,5 +1,5 @@
 """Illuminance at calculation points from the occlusion results (paper §2.1 eq. 1, §3 (1);
-SPEC §3, §4; Table 1 rows "illuminance").
+paper §3 eq. 1; Table 1 rows "illuminance").
 
 Units: irradiance W/m^2 per channel (r, g, b; the channels of the seasonally corrected model
 add up to broadband W/m^2); illuminance lux through the luminous efficacies of `seasonal.py`.

@@ -1,5 +1,5 @@
 """Sun and sky for one moment, with the box and the seasonal correction applied
-(SPEC §2, §3; paper §2.1 (1), §5; Table 1 row "sky luminance distribution").
+(paper §2.1 (1), §5; Table 1 row "sky luminance distribution").
 
 `Illumination` holds everything later steps need: the sun, the sky model (tabulated once per
 sun position), the receiving parallelepiped with coefficients already scaled by ``s_sky``,
@@ -93,7 +93,7 @@ def build_illumination(sun: SunPosition, atmosphere: dict, box_settings: BoxSett
         if correction.s_sun is not None:
             s_sun, s_sky = correction.s_sun, correction.s_sky
     if sun.altitude_deg <= 0.0:
-        s_sun = 0.0  # no sun terms below the horizon (SPEC §8); the twilight sky stays uncorrected
+        s_sun = 0.0  # no sun terms below the horizon (an effect the scene does not call for); the twilight sky stays uncorrected
     box.C = box.C * s_sky
     box.G = box.G * s_sky
     return Illumination(sun, model, table, box, s_sun * np.asarray(direct, float), s_sky, s_sun,

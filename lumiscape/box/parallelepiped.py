@@ -1,5 +1,5 @@
-"""The multi-layer receiving parallelepiped and its contribution coefficients (SPEC §3;
-paper §2.1, §3, Fig. 1).
+"""The multi-layer receiving parallelepiped and its contribution coefficients (paper §2.1,
+§3, Fig. 1).
 
 Frame of the box (world vectors): ``w = s`` toward the sun; ``v`` the upward direction in
 the sun's vertical plane, ``(-sin(alt) sin(az), -sin(alt) cos(az), cos(alt))``; ``u = v x w``.
@@ -322,7 +322,8 @@ def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
     return box
 
 
-#: Quadratic limb-darkening coefficients (u, v) per channel at 680, 550, 440 nm (PHYSICS.md).
+#: Quadratic limb-darkening coefficients (u, v) per channel at 680, 550, 440 nm, for the
+#: quadratic law I(mu) / I(1) = 1 - u (1 - mu) - v (1 - mu^2) (the values this project fixed).
 LIMB_DARKENING_UV = np.array([[0.775, -0.194], [0.914, -0.215], [0.975, -0.149]])
 
 

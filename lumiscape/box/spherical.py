@@ -1,6 +1,6 @@
 """Exact spherical measures of planar polygons seen from the origin.
 
-Vectorised over polygons. Used by the receiving parallelepiped (SPEC §3) for exact element
+Vectorised over polygons. Used by the receiving parallelepiped (paper §3) for exact element
 solid angles (so that the box sums to 4 pi sr) and for the cosine moments of elements
 clipped at the horizon.
 

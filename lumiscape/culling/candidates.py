@@ -1,4 +1,4 @@
-"""Fewer occlusion candidates: the proposed method of the paper's §4 (SPEC §5; Table 1 row
+"""Fewer occlusion candidates: the proposed method of the paper's §4 (Table 1 row
 "candidate limitation").
 
 Three reductions, each exact or conservative, each switchable (`RenderOptions`):
@@ -488,7 +488,7 @@ class CandidateSelector:
     def classify_sun(self, subset):
         """(clear, hidden): bool arrays over `subset` of the points whose layer-3 pass can be
         skipped because the sun disc is certainly fully visible (fraction 1) or certainly fully
-        hidden (fraction 0), exactly as the pass would find (SPEC §8).
+        hidden (fraction 0), exactly as the pass would find (an effect the scene does not call for is skipped).
 
         Clear: no polygon reaches layer 3's own narrow view volume. First the tree's boxes are
         tested against its four c-planes (cut finely; conservative), then every polygon of the

@@ -1,4 +1,4 @@
-"""The one place an OpenGL context is made (SPEC §9: ``--gl egl|osmesa``, ``LUMISCAPE_GL``).
+"""The one place an OpenGL context is made (``--gl egl|osmesa``, ``LUMISCAPE_GL``).
 
 - ``egl``: moderngl's standalone context through glcontext's EGL backend (Mesa's llvmpipe on a
   machine without a GPU, the NVIDIA driver on one with it).

@@ -1,4 +1,4 @@
-"""Which effects a scene calls for (SPEC §8): compute only what changes the picture.
+"""Which effects a scene calls for : compute only what changes the picture.
 
 Before the passes, every effect is decided from the scene, the sky and the settings, and the
 decision and its reason go into ``--stats`` (``effects``). Each automatic skip is exact:

@@ -1,4 +1,4 @@
-"""The render pipeline, one way through (SPEC §4-§7): scene -> sun and sky -> receiving
+"""The render pipeline, one way through (paper §3-§6): scene -> sun and sky -> receiving
 parallelepiped -> candidate culling -> GL occlusion passes -> illuminance -> shading ->
 image and numbers. Times are kept in the rows of the paper's Table 1.
 """
@@ -113,7 +113,7 @@ def provenance(scene, illum: Illumination, camera: Camera, options) -> dict:
 
 def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: RenderOptions, quiet=True,
            illumination=None, timings=None, culling_index=None) -> RenderResult:
-    """Render one image of `scene` from `camera` (SPEC §6). culling_index: a shared
+    """Render one image of `scene` from `camera` (paper §3, §6). culling_index: a shared
     `culling.CullingIndex` (camera paths), else one is built for this image."""
     timings = timings or Timings()
     t_start = time.perf_counter()
@@ -232,24 +232,28 @@ def render_path(gl, scene, cameras, box_settings, options, quiet=True):
     index = None
     base = scene.vertices.copy()
     movers = [i for i, o in enumerate(scene.objects) if o.moving and o.path_translate is not None]
-    for k, camera in enumerate(cameras):
-        timings = Timings()
-        with timings("candidate_limitation"):
-            for i in movers:
-                o = scene.objects[i]
-                sl = slice(o.first_vertex, o.first_vertex + o.n_vertices)
-                scene.vertices[sl] = base[sl] + o.path_translate[k]
-            index_seconds = 0.0
-            if options.method == "proposed" and scene.n_polygons:
-                from lumiscape.culling.candidates import CullingIndex
+    try:
+        for k, camera in enumerate(cameras):
+            timings = Timings()
+            with timings("candidate_limitation"):
+                for i in movers:
+                    o = scene.objects[i]
+                    sl = slice(o.first_vertex, o.first_vertex + o.n_vertices)
+                    scene.vertices[sl] = base[sl] + o.path_translate[k]
+                index_seconds = 0.0
+                if options.method == "proposed" and scene.n_polygons:
+                    from lumiscape.culling.candidates import CullingIndex
 
-                if index is None:
-                    index = CullingIndex(scene, illum.box, options)
-                    index_seconds = index.seconds
-                elif movers:
-                    index_seconds = index.refresh(scene, movers)
-        result = render(gl, scene, camera, box_settings, options, quiet, illumination=illum, timings=timings,
-                        culling_index=index)
-        result.stats["index_seconds"] = index_seconds
-        yield k, result
-    scene.vertices[:] = base
+                    if index is None:
+                        index = CullingIndex(scene, illum.box, options)
+                        index_seconds = index.seconds
+                    elif movers:
+                        index_seconds = index.refresh(scene, movers)
+            result = render(gl, scene, camera, box_settings, options, quiet, illumination=illum, timings=timings,
+                            culling_index=index)
+            result.stats["index_seconds"] = index_seconds
+            yield k, result
+    finally:
+        # the scene's own geometry again, whether the frames ran to the end, failed or were
+        # abandoned (a generator closed early)
+        scene.vertices[:] = base

@@ -1,4 +1,4 @@
-"""Shading: radiance toward the camera from the illuminance at each point (SPEC §6; paper §3,
+"""Shading: radiance toward the camera from the illuminance at each point (paper §3,
 §6). No interreflection (§2.2 (1)).
 
 Materials are Lambertian (diffuse reflectance rho per channel) plus a normalised Phong lobe

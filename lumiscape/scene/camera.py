@@ -1,4 +1,4 @@
-"""Pinhole camera (SPEC §9 ``[camera]``): position, look_at, up, vertical fov, image size.
+"""Pinhole camera (the scene's ``[camera]``): position, look_at, up, vertical fov, image size.
 
 Matrices in the column-vector convention (pyrr for the look-at). Frame: world (metres, z up); image rows run top to bottom.
 """

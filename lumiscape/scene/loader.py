@@ -1,4 +1,4 @@
-"""Scene files (SPEC §9): TOML with ``[site]``, ``[atmosphere]``, ``[camera]``, ``[render]``,
+"""Scene files: TOML with ``[site]``, ``[atmosphere]``, ``[camera]``, ``[render]``,
 ``[[material]]``, ``[[object]]`` and lumiscape's ``[generate]`` (a procedural landscape).
 
 Geometry is read through trimesh as parts with their own materials (`models`: OBJ with MTL,

@@ -1,8 +1,8 @@
-"""Single-scattering clear sky on a spherical Earth (SPEC §2; paper §2.2(3), §5 eq. 5).
+"""Single-scattering clear sky on a spherical Earth (paper §2.2 (3), §5 eq. 5).
 
 Model and constants from Nishita, Sirai, Tadamura & Nakamae (1993), "Display of the Earth
 taking into account atmospheric scattering", SIGGRAPH 93 (the paper's reference 5, used by
-its reference 3, Tadamura et al. 1993), with the values fixed in PHYSICS.md:
+its reference 3, Tadamura et al. 1993), with these values:
 
 - ground radius 6360 km, top of the atmosphere 6420 km;
 - air molecules (Rayleigh) with scale height 8.0 km, aerosols (Mie) with 1.2 km;
@@ -54,7 +54,7 @@ def cornette_shanks_phase(mu, g):
 
 @dataclass(frozen=True)
 class AtmosphereParameters:
-    """Constants of the single-scattering atmosphere (PHYSICS.md); all overridable.
+    """Constants of the single-scattering atmosphere (the module docstring gives their sources); all overridable.
 
     wavelengths_nm: the three wavelengths standing for r, g, b.
     band_irradiance_Wm2: extraterrestrial irradiance of each band at 1 au.
@@ -164,7 +164,7 @@ def optical_depth_table(params: AtmosphereParameters) -> OpticalDepthTable:
 
 @dataclass
 class SingleScatteringSky:
-    """Clear sky radiance by single scattering of sunlight (SPEC §2, PHYSICS.md).
+    """Clear sky radiance by single scattering of sunlight (paper §2.2 (3)).
 
     sun_direction: world unit vector toward the sun; distance_au scales the sun's irradiance;
     observer_altitude_m: the site's elevation (the observer sits on the ground there).
@@ -253,7 +253,7 @@ class SingleScatteringSky:
 
 
 class SkyRadianceTable:
-    """Radiance of one sky model tabulated once per sun position (PHYSICS.md, last point).
+    """Radiance of one sky model tabulated once per sun position (so that a render costs one radiance table per sun).
 
     Grid over view zenith angle Z and azimuth relative to the sun's azimuth, dphi in [0, pi]
     (the sky is symmetric about the sun's vertical plane): Z = pi/2 (1 - (1 - x)^2) crowds

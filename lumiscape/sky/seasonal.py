@@ -1,4 +1,4 @@
-"""Seasonal correction of the sun and sky energies (paper §5, eqs. 3-8; SPEC §2).
+"""Seasonal correction of the sun and sky energies (paper §5, eqs. 3-8).
 
 The physical sky's own direct normal irradiance ``sum_l I'_DS(l)`` (eq. 5) and horizontal
 sky irradiance ``sum_l I'_sky(l) = sum_l sum_i C_i(l) cos(phi_i)`` (eq. 6) are scaled to the
@@ -20,7 +20,7 @@ there), and both factors are clamped to [0, ``FACTOR_CLAMP``].
 Transmittance P (dimensionless, 0 < P <= 1) comes from the scene (`P`, or twelve `monthly_P`),
 or by default from the Linke turbidity climatology of Remund et al. (2003) that pvlib ships
 (`pvlib.clearsky.lookup_linke_turbidity`, monthly value), through Kasten's (1980) formula at
-air mass 1: ``P = exp(-0.8662 T_L delta_R(1))``, ``delta_R(1) = 1 / 8.267`` (PHYSICS.md).
+air mass 1: ``P = exp(-0.8662 T_L delta_R(1))``, ``delta_R(1) = 1 / 8.267`` (Kasten's Rayleigh optical thickness at air mass 1).
 """
 from __future__ import annotations
 

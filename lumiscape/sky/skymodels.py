@@ -1,4 +1,4 @@
-"""Sky models and their registry (SPEC §2, §9 `[atmosphere] model`; PHYSICS.md).
+"""Sky models and their registry (paper §2.2, §5; the scene key `[atmosphere] model`).
 
 Every model answers the same two questions for one sun position:
 ``radiance(directions) -> (n, 3)`` in W m^-2 sr^-1 per channel (r, g, b) toward world

@@ -1,4 +1,4 @@
-"""Sun position and disc (SPEC §1, §2; paper §2.2(c), §5).
+"""Sun position and disc (paper §2.2 (c), §5; world frame, degrees).
 
 The solar position comes from NREL's Solar Position Algorithm (Reda & Andreas 2004) as
 implemented by pvlib (`pvlib.solarposition.get_solarposition`, method ``nrel_numpy``).
@@ -18,7 +18,7 @@ import numpy as np
 from lumiscape.scene.site import parse_time, validate_site
 from lumiscape.errors import InputError
 
-#: Mean angular radius of the solar disc at 1 au, degrees (959.63 arcsec; PHYSICS.md).
+#: Mean angular radius of the solar disc at 1 au, degrees (959.63 arcsec, the IAU nominal solar radius at 1 au).
 SUN_ANGULAR_RADIUS_1AU_DEG = 0.2666
 
 
@@ -37,7 +37,7 @@ class SunPosition:
 
     @property
     def angular_radius_deg(self) -> float:
-        """Angular radius of the disc, degrees: 0.2666 deg / r_AU (PHYSICS.md)."""
+        """Angular radius of the disc, degrees: 0.2666 deg / r_AU."""
         return SUN_ANGULAR_RADIUS_1AU_DEG / self.distance_au
 
     @property

@@ -1,5 +1,5 @@
 """Studies over time: shadow-hours, daily irradiation and sky factor at receiver points, one
-Dask task per time step (issue 8; the occlusion machinery of SPEC §4-§5 over many suns).
+Dask task per time step (the occlusion machinery of paper §3-§4 over many suns).
 
 What a study computes per point (receivers with unit normals, world metres):
 
