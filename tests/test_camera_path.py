@@ -87,3 +87,35 @@ def test_path_length_must_match(tmp_path, capsys):
     scene.write_text(SCENE.replace("[[0, 0, 0], [10, 0, 0], [20, 0, 0]]", "[[0, 0, 0]]"))
     assert main(["render", str(scene), "-o", str(tmp_path / "f.png")]) == 2
     assert "path_translate has 1 entries" in capsys.readouterr().err
+
+
+def test_geometry_comes_back_when_a_frame_fails_or_the_frames_stop_early(tmp_path, gl, monkeypatch):
+    """render_path moves the moving objects in place; an exception in a frame, or a caller that
+    stops after the first frame, must leave the scene's geometry as it was."""
+    import lumiscape.render.pipeline as pipeline
+    from lumiscape.render.options import options_from_config
+    from lumiscape.scene.loader import load_scene
+
+    path = tmp_path / "s.toml"
+    path.write_text(SCENE)
+    scene = load_scene(path)
+    before = scene.vertices.copy()
+    box, options = options_from_config({"N1": 5, "Nc": 1, "N2": 3, "N3": 3})
+    cameras = pipeline.path_cameras(scene)
+    frames = pipeline.render_path(gl, scene, cameras, box, options)
+    next(frames)
+    frames.close()  # stopped early, with the bus moved for frame 0 ... then put back
+    assert np.array_equal(scene.vertices, before)
+    real, calls = pipeline.render, []
+
+    def failing(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("a frame failed")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "render", failing)
+    with pytest.raises(RuntimeError, match="a frame failed"):
+        for _ in pipeline.render_path(gl, scene, cameras, box, options):
+            pass
+    assert np.array_equal(scene.vertices, before)

@@ -5,7 +5,7 @@ import json
 import math
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from lumiscape.cli import main
@@ -176,8 +176,7 @@ def test_wrong_values_in_every_option(tmp_path, capsys, monkeypatch, case, value
     existing = {p.name for p in tmp_path.iterdir()}
     code = main(args)
     err = capsys.readouterr().err
-    if code == 0:  # a value that is valid after all (e.g. --elevation 0, --width -0.5 is not)
-        return
+    assume(code != 0)  # a value that is valid after all (e.g. --elevation 0; --width -0.5 is not)
     assert code == 2, (args, code, err)
     lines = [line for line in err.splitlines() if line.strip()]
     assert "Traceback" not in err and len(lines) == 1, err

@@ -4,7 +4,6 @@ import datetime as dt
 import socket
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -185,8 +184,7 @@ def test_same_numbers_in_process_with_1_or_2_workers_and_on_an_explicit_schedule
     address = f"tcp://127.0.0.1:{port}"
     procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
                                "--port", str(port), "--no-dashboard"], stderr=subprocess.DEVNULL)]
-    try:
-        time.sleep(1.5)
+    try:  # (the worker and the client wait for the scheduler themselves)
         procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "1",
                                        "--nthreads", "1", "--no-dashboard"], stderr=subprocess.DEVNULL))
         from distributed import Client
