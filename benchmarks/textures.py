@@ -71,7 +71,7 @@ def main():
         data[label] = {"textured_s": times["textured"], "plain_s": times["plain"],
                        "visible_textured_s": visible["textured"], "visible_plain_s": visible["plain"]}
         # Textures change only the visible-surface pass (the illuminance work is the same, and
-        # tests/test_models.py checks that its numbers are): its extra time over the plain total
+        # tests/scene/test_models.py checks that its numbers are): its extra time over the plain total
         # is the cost of textures, free of the noise of the long occlusion passes.
         rows.append([label, f"{len(pair['textured'].textures)}", f"{p:.2f}", f"{t:.2f}", f"{100 * (t / p - 1):+.1f}%",
                      f"{vp:.3f}", f"{vt:.3f}", f"{100 * (vt - vp) / p:+.2f}%"])

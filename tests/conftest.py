@@ -26,5 +26,28 @@ def gl(gl_backend):
 
 
 @pytest.fixture
+def on_other_backend(gl_backend, tmp_path):
+    """`run(function)`: call `function(backend name)`, a module-level function of a test module,
+    in a fresh process on the other GL backend and return the array it returns. The one way the
+    cross-backend tests compare (each process makes its own context)."""
+    import inspect
+    import subprocess
+
+    other = "osmesa" if gl_backend == "egl" else "egl"
+
+    def run(function):
+        source = Path(inspect.getfile(function)).resolve()
+        out = tmp_path / f"{function.__name__}_{other}.npy"
+        code = ("import importlib, sys, numpy as np; "
+                f"sys.path[:0] = [{str(source.parent)!r}, {str(ROOT / 'tests')!r}]; "
+                f"module = importlib.import_module({source.stem!r}); "
+                f"np.save({str(out)!r}, np.asarray(module.{function.__name__}({other!r})))")
+        subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+        return np.load(out)
+
+    return run
+
+
+@pytest.fixture
 def rng():
     return np.random.default_rng(12345)

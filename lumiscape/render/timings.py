@@ -28,21 +28,17 @@ class Timings(dict):
 
 
 class Progress:
-    """A one-line progress bar on stderr, silent when stderr is not a terminal or when quiet."""
+    """A progress bar on stderr (tqdm), silent when quiet or when stderr is not a terminal;
+    ``bar(n)`` adds n finished items."""
 
     def __init__(self, total, label, quiet=False):
-        self.total, self.label, self.done = max(int(total), 1), label, 0
-        self.enabled = not quiet and sys.stderr.isatty()
-        self._last = 0.0
+        from tqdm import tqdm
+
+        self.total = max(int(total), 1)
+        self._bar = tqdm(total=self.total, desc=label, file=sys.stderr, unit="pt", leave=True, dynamic_ncols=True,
+                         disable=quiet or not sys.stderr.isatty())
 
     def __call__(self, n):
-        self.done += n
-        now = time.monotonic()
-        if self.enabled and (now - self._last > 0.2 or self.done >= self.total):
-            frac = min(self.done / self.total, 1.0)
-            bar = "#" * int(30 * frac)
-            sys.stderr.write(f"\r{self.label:<18} [{bar:<30}] {100 * frac:5.1f}%")
-            if self.done >= self.total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-            self._last = now
+        self._bar.update(n)
+        if self._bar.n >= self.total:
+            self._bar.close()

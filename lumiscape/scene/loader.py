@@ -188,11 +188,10 @@ def vector(value, name, n=3, low=None, high=None):
 
 
 def _euler(rx, ry, rz):
-    cx, sx, cy, sy, cz, sz = (f(np.radians(a)) for a in (rx, ry, rz) for f in (np.cos, np.sin))
-    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return Rz @ Ry @ Rx
+    """Rotation about x, then y, then z (static axes), degrees: trimesh's ``sxyz`` Euler matrix."""
+    from trimesh.transformations import euler_matrix
+
+    return euler_matrix(*np.radians([rx, ry, rz]), axes="sxyz")[:3, :3]
 
 
 def object_transform(obj: dict, where: str) -> np.ndarray:

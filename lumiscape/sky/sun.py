@@ -109,7 +109,8 @@ def time_of_altitude(latitude, longitude, date, altitude_deg, timezone_offset, e
                      morning=True) -> _dt.datetime:
     """Local time on `date` when the sun reaches `altitude_deg` (morning or afternoon branch).
 
-    Solved by bisection between sunrise-side and solar noon on SPA positions, to 0.1 s.
+    Solved on SPA positions by Brent's method (scipy) within the 5-minute step that crosses it,
+    to 0.05 s.
     `timezone_offset` is a `datetime.tzinfo`. Raises InputError when the sun never reaches
     that altitude on that day.
     """
@@ -129,12 +130,12 @@ def time_of_altitude(latitude, longitude, date, altitude_deg, timezone_offset, e
             break
     else:
         raise InputError(f"altitude {altitude_deg:.3f} deg: not crossed on the {'morning' if morning else 'afternoon'} of {date.isoformat()}")
-    for _ in range(40):
-        mid = lo + (hi - lo) / 2
-        if solar_position(latitude, longitude, mid, elevation).altitude_deg < altitude_deg:
-            lo = mid
-        else:
-            hi = mid
-        if abs((hi - lo).total_seconds()) < 0.1:
-            break
-    return lo + (hi - lo) / 2
+    from scipy.optimize import brentq  # (scipy comes with pvlib)
+
+    def above(seconds):  # altitude above the target, deg, `seconds` after lo
+        return solar_position(latitude, longitude, lo + _dt.timedelta(seconds=seconds), elevation).altitude_deg - altitude_deg
+
+    span = (hi - lo).total_seconds()
+    if above(span) == 0.0:
+        return hi
+    return lo + _dt.timedelta(seconds=brentq(above, 0.0, span, xtol=0.05))

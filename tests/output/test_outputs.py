@@ -9,7 +9,7 @@ import pytest
 
 from lumiscape.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = ROOT / "scenes" / "default.toml"
 SMALL = ["--width", "320", "--height", "240", "--quality", "draft", "--set", "generate.polygons=800", "--quiet"]
 

@@ -60,7 +60,7 @@ def test_generator_exact_count_and_reproducible(n):
 
 
 def test_default_scene_is_the_papers_largest():
-    scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "default.toml")
+    scene = load_scene(Path(__file__).resolve().parents[2] / "scenes" / "default.toml")
     assert scene.n_polygons == 27403
     assert (scene.latitude, scene.longitude) == (35.68, 139.77)
     assert scene.time.isoformat() == "2026-01-21T12:00:00+09:00"

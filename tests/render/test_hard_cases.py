@@ -1,6 +1,4 @@
 """Hard cases stay numerically stable (issue: hard cases), for both methods where both apply."""
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -206,11 +204,7 @@ def _small_render(backend):
     return np.stack([res.radiance[..., 0], res.E_sky, res.E_sun, res.sun_fraction])
 
 
-def test_bit_identical_runs_and_backends(gl_backend, tmp_path):
+def test_bit_identical_runs_and_backends(gl_backend, on_other_backend):
     a, b = _small_render(gl_backend), _small_render(gl_backend)
     assert np.array_equal(a, b)
-    other = "osmesa" if gl_backend == "egl" else "egl"
-    code = ("import numpy as np, sys; sys.path.insert(0, 'tests'); from test_hard_cases import _small_render; "
-            f"np.save(r'{tmp_path / 'o.npy'}', _small_render('{other}'))")
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])
-    assert np.array_equal(a, np.load(tmp_path / "o.npy"))
+    assert np.array_equal(a, on_other_backend(_small_render))

@@ -11,8 +11,6 @@ pixel centre is covered is decided by the rounding of the vertex positions, not 
 With the old near plane (1e-6 of the far distance, 24-bit depth) the default scene at
 160 x 120 fails on about 1,970 pixels.
 """
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +22,7 @@ from lumiscape.scene.loader import build_scene, load_scene
 from lumiscape.render.visible import extract_visible_surfaces
 
 pytestmark = pytest.mark.gl
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SITE = {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T12:00:00+09:00"}
 UNIFORM = {"model": "uniform", "zenith_radiance": 1.0, "direct_normal_Wm2": 800.0}
 
@@ -195,13 +193,8 @@ def _gbuffer(backend):
     return np.concatenate(out)
 
 
-def test_gbuffer_bit_identical_across_backends(gl_backend, tmp_path):
-    here = _gbuffer(gl_backend)
-    other = "osmesa" if gl_backend == "egl" else "egl"
-    code = ("import numpy as np, sys; sys.path.insert(0, 'tests'); from test_visible import _gbuffer; "
-            f"np.save(r'{tmp_path / 'o.npy'}', _gbuffer('{other}'))")
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
-    assert np.array_equal(here, np.load(tmp_path / "o.npy"))
+def test_gbuffer_bit_identical_across_backends(gl_backend, on_other_backend):
+    assert np.array_equal(_gbuffer(gl_backend), on_other_backend(_gbuffer))
 
 
 def _read(path):

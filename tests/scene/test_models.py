@@ -18,7 +18,7 @@ from lumiscape.scene.loader import build_scene, load_scene
 
 import model_files as mf
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SITE = {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T12:00:00+09:00"}
 
 
@@ -344,13 +344,8 @@ def site_render(backend):
 
 
 @pytest.mark.gl
-def test_textured_scene_is_bit_identical_across_backends(gl_backend, tmp_path):
-    here = site_render(gl_backend)
-    other = "osmesa" if gl_backend == "egl" else "egl"
-    code = ("import numpy as np, sys; sys.path.insert(0, 'tests'); from test_models import site_render; "
-            f"np.save(r'{tmp_path / 'o.npy'}', site_render('{other}'))")
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
-    assert np.array_equal(here, np.load(tmp_path / "o.npy"))
+def test_textured_scene_is_bit_identical_across_backends(gl_backend, on_other_backend):
+    assert np.array_equal(site_render(gl_backend), on_other_backend(site_render))
 
 
 @pytest.mark.gl

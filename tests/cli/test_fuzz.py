@@ -35,7 +35,7 @@ VALID = {
                "translate": [0.0, 0.0, 0.5], "rotate_deg": [0.0, 0.0, 10.0], "scale": 1.0, "up_axis": "z", "moving": False},
 }
 #: Keys whose wrong values need a context the generic fuzz does not build (checked elsewhere):
-#: mesh / vertices / triangles / matrix / path_translate (tests/test_bad_input.py: files,
+#: mesh / vertices / triangles / matrix / path_translate (tests/cli/test_bad_input.py: files,
 #: indices, NaN; path_translate needs moving = true and a camera path).
 SKIP = {("object", "mesh"), ("object", "vertices"), ("object", "triangles"), ("object", "matrix"),
         ("object", "path_translate")}

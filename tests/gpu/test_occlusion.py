@@ -1,6 +1,4 @@
 """GL occlusion passes against analytic cases and an independent numpy ray cast (SPEC §4)."""
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -204,13 +202,14 @@ def test_gl_coverage_matches_cpu_ray_cast(gl):
     assert checked > 0.6 * H.size
 
 
-def test_egl_and_osmesa_identical(gl, gl_backend, tmp_path):
-    other = "osmesa" if gl_backend == "egl" else "egl"
+def element_h_on(backend):
+    """H of `_element_h` on a GL backend by name (for the cross-backend test)."""
+    return _element_h(backend)[0]
+
+
+def test_egl_and_osmesa_identical(gl, on_other_backend):
     H, *_ = _element_h(gl)
-    code = ("import numpy as np, sys; sys.path.insert(0, 'tests'); from test_occlusion import _element_h; "
-            f"np.save(r'{tmp_path / 'h.npy'}', _element_h('{other}')[0])")
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])
-    assert np.array_equal(H, np.load(tmp_path / "h.npy"))
+    assert np.array_equal(H, on_other_backend(element_h_on))
 
 
 def test_lift_offset_scales():

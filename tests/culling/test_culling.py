@@ -283,7 +283,7 @@ def test_a_larger_small_node_factor_draws_fewer_triangles_and_never_more_sky(gl)
     """Boxes contain what they stand for, so drawing more nodes as boxes can only cover more."""
     from lumiscape.scene.loader import load_scene
 
-    scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "default.toml", ["generate.polygons=3000"])
+    scene = load_scene(Path(__file__).resolve().parents[2] / "scenes" / "default.toml", ["generate.polygons=3000"])
     cam = Camera.from_config(scene.section("camera"), 24, 18)
     base = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1))  # the paper's factor 1
     coarse = render(gl, scene, cam, BoxSettings(N1=7), RenderOptions(supersample=1, small_node_factor=16.0))

@@ -10,7 +10,7 @@ import pytest
 from helpers import write_scene
 from lumiscape.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = ROOT / "scenes" / "default.toml"
 
 

@@ -55,96 +55,31 @@ lie below it (its sky part is a sliver) takes the H of the nearest element with 
 """
 from __future__ import annotations
 
-import os
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
 
 import numpy as np
 
 from lumiscape.culling.draw_ranges import DrawRanges
 from lumiscape.gpu.constants import (BINDINGS, BLOCK_CULL_GROUP, CLIP_DISTANCES, COMMAND_WORDS, COVERAGE_IMAGE_UNIT, DRAWABLE_SLACK,
-                                     FRONT_COSINE, TRIANGLE_CULL_BLOCK, VOLUME_SLOTS)
+                                     TRIANGLE_CULL_BLOCK, VOLUME_SLOTS)
+from lumiscape.gpu.occlusion.coverage import ElementMap
+from lumiscape.gpu.occlusion.layout import make_layout, memory_budget_bytes
+from lumiscape.gpu.occlusion.open_pixels import PIXEL_CENTRE_MARGIN, ranges_meet_open_pixels
+from lumiscape.gpu.occlusion.planner import TRIANGLE_CULL_PAIRS_PER_CALL, WORK_PER_CALL, plan_draw, split_by_work
 from lumiscape.gpu.shaders import compute, program
 
-#: Triangle-tile pairs per indirect draw call: keeps calls short (progress, watchdogs).
-WORK_PER_CALL = 40_000_000
-#: Pixels by which the open pixels' rectangle is widened before far ranges are tested against
-#: it: a triangle the rasteriser lets cover a pixel centre reaches within float32 rounding of it.
-OPEN_RECT_MARGIN = 0.01
-#: Pixels by which projections (triangles and block boxes in triangle culling, range boxes in
-#: the open-pixel test) are widened before they are tested for pixel centres. The culling
-#: shaders project as the vertex shader does (float32: some 1e-3 px apart at most in a
-#: 16384-pixel target) and the rasteriser snaps vertices to 1/256 px (llvmpipe, NVIDIA): 1/16 px
-#: covers both with room (tests/test_occlusion.py fails at 0).
-PIXEL_CENTRE_MARGIN = 1.0 / 16.0
 #: Writing coverage in the culling pass (exact; see triangle_cull.comp): a pixel centre counts as
 #: surely inside (or outside) a triangle when it lies COVERAGE_WRITE_MARGIN pixels inside (or
 #: outside) an edge: the projections differ by some 1e-3 px and the rasteriser snaps by at most
-#: 1/512 px, so 1/64 px leaves a factor of 3 (tests/test_occlusion.py puts edges 0.003 to 0.03
+#: 1/512 px, so 1/64 px leaves a factor of 3 (tests/gpu/test_occlusion.py puts edges 0.003 to 0.03
 #: px from centres). A direction is surely drawable (or not) when it clears the horizon and the
 #: receiver plane by COVERAGE_WRITE_SLACK of the tile's longest centre ray.
 COVERAGE_WRITE_MARGIN = 1.0 / 64.0
 COVERAGE_WRITE_SLACK = 1e-2
-#: Triangle-tile pairs per culled draw call, each unit (see `OcclusionRenderer`) counting 8 more:
-#: bounds the output index list (12 bytes a pair, 92 MiB; llvmpipe's shader storage blocks hold
-#: 128 MiB, and a device with less gets fewer) and the second level's dispatch (at most 1M units,
-#: 16 a work group: 62,500 groups, under GL's 65,535). 8M measured a few % faster than 4M.
-TRIANGLE_CULL_PAIRS_PER_CALL = 8_000_000
-TRIANGLE_CULL_UNIT_WEIGHT = 8
 #: Batches in flight with `render_batches(overlap=True)`: one drawn while the other waits for
 #: its CPU step (measured: a third adds nothing on the default view).
 IN_FLIGHT = 2
-
-
-def memory_budget_bytes() -> int:
-    """Memory one batch may use: a quarter of the available memory, at most 1 GiB."""
-    try:
-        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        available = 4 << 30
-    return int(min(available // 4, 1 << 30))
-
-
-@dataclass
-class TileLayout:
-    """Where each active view volume of one point's block lies, in pixels.
-
-    volumes: indices into box.volumes that are drawn; offsets (n, 2) pixel origin of each
-    volume's tile inside the block; sizes (n, 2) tile size (width, height); block (w, h).
-    """
-
-    volumes: list
-    offsets: np.ndarray
-    sizes: np.ndarray
-    block: tuple
-    supersample: int
-
-
-def pixel_centre_points(vol, supersample: int) -> np.ndarray:
-    """(n_j k, n_i k, 3) window points (world vectors from the eye, not unit) through the centre
-    of every coverage pixel of view volume `vol`, row j (window y) and column i (window x)."""
-    k = supersample
-    xs, ys = vol.cell_edges()
-    i, j = np.arange(vol.n_i * k), np.arange(vol.n_j * k)
-    x = xs[i // k] + (i % k + 0.5) * ((xs[1] - xs[0]) / k)
-    y = ys[j // k] + (j % k + 0.5) * ((ys[1] - ys[0]) / k)
-    return vol.point(x[None, :], y[:, None])
-
-
-def _unit(d):
-    return d / np.linalg.norm(d, axis=-1, keepdims=True)
-
-
-def make_layout(box, active_volumes, supersample: int) -> TileLayout:
-    """Lay the active volumes of one point side by side in a row (one block per point)."""
-    k = supersample
-    sizes = np.array([[box.volumes[v].n_i * k, box.volumes[v].n_j * k] for v in active_volumes], dtype=np.int64)
-    offsets = np.zeros_like(sizes)
-    if len(sizes):
-        offsets[1:, 0] = np.cumsum(sizes[:-1, 0])
-    block = (int(sizes[:, 0].sum()) if len(sizes) else 1, int(sizes[:, 1].max()) if len(sizes) else 1)
-    return TileLayout(list(active_volumes), offsets, sizes, block, k)
 
 
 class OcclusionRenderer:
@@ -212,7 +147,8 @@ class OcclusionRenderer:
             self._target = target
             self._make_vao()
         self._target = self._targets[0]
-        self._element_offsets()
+        self.elements = ElementMap(box, self.layout, self.slot_of_volume, self.k, self.fb_width, self.blocks_per_row,
+                                   self.horizon)
         self.triangle_cull = bool(triangle_cull)
         self.coverage_write = bool(coverage_write) and self.triangle_cull
         if self.triangle_cull:
@@ -316,61 +252,6 @@ class OcclusionRenderer:
             self._target = target
             self._make_cull_vao()
         self._target = current
-
-    def _element_offsets(self):
-        """Pixel offsets (relative to a block's origin, as dy * fb_width + dx) of every element."""
-        box, k, lay = self.box, self.k, self.layout
-        sub = np.arange(k)
-        dx, dy = np.meshgrid(sub, sub, indexing="ij")
-        dx, dy = dx.ravel(), dy.ravel()
-
-        slot_lookup = np.full(len(box.volumes), -1, np.int64)
-        for v, slot_index in self.slot_of_volume.items():
-            slot_lookup[v] = slot_index
-
-        def offsets(vol_idx, ci, cj):
-            slot = slot_lookup[np.asarray(vol_idx, np.int64)]
-            ox = np.where(slot >= 0, lay.offsets[np.maximum(slot, 0), 0], 0)
-            px = ox[:, None] + ci[:, None] * k + dx[None, :]
-            py = cj[:, None] * k + dy[None, :]
-            flat = (py * self.fb_width + px).astype(np.int64)
-            flat[slot < 0] = 0  # not drawn by this renderer: read anywhere, then forced to 1
-            return flat, slot
-
-        self.sky_offsets, self.sky_slot = offsets(box.volume_index, box.cell_i, box.cell_j)
-        # coverage samples of each sky element that lie above the horizon (see module docstring)
-        above = np.zeros(self.sky_offsets.shape, bool)
-        self.sample_dirs = np.zeros(self.sky_offsets.shape + (3,), np.float32)
-        for v in set(box.volume_index.tolist()):
-            sel = np.nonzero(box.volume_index == v)[0]
-            grid = pixel_centre_points(box.volumes[v], k)
-            d = grid[box.cell_j[sel][:, None] * k + dy[None, :], box.cell_i[sel][:, None] * k + dx[None, :]]
-            self.sample_dirs[sel] = _unit(d)
-            above[sel] = d[..., 2] >= 0.0
-        self.sample_above = above
-        n_above = above.sum(axis=1)
-        self.sky_samples = np.maximum(n_above, 1).astype(np.float32) if self.horizon else np.full(len(above), k * k, np.float32)
-        # An element whose samples all lie below the horizon (a sliver of sky) takes the H of the
-        # nearest element, by direction, that has samples above it.
-        mine = self.sky_slot >= 0
-        sliver = np.nonzero(mine & (n_above == 0) & (box.C.sum(axis=1) > 0))[0] if self.horizon else np.zeros(0, int)
-        donors = np.nonzero(mine & (n_above > 0))[0]
-        self.sliver, self.sliver_donor = sliver, np.zeros(0, int)
-        if len(sliver) and len(donors):
-            self.sliver_donor = donors[np.argmax(box.direction[sliver] @ box.direction[donors].T, axis=1)]
-        else:
-            self.sliver = np.zeros(0, int)
-        self.sun_offsets, sun_slot = offsets(np.full(len(box.sun_cell_i), box.sun_volume), box.sun_cell_i, box.sun_cell_j)
-        self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
-        self.draws_sky = bool((self.sky_slot >= 0).any())
-        # unit direction through each coverage pixel's centre, per slot: (h, w, 3), row j col i
-        self.slot_pixel_dirs = [_unit(pixel_centre_points(box.volumes[v], k)) for v in lay.volumes]
-
-    def _tile_origins(self, pi, slot):
-        """Pixel (x, y) of the lower-left corner of tile (point pi, volume slot) in the target."""
-        lay = self.layout
-        return ((pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0],
-                (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1])
 
     def _rows(self, n_points):
         return -(-int(n_points) // self.blocks_per_row)
@@ -562,7 +443,7 @@ class OcclusionRenderer:
         self._target = target
         image, only = self._read(fbo, height)
         # (here, not on the worker: it is short, and the batch's target is free once it is done)
-        H, S, proxy_only = self._batch_result(image, only, n, normals, tile_mask)
+        H, S, proxy_only = self.elements.batch_result(image, only, n, normals, tile_mask)
         stats.update({"tiles": int(len(pi)), "commands": n_commands, "triangle_tiles": int(work),
                       "proxy_only_elements": proxy_only, "coverage_culled_triangle_tiles": culled})
         return H, S, stats
@@ -577,51 +458,21 @@ class OcclusionRenderer:
             # boxes given: drop the ranges that cannot reach a drawable pixel (triangle culling
             # does this and more on the device)
             cand = np.nonzero(first_pass)[0]
-            meets = self._ranges_meet_open_pixels(None, ranges, cand, pi, slot, eyes, normals)
+            meets = ranges_meet_open_pixels(self.elements, self.near, None, ranges, cand, pi, slot, eyes, normals)
             culled += int((ranges.count[cand[~meets]] // 3).sum())
             first_pass[cand[~meets]] = False
-        return ranges, keep, passes, first_pass, culled, self._plan(ranges, first_pass)
+        return ranges, keep, passes, first_pass, culled, self._plan_draw(ranges, first_pass)
 
     def _later_pass(self, image, ranges, far, pi, slot, eyes, normals):
         """CPU work before a later pass (no GL): (which ranges it draws, its plan)."""
-        meets = self._ranges_meet_open_pixels(image, ranges, far, pi, slot, eyes, normals)
+        meets = ranges_meet_open_pixels(self.elements, self.near, image, ranges, far, pi, slot, eyes, normals)
         later = np.zeros(len(ranges.count), bool)
         later[far[meets]] = True
-        return later, self._plan(ranges, later)
+        return later, self._plan_draw(ranges, later)
 
-    def _batch_result(self, image, only, n, normals, tile_mask):
-        """(H, S, proxy-only element count) of a batch from its coverage (see `render_batches`)."""
-        lay = self.layout
-        local = np.arange(n)
-        base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
-                + (local % self.blocks_per_row) * lay.block[0])
-        proxy_only = 0
-        if not self.draws_sky:  # the direct-light pass: no sky element to read
-            H = np.ones((n, len(self.box.C)), dtype=np.float32)
-        else:
-            H = self._sky_coverage(image, base, normals, tile_mask)
-        if only is not None and self.draws_sky:
-            drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
-            proxy_only = int((only[base[:, None, None] + self.sky_offsets[None]].any(axis=2) & drawn_sky).sum())
-        if self.sun_slot >= 0 and len(self.sun_offsets):
-            sun_cover = image[base[:, None, None] + self.sun_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
-            S = 1.0 - sun_cover
-            S[~tile_mask[:, self.sun_slot]] = 1.0
-        else:
-            S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
-        return H, S, proxy_only
-
-    def _plan(self, ranges, which):
-        """What drawing ranges `which` takes, made on the CPU (no GL): the indirect commands
-        and each range's triangle count, and with triangle culling the calls' unit tables."""
-        commands = np.zeros((int(which.sum()), 5), dtype="u4")
-        commands[:, 0] = ranges.count[which]
-        commands[:, 1] = 1
-        commands[:, 2] = ranges.first[which]
-        commands[:, 4] = ranges.tile[which]
-        work = commands[:, 0].astype(np.int64) // 3
-        return {"commands": commands, "work": work,
-                "calls": self._plan_culled(commands, work) if self.triangle_cull else None}
+    def _plan_draw(self, ranges, which):
+        """`planner.plan_draw` with this renderer's culling call size (None: no culling)."""
+        return plan_draw(ranges, which, self.cull_pairs_per_call if self.triangle_cull else None)
 
     def _draw_plan(self, records, plan, stats) -> int:
         """Upload `records` (unless None) and the plan's commands and draw them; returns the
@@ -631,46 +482,10 @@ class OcclusionRenderer:
             return self._draw_culled(plan, stats)
         commands, work = plan["commands"], plan["work"]
         self._upload(records, commands)
-        bounds = _split_by_work(work, WORK_PER_CALL)
+        bounds = split_by_work(work, WORK_PER_CALL)
         for a, b in zip(bounds[:-1], bounds[1:]):
             self.gl.device.draw_indirect(self.vao, self.indirect, int(b - a), int(a))
         return int(work.sum())
-
-    def _plan_culled(self, commands, work):
-        """The calls of a culled draw (CPU only): per call its unit table (a range's triangles
-        cut at the pool's block boundaries), one indirect command per tile, and its pairs."""
-        B = TRIANGLE_CULL_BLOCK
-        first_tri = commands[:, 2].astype(np.int64) // 3
-        n_units = np.where(work > 0, (first_tri + work - 1) // B - first_tri // B + 1, 0)
-        calls = []
-        # calls of at most TRIANGLE_CULL_PAIRS_PER_CALL pairs and an eighth as many units
-        bounds = _split_by_work(work + TRIANGLE_CULL_UNIT_WEIGHT * n_units, self.cull_pairs_per_call)
-        for a, b in zip(bounds[:-1], bounds[1:]):
-            w = work[a:b]
-            total = int(w.sum())
-            if total == 0:
-                continue
-            # one draw command per tile: the kept triangles of all its ranges share one slice of
-            # the output list (coverage is a union; llvmpipe pays about 1 us a command)
-            tiles, which_tile = np.unique(commands[a:b, 4], return_inverse=True)
-            per_tile = np.bincount(which_tile, weights=w, minlength=len(tiles)).astype(np.int64)
-            indirect = np.zeros((len(tiles), 5), dtype="u4")
-            indirect[:, 1] = 1
-            indirect[1:, 2] = 3 * np.cumsum(per_tile[:-1])
-            indirect[:, 4] = tiles
-            nu = n_units[a:b]
-            command = np.repeat(np.arange(len(w)), nu)
-            k = np.arange(int(nu.sum())) - np.repeat(np.cumsum(nu) - nu, nu)
-            head = first_tri[a:b][command]
-            start = np.maximum(head, (head // B + k) * B)
-            stop = np.minimum(head + w[command], (head // B + k + 1) * B)
-            units = np.empty((len(command), 4), dtype="u4")
-            units[:, 0] = 3 * start
-            units[:, 1] = commands[a:b, 4][command]
-            units[:, 2] = which_tile[command]
-            units[:, 3] = stop - start
-            calls.append((units, indirect, total))
-        return calls
 
     def _draw_culled(self, plan, stats) -> int:
         """Draw a plan's calls through triangle culling (block_cull.comp, then
@@ -722,104 +537,6 @@ class OcclusionRenderer:
             return np.maximum(real, boxes), (boxes > 0) & (real == 0)
         return real, None
 
-    def _ranges_meet_open_pixels(self, image, ranges, sel, pi, slot, eyes, normals):
-        """bool over `sel` (indices of ranges with boxes): may the range's box cover an open
-        pixel of its tile? Open: drawable (above the horizon in skylight passes, in front of the
-        receiver) and, with `image` (the coverage so far) given, not yet covered. See
-        `DrawRanges`. Two conservative tests, both must pass: the box reaches the view volume of
-        the open pixels' rectangle (widened OPEN_RECT_MARGIN px; any box), and, for a box wholly
-        beyond the near plane, the bounds of its corners' projections (widened
-        PIXEL_CENTRE_MARGIN px) hold the centre of an open pixel (the rasteriser covers centres
-        only)."""
-        from lumiscape.culling.candidates import boxes_meet_planes
-
-        lay = self.layout
-        tiles = len(pi)
-        planes = np.zeros((tiles, 4, 3))
-        has_open = np.zeros(tiles, bool)
-        centre_ok = np.ones(len(sel), bool)
-        owner = ranges.tile[sel]
-        tile_x, tile_y = self._tile_origins(pi, slot)
-        chunks = []  # (slot, tiles): about 4M pixels at a time bounds the temporaries
-        for s_index in range(len(lay.volumes)):
-            t_all = np.nonzero(slot == s_index)[0]
-            step = max(1, (1 << 22) // self.slot_pixel_dirs[s_index][..., 0].size)
-            chunks += [(s_index, t_all[a:a + step]) for a in range(0, len(t_all), step)]
-        position = np.full(tiles, -1, np.int64)
-        for s_index, t in chunks:
-            v = lay.volumes[s_index]
-            dirs = self.slot_pixel_dirs[s_index]  # (h, w, 3)
-            h, w = dirs.shape[:2]
-            # drawable: the shader can write there (margins: doubtful pixels count as drawable)
-            nrm = normals[pi[t]]
-            open_ = np.einsum("tk,hwk->thw", nrm, dirs) > -1e-4
-            open_ |= ~nrm.any(axis=1)[:, None, None]
-            if self.horizon:
-                open_ &= (dirs[..., 2] > -1e-4)[None]
-            if image is not None:
-                rows = tile_y[t][:, None, None] + np.arange(h)[None, :, None]
-                cols = tile_x[t][:, None, None] + np.arange(w)[None, None, :]
-                open_ &= image[rows * self.fb_width + cols] == 0  # (t, h, w)
-            row_any, col_any = open_.any(axis=2), open_.any(axis=1)
-            has_open[t] = row_any.any(axis=1)
-            j0 = np.argmax(row_any, axis=1)
-            j1 = h - 1 - np.argmax(row_any[:, ::-1], axis=1)
-            i0 = np.argmax(col_any, axis=1)
-            i1 = w - 1 - np.argmax(col_any[:, ::-1], axis=1)
-            vol = self.box.volumes[v]
-            px, py = 2 * vol.half_i / w, 2 * vol.half_j / h
-            # the open pixels' rectangle, widened by OPEN_RECT_MARGIN pixels (rasterisation ties)
-            m = OPEN_RECT_MARGIN
-            x0 = np.maximum(-vol.half_i + (i0 - m) * px, -vol.half_i)
-            x1 = np.minimum(-vol.half_i + (i1 + 1 + m) * px, vol.half_i)
-            y0 = np.maximum(-vol.half_j + (j0 - m) * py, -vol.half_j)
-            y1 = np.minimum(-vol.half_j + (j1 + 1 + m) * py, vol.half_j)
-            corners = np.stack([vol.point(x0, y0), vol.point(x1, y0), vol.point(x1, y1), vol.point(x0, y1)], axis=1)
-            mid = corners.mean(axis=1)
-            for k in range(4):
-                plane = np.cross(corners[:, k], corners[:, (k + 1) % 4])
-                plane /= np.linalg.norm(plane, axis=1, keepdims=True)
-                planes[t, k] = plane * np.sign(np.einsum("tk,tk->t", plane, mid))[:, None]
-            # the boxes of this chunk's ranges: does their projection hold an open pixel centre?
-            position[t] = np.arange(len(t))
-            mine = np.nonzero(position[owner] >= 0)[0]
-            position[t] = -1
-            if not len(mine):
-                continue
-            local = np.searchsorted(t, owner[mine])
-            sat = np.zeros((len(t), h + 1, w + 1), np.int32)  # open pixels at or below-left
-            np.cumsum(np.cumsum(open_, axis=1, dtype=np.int32), axis=2, out=sat[:, 1:, 1:])
-            centre_ok[mine] = _box_holds_open_centre(
-                *ranges.boxes(sel[mine]), eyes[pi[owner[mine]]], vol.projection(),
-                self.near, w, h, sat, local)
-        meets = has_open[owner] & centre_ok
-        if image is not None:  # (before any coverage, the open rectangle adds little to the centre test)
-            idx = np.nonzero(meets)[0]
-            meets[idx] = boxes_meet_planes(*ranges.boxes(sel[idx]), eyes[pi], planes, owner[idx])
-        return meets
-
-    def _sky_coverage(self, image, base, normals, tile_mask):
-        """H (b, n_sky) of one batch from its coverage image (see `render_batches`)."""
-        covered = image[base[:, None, None] + self.sky_offsets[None]].sum(axis=2, dtype=np.float32) / 255.0
-        if self.k > 1 and np.any(normals):
-            # judge each element by its samples that the shader can draw: above the horizon (in
-            # the skylight passes) and in front of this receiver's plane
-            front = np.einsum("bk,esk->bes", normals.astype(np.float32), self.sample_dirs) > FRONT_COSINE
-            valid = front & self.sample_above[None] if self.horizon else front
-            no_plane = ~normals.any(axis=1)  # no receiver plane: every sample above the horizon
-            valid[no_plane] = self.sample_above[None] if self.horizon else True
-            samples = np.maximum(valid.sum(axis=2), 1).astype(np.float32)
-            samples[:, ~self.sample_above.any(axis=1)] = 1.0
-            cover = np.minimum(covered / samples, 1.0)  # a sample on the shader's threshold may count
-        else:
-            cover = covered / self.sky_samples
-        H = 1.0 - cover
-        drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
-        H[~drawn_sky] = 1.0
-        if len(self.sliver):
-            H[:, self.sliver] = H[:, self.sliver_donor]
-        return H
-
     def instance_records(self, eyes, normals, tile_mask):
         """(point index, volume slot, records (n, 12) float32) of the tiles of one batch.
 
@@ -829,7 +546,7 @@ class OcclusionRenderer:
         lay = self.layout
         self._framebuffer(self._rows(len(eyes)) * lay.block[1])
         pi, slot = np.nonzero(tile_mask)
-        tile_x, tile_y = self._tile_origins(pi, slot)
+        tile_x, tile_y = self.elements.tile_origins(pi, slot)
         W, Hf = float(self.fb_width), float(self._fb_height)
         records = np.zeros((len(pi), 12), dtype="f4")
         records[:, 0:3] = eyes[pi]
@@ -899,52 +616,3 @@ class _Target:
                 obj.release()
 
 
-def _box_holds_open_centre(lo, hi, eyes, projection, near, w, h, sat, tile):
-    """(n,) bool: may box n (lo, hi (n, 3), scene frame) cover an open pixel centre of its tile?
-    eyes (n, 3); projection: the view volume's 3x3 window projection; w, h: tile pixels;
-    sat (t, h + 1, w + 1): summed open-pixel counts of the tiles, box n in tile[n]. A box with a
-    corner at or before the near plane passes (the clipper may make anything of it)."""
-    n = len(lo)
-    if n == 0:
-        return np.zeros(0, bool)
-    # columns, float32 (the margin is thousands of times float32's rounding here); the corners
-    # in Gray-code order, each one edge from the one before
-    P = np.asarray(projection, np.float32)
-    c = P @ (np.asarray(lo, np.float32) - np.asarray(eyes, np.float32)).T  # (3, n): corner lo
-    edge = [P[:, d:d + 1] * (np.asarray(hi[:, d], np.float32) - np.asarray(lo[:, d], np.float32))[None] for d in range(3)]
-    beyond = np.ones(n, bool)
-    x0 = np.full(n, np.inf, np.float32)
-    x1 = np.full(n, -np.inf, np.float32)
-    y0, y1 = x0.copy(), x1.copy()
-    for k in range(8):
-        if k:
-            d = (k & -k).bit_length() - 1  # the bit that flips from Gray code k - 1 to k
-            c = c + edge[d] if (k ^ (k >> 1)) >> d & 1 else c - edge[d]
-        beyond &= c[2] > near
-        z = np.where(c[2] > near, c[2], np.float32(1.0))
-        x, y = c[0] / z, c[1] / z
-        np.minimum(x0, x, out=x0)
-        np.maximum(x1, x, out=x1)
-        np.minimum(y0, y, out=y0)
-        np.maximum(y1, y, out=y1)
-    m = PIXEL_CENTRE_MARGIN
-    # pixel centres k + 0.5 within [min - m, max + m]: k from ceil(min - m - 0.5) to floor(max + m - 0.5)
-    with np.errstate(invalid="ignore"):
-        i0 = np.clip(np.ceil((x0 + 1.0) * (0.5 * w) - m - 0.5), 0, w).astype(np.int64)
-        i1 = np.clip(np.floor((x1 + 1.0) * (0.5 * w) + m - 0.5), -1, w - 1).astype(np.int64)
-        j0 = np.clip(np.ceil((y0 + 1.0) * (0.5 * h) - m - 0.5), 0, h).astype(np.int64)
-        j1 = np.clip(np.floor((y1 + 1.0) * (0.5 * h) + m - 0.5), -1, h - 1).astype(np.int64)
-    some = (i0 <= i1) & (j0 <= j1)
-    i0, j0 = np.minimum(i0, w - 1), np.minimum(j0, h - 1)
-    i1, j1 = np.maximum(i1, i0), np.maximum(j1, j0)
-    count = (sat[tile, j1 + 1, i1 + 1] - sat[tile, j0, i1 + 1] - sat[tile, j1 + 1, i0] + sat[tile, j0, i0])
-    return ~beyond | (some & (count > 0))
-
-
-def _split_by_work(work, limit):
-    """Command boundaries so that each call draws about `limit` triangle-tiles at most."""
-    if len(work) == 0:
-        return np.array([0])
-    cum = np.cumsum(work)
-    cuts = np.searchsorted(cum, np.arange(limit, cum[-1], limit), side="left") + 1
-    return np.unique(np.concatenate([[0], cuts, [len(work)]]))

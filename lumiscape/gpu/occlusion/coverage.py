@@ -1,0 +1,121 @@
+"""From coverage to H and S (no GL): which target pixels are the coverage samples of each
+box element, and the reduction of a batch's coverage image to H_i (1 - covered share of each
+sky element, for eq. 1) and the visible share of each layer-3 element of the sun's disc."""
+from __future__ import annotations
+
+import numpy as np
+
+from lumiscape.gpu.constants import FRONT_COSINE
+from lumiscape.gpu.occlusion.layout import pixel_centre_points, unit_vectors
+
+
+class ElementMap:
+    """The coverage samples of every element in a point's block, and the batch reducer.
+
+    sky_offsets (n_sky, k^2) pixel offsets from a block's origin; sky_slot (n_sky,) the
+    element's volume slot or -1 (not drawn by this pass); sample_dirs (n_sky, k^2, 3) unit
+    world directions of the samples; sample_above: which lie above the horizon; sun_offsets,
+    sun_slot likewise for the layer-3 elements; slot_pixel_dirs: per slot (h, w, 3) unit
+    directions through each coverage pixel's centre.
+    """
+
+    def __init__(self, box, layout, slot_of_volume, supersample, fb_width, blocks_per_row, horizon):
+        """Pixel offsets (relative to a block's origin, as dy * fb_width + dx) of every element."""
+        self.box, self.layout, self.slot_of_volume, self.k = box, layout, slot_of_volume, int(supersample)
+        self.fb_width, self.blocks_per_row, self.horizon = int(fb_width), int(blocks_per_row), bool(horizon)
+        box, k, lay = self.box, self.k, self.layout
+        sub = np.arange(k)
+        dx, dy = np.meshgrid(sub, sub, indexing="ij")
+        dx, dy = dx.ravel(), dy.ravel()
+
+        slot_lookup = np.full(len(box.volumes), -1, np.int64)
+        for v, slot_index in self.slot_of_volume.items():
+            slot_lookup[v] = slot_index
+
+        def offsets(vol_idx, ci, cj):
+            slot = slot_lookup[np.asarray(vol_idx, np.int64)]
+            ox = np.where(slot >= 0, lay.offsets[np.maximum(slot, 0), 0], 0)
+            px = ox[:, None] + ci[:, None] * k + dx[None, :]
+            py = cj[:, None] * k + dy[None, :]
+            flat = (py * self.fb_width + px).astype(np.int64)
+            flat[slot < 0] = 0  # not drawn by this renderer: read anywhere, then forced to 1
+            return flat, slot
+
+        self.sky_offsets, self.sky_slot = offsets(box.volume_index, box.cell_i, box.cell_j)
+        # coverage samples of each sky element that lie above the horizon (see module docstring)
+        above = np.zeros(self.sky_offsets.shape, bool)
+        self.sample_dirs = np.zeros(self.sky_offsets.shape + (3,), np.float32)
+        for v in set(box.volume_index.tolist()):
+            sel = np.nonzero(box.volume_index == v)[0]
+            grid = pixel_centre_points(box.volumes[v], k)
+            d = grid[box.cell_j[sel][:, None] * k + dy[None, :], box.cell_i[sel][:, None] * k + dx[None, :]]
+            self.sample_dirs[sel] = unit_vectors(d)
+            above[sel] = d[..., 2] >= 0.0
+        self.sample_above = above
+        n_above = above.sum(axis=1)
+        self.sky_samples = np.maximum(n_above, 1).astype(np.float32) if self.horizon else np.full(len(above), k * k, np.float32)
+        # An element whose samples all lie below the horizon (a sliver of sky) takes the H of the
+        # nearest element, by direction, that has samples above it.
+        mine = self.sky_slot >= 0
+        sliver = np.nonzero(mine & (n_above == 0) & (box.C.sum(axis=1) > 0))[0] if self.horizon else np.zeros(0, int)
+        donors = np.nonzero(mine & (n_above > 0))[0]
+        self.sliver, self.sliver_donor = sliver, np.zeros(0, int)
+        if len(sliver) and len(donors):
+            self.sliver_donor = donors[np.argmax(box.direction[sliver] @ box.direction[donors].T, axis=1)]
+        else:
+            self.sliver = np.zeros(0, int)
+        self.sun_offsets, sun_slot = offsets(np.full(len(box.sun_cell_i), box.sun_volume), box.sun_cell_i, box.sun_cell_j)
+        self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
+        self.draws_sky = bool((self.sky_slot >= 0).any())
+        # unit direction through each coverage pixel's centre, per slot: (h, w, 3), row j col i
+        self.slot_pixel_dirs = [unit_vectors(pixel_centre_points(box.volumes[v], k)) for v in lay.volumes]
+
+    def tile_origins(self, pi, slot):
+        """Pixel (x, y) of the lower-left corner of tile (point pi, volume slot) in the target."""
+        lay = self.layout
+        return ((pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0],
+                (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1])
+
+    def batch_result(self, image, only, n, normals, tile_mask):
+        """(H, S, proxy-only element count) of a batch from its coverage (see `render_batches`)."""
+        lay = self.layout
+        local = np.arange(n)
+        base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
+                + (local % self.blocks_per_row) * lay.block[0])
+        proxy_only = 0
+        if not self.draws_sky:  # the direct-light pass: no sky element to read
+            H = np.ones((n, len(self.box.C)), dtype=np.float32)
+        else:
+            H = self.sky_coverage(image, base, normals, tile_mask)
+        if only is not None and self.draws_sky:
+            drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
+            proxy_only = int((only[base[:, None, None] + self.sky_offsets[None]].any(axis=2) & drawn_sky).sum())
+        if self.sun_slot >= 0 and len(self.sun_offsets):
+            sun_cover = image[base[:, None, None] + self.sun_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
+            S = 1.0 - sun_cover
+            S[~tile_mask[:, self.sun_slot]] = 1.0
+        else:
+            S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
+        return H, S, proxy_only
+
+    def sky_coverage(self, image, base, normals, tile_mask):
+        """H (b, n_sky) of one batch from its coverage image (see `render_batches`)."""
+        covered = image[base[:, None, None] + self.sky_offsets[None]].sum(axis=2, dtype=np.float32) / 255.0
+        if self.k > 1 and np.any(normals):
+            # judge each element by its samples that the shader can draw: above the horizon (in
+            # the skylight passes) and in front of this receiver's plane
+            front = np.einsum("bk,esk->bes", normals.astype(np.float32), self.sample_dirs) > FRONT_COSINE
+            valid = front & self.sample_above[None] if self.horizon else front
+            no_plane = ~normals.any(axis=1)  # no receiver plane: every sample above the horizon
+            valid[no_plane] = self.sample_above[None] if self.horizon else True
+            samples = np.maximum(valid.sum(axis=2), 1).astype(np.float32)
+            samples[:, ~self.sample_above.any(axis=1)] = 1.0
+            cover = np.minimum(covered / samples, 1.0)  # a sample on the shader's threshold may count
+        else:
+            cover = covered / self.sky_samples
+        H = 1.0 - cover
+        drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
+        H[~drawn_sky] = 1.0
+        if len(self.sliver):
+            H[:, self.sliver] = H[:, self.sliver_donor]
+        return H
