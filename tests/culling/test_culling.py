@@ -6,7 +6,9 @@ import pytest
 
 from lumiscape.scene.camera import Camera
 from lumiscape.culling import candidates as culling
-from lumiscape.culling.candidates import CandidateSelector, SceneTree, box_corners, boxes_meet_planes, small_node_bound
+from lumiscape.culling.candidates import CandidateSelector
+from lumiscape.culling.geometry import box_corners, boxes_meet_planes, small_node_bound
+from lumiscape.culling.tree import SceneTree
 from lumiscape.box.lighting import build_illumination
 from lumiscape.output import display_image
 from lumiscape.box.parallelepiped import BoxSettings

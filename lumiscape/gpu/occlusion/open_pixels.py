@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lumiscape.culling.candidates import boxes_meet_planes
+from lumiscape.culling.geometry import boxes_meet_planes
 
 #: Pixels by which the open pixels' rectangle is widened before far ranges are tested against
 #: it: a triangle the rasteriser lets cover a pixel centre reaches within float32 rounding of it.
