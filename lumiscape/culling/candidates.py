@@ -195,7 +195,18 @@ class CandidateSelector:
                        "cplane_spacing_m": 0.0 if self.cplanes is None else self.cplanes.spacing,
                        "candidate_groups": 0, "candidate_triangles": 0, "proxy_boxes": 0}
         self.seconds = time.perf_counter() - t0 + (0.0 if index is not None else self.index.seconds)
-        self.booked = 0.0  # seconds already booked to the Table 1 row by the caller
+        self._booked = 0.0  # of `seconds`, already booked to a Table 1 row by the caller
+
+    def unbooked_seconds(self) -> float:
+        """Seconds of candidate work since the last call (or `mark_booked`), for the caller to
+        book to a Table 1 row; they count as booked from now on."""
+        spent = self.seconds - self._booked
+        self._booked = self.seconds
+        return spent
+
+    def mark_booked(self):
+        """The caller has booked every second so far (it timed the work itself)."""
+        self._booked = self.seconds
 
     # boxes follow the index (they change when moving objects are re-indexed)
     node_index_by_volume = property(lambda self: self.index.node_index_by_volume)

@@ -144,7 +144,7 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
                 index = shared["index"]
                 candidates = CandidateSelector(scene, illum.box, options, vis.points[sel], vis.normals[sel],
                                                vis.primitive.ravel()[vis.pixels][sel], index=index)
-            candidates.booked = candidates.seconds
+            candidates.mark_booked()  # (booked by the block above)
         return light_points(gl, scene, illum, vis.points[sel], vis.normals[sel], options, timings,
                             mirror=mirror[sel] if plan.runs("specular") else None,
                             shininess=np.where(specular, shin, np.nan)[sel], quiet=quiet,

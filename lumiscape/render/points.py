@@ -12,6 +12,7 @@ from lumiscape.box.illuminance import SEEN_COSINE, illuminance_lux, sky_irradian
 from lumiscape.box.lighting import Illumination
 from lumiscape.box.parallelepiped import lift_offset
 from lumiscape.gpu.occlusion import OcclusionRenderer
+from lumiscape.gpu.occlusion.stats import PassStats
 from lumiscape.render.effects import plan_effects
 from lumiscape.render.shading import sky_specular
 from lumiscape.render.timings import Progress, Timings
@@ -87,7 +88,9 @@ def light_points(gl, scene, illum: Illumination, points, normals, options, timin
                                      triangle_cull=candidates is not None and options.triangle_cull)
         row = "sky" if name == "skylight" else "direct"
         bar = progress if progress is not None and row == "sky" else Progress(len(point_ids), name, quiet or progress is not None)
-        batches = renderer.render_batches(eyes[point_ids], normals[point_ids], mask, draw, overlap=options.overlap)
+        stats = PassStats()
+        batches = renderer.render_batches(eyes[point_ids], normals[point_ids], mask, draw, overlap=options.overlap,
+                                          stats=stats)
         # with overlap, each batch's illuminance is computed on a worker thread while the next
         # batches are drawn (batches write disjoint rows); the row books only the final wait
         worker = ThreadPoolExecutor(1, thread_name_prefix="lumiscape-illuminance") if options.overlap else None
@@ -122,18 +125,17 @@ def light_points(gl, scene, illum: Illumination, points, normals, options, timin
             if worker:
                 worker.shutdown(wait=True, cancel_futures=True)
         prefix = "sky" if row == "sky" else "sun"
-        for key in ("tiles", "triangle_tiles", "commands"):
-            counts[f"{prefix}_{key}"] = renderer.stats[key]
+        # the --stats keys of this pass family (unchanged names)
+        for key in ("tiles", "triangle_tiles", "commands", "triangle_culled_triangle_tiles",
+                    "block_culled_triangle_tiles", "written_triangle_tiles"):
+            counts[f"{prefix}_{key}"] = getattr(stats, key)
         if row == "sky":
-            counts["small_node_elements"] = renderer.stats["proxy_only_elements"]
-            counts["sky_coverage_culled_triangle_tiles"] = renderer.stats["coverage_culled_triangle_tiles"]
-        counts[f"{prefix}_triangle_culled_triangle_tiles"] = renderer.stats["triangle_culled_triangle_tiles"]
-        counts[f"{prefix}_block_culled_triangle_tiles"] = renderer.stats["block_culled_triangle_tiles"]
-        counts[f"{prefix}_written_triangle_tiles"] = renderer.stats["written_triangle_tiles"]
+            counts["small_node_elements"] = stats.proxy_only_elements
+            counts["sky_coverage_culled_triangle_tiles"] = stats.coverage_culled_triangle_tiles
         renderer.release()
         # lists made on the worker thread while the device drew cost the pass only the time it
         # waited for them; the rest ran alongside the occlusion passes (reported, not booked)
-        hidden = max(renderer.stats["lists_s"] - renderer.stats["lists_waited_s"], 0.0)
+        hidden = max(stats.lists_s - stats.lists_waited_s, 0.0)
         counts["candidate_lists_overlapped_s"] = counts.get("candidate_lists_overlapped_s", 0.0) + hidden
         _move_candidate_time(timings, candidates, f"occlusion_{row}", hidden)
 
@@ -153,7 +155,7 @@ def light_points(gl, scene, illum: Illumination, points, normals, options, timin
             # the effect a scene does not call for: a layer-3 pass where nothing can touch the disc
             with timings("candidate_limitation"):
                 clear, hidden = candidates.classify_sun(idx)
-            candidates.booked = candidates.seconds
+            candidates.mark_booked()
             fraction[idx[clear]] = 1.0
             fraction[idx[hidden & ~clear]] = 0.0
             counts["sun_passes_skipped"] = int(clear.sum())
@@ -178,7 +180,6 @@ def _move_candidate_time(timings, candidates, row, hidden=0.0):
     the `hidden` seconds of it that ran on a worker thread while the device drew."""
     if candidates is None:
         return
-    spent = max(candidates.seconds - candidates.booked - hidden, 0.0)
-    candidates.booked = candidates.seconds
+    spent = max(candidates.unbooked_seconds() - hidden, 0.0)
     timings[row] -= spent
     timings["candidate_limitation"] += spent

@@ -131,7 +131,7 @@ def light_receivers(gl, scene, illum, points, normals, options, timings, quiet=T
             with timings("candidate_limitation"):
                 index = index or CullingIndex(scene, illum.box, options)
                 candidates = CandidateSelector(scene, illum.box, options, points[rows], normals[rows], None, index=index)
-            candidates.booked = candidates.seconds
+            candidates.mark_booked()  # (booked by the block above)
         reported = [0]
 
         def advance(n):

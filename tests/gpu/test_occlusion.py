@@ -1,4 +1,5 @@
-"""GL occlusion passes against analytic cases and an independent numpy ray cast (SPEC §4)."""
+"""GL occlusion passes against analytic cases and an independent numpy ray cast (paper §3)."""
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -305,7 +306,7 @@ def test_triangle_culling_keeps_every_covering_triangle(gl, supersample):
                                       index_pool=faces.ravel(), triangle_cull=cull, coverage_write=write)
                 H, S, stats = r.render(eyes, normals, mask, one_range_per_tile)
                 r.release()
-                results.append((H, S, dict(stats)))
+                results.append((H, S, asdict(stats)))
             (H0, S0, st0), (H1, S1, st1), (H2, S2, st2) = results
             assert np.array_equal(H0, H1) and np.array_equal(S0, S1), (group, horizon)
             # coverage written by the culling pass instead of drawn: the same, pixel for pixel
@@ -363,7 +364,7 @@ def test_written_coverage_respects_the_receiver_plane_at_its_brink(gl, supersamp
                               index_pool=faces.ravel(), triangle_cull=cull)
         H, S, stats = r.render(eyes, normals, mask, one_range_per_tile)
         r.release()
-        results.append((H, S, dict(stats)))
+        results.append((H, S, asdict(stats)))
     (H0, S0, _), (H1, S1, st1) = results
     assert np.array_equal(H0, H1) and np.array_equal(S0, S1)
     assert (H0 < 1).any() and st1["written_triangle_tiles"] > 0

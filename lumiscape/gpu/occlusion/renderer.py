@@ -66,6 +66,7 @@ from lumiscape.gpu.constants import (BINDINGS, BLOCK_CULL_GROUP, CLIP_DISTANCES,
 from lumiscape.gpu.occlusion.coverage import ElementMap
 from lumiscape.gpu.occlusion.layout import make_layout, memory_budget_bytes
 from lumiscape.gpu.occlusion.open_pixels import PIXEL_CENTRE_MARGIN, ranges_meet_open_pixels
+from lumiscape.gpu.occlusion.stats import PassStats
 from lumiscape.gpu.occlusion.planner import TRIANGLE_CULL_PAIRS_PER_CALL, WORK_PER_CALL, plan_draw, split_by_work
 from lumiscape.gpu.shaders import compute, program
 
@@ -275,16 +276,17 @@ class OcclusionRenderer:
     def render(self, eyes, normals, tile_mask, draw_lists=None):
         """Occlusion of every point's view volumes, all batches; see `render_batches`.
 
-        Returns (H (P, n_sky) float32, sun_visible (P, n_sun) float32, stats dict).
+        Returns (H (P, n_sky) float32, sun_visible (P, n_sun) float32, `PassStats`).
         """
         P = len(eyes)
         H = np.ones((P, len(self.box.C)), dtype=np.float32)
         S = np.ones((P, len(self.box.sun_cell_i)), dtype=np.float32)
-        for part, h, s in self.render_batches(eyes, normals, tile_mask, draw_lists):
+        stats = PassStats()
+        for part, h, s in self.render_batches(eyes, normals, tile_mask, draw_lists, stats=stats):
             H[part], S[part] = h, s
-        return H, S, self.stats
+        return H, S, stats
 
-    def render_batches(self, eyes, normals, tile_mask, draw_lists=None, overlap=True):
+    def render_batches(self, eyes, normals, tile_mask, draw_lists=None, overlap=True, stats=None):
         """Yield (slice, H, sun_visible) per batch of points that fills one framebuffer.
 
         eyes (P, 3) scene-frame metres (already lifted); normals (P, 3) world unit normals
@@ -299,19 +301,15 @@ class OcclusionRenderer:
         open-pixel tests) run on another while the main thread draws the other batch in flight
         (two at most). The device calls let go of the GIL (`gl.context.DeviceCalls`), and
         draw_lists must not touch the GL context. Changes no number, only the order of work.
-        stats["lists_waited_s"] is how long the batches waited for their lists,
-        stats["lists_s"] how long making them took, stats["steps_waited_s"] how long the main
-        thread waited for the other CPU steps.
+        stats: a `PassStats` that the batches' counts are added to as they finish (the caller's;
+        None: none kept).
         H (b, n_sky): 1 - coverage of every sky element (1 for elements this renderer does not
         draw); sun_visible (b, n_sun): the same for layer-3 elements inside the disc.
         """
         self.gl.make_current()
         eyes = np.asarray(eyes, dtype=np.float64)
         normals = np.asarray(normals, dtype=np.float64)
-        self.stats = {"tiles": 0, "commands": 0, "triangle_tiles": 0, "batches": 0, "proxy_only_elements": 0,
-                      "coverage_culled_triangle_tiles": 0, "triangle_culled_triangle_tiles": 0,
-                      "block_culled_triangle_tiles": 0, "written_triangle_tiles": 0,
-                      "lists_s": 0.0, "lists_waited_s": 0.0, "steps_waited_s": 0.0}
+        stats = stats if stats is not None else PassStats()
         starts = list(range(0, len(eyes), self.points_per_batch))
         volumes = np.asarray(self.layout.volumes)
 
@@ -369,20 +367,18 @@ class OcclusionRenderer:
                     value, spent = value
                     # made on the worker, they cost the batch only the wait (at most the lists'
                     # own time: the rest of it was the plan); made here, all of it
-                    self.stats["lists_waited_s"] += min(time.perf_counter() - t0, spent) if workers else spent
-                    self.stats["lists_s"] += spent
+                    stats.lists_waited_s += min(time.perf_counter() - t0, spent) if workers else spent
+                    stats.lists_s += spent
                 elif awaited is not None:
-                    self.stats["steps_waited_s"] += time.perf_counter() - t0
+                    stats.steps_waited_s += time.perf_counter() - t0
                 try:
                     entry[2] = steps.send(value) if awaited is not None else next(steps)
                 except StopIteration as done:
                     active.remove(entry)
                     finished[k] = done.value
                 while emitted in finished:
-                    h, s_, st = finished.pop(emitted)
-                    for key, value in st.items():
-                        self.stats[key] += value
-                    self.stats["batches"] += 1
+                    h, s_, batch_counts = finished.pop(emitted)
+                    stats.add({**batch_counts, "batches": 1})
                     yield slice(starts[emitted], min(len(eyes), starts[emitted] + self.points_per_batch)), h, s_
                     emitted += 1
         finally:
