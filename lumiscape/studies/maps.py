@@ -7,8 +7,8 @@ Grids (world frame, metres):
 - ``facade:X0,Y0,X1,Y1,Z0,Z1,NU,NV``: NU x NV points on the vertical rectangle from (X0, Y0)
   to (X1, Y1) between heights Z0 and Z1, normal horizontal and to the right of the direction
   from the first corner to the second (swap them to turn it).
-Points sit at cell centres. The colour scale is viridis (Smith & van der Walt 2015, sampled at
-9 stops), linear from 0 to the largest value rounded up (lux for illuminance; hours, Wh/m^2
+Points sit at cell centres. The colour scale is matplotlib's viridis (Smith & van der Walt
+2015), linear from 0 to the largest value rounded up (lux for illuminance; hours, Wh/m^2
 or a share of the sky for studies, with contour lines at chosen levels).
 """
 from __future__ import annotations
@@ -18,10 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from lumiscape.errors import InputError
-from lumiscape.studies.glyphs import draw_text
-
-VIRIDIS = np.array([[68, 1, 84], [71, 44, 122], [59, 81, 139], [44, 113, 142], [33, 144, 141],
-                    [39, 173, 129], [92, 200, 99], [170, 220, 50], [253, 231, 37]], float) / 255.0
 
 @dataclass
 class Grid:
@@ -74,11 +70,11 @@ def _count(value, name, text):
 
 
 def colour(values, vmax):
-    """Viridis colours (..., 3) in [0, 1] for values in [0, vmax]."""
-    t = np.clip(np.asarray(values, float) / max(vmax, 1e-30), 0.0, 1.0) * (len(VIRIDIS) - 1)
-    i = np.minimum(t.astype(int), len(VIRIDIS) - 2)
-    f = (t - i)[..., None]
-    return VIRIDIS[i] * (1 - f) + VIRIDIS[i + 1] * f
+    """Viridis colours (..., 3) in [0, 1] for values in [0, vmax] (matplotlib's colour map)."""
+    import matplotlib
+
+    t = np.clip(np.asarray(values, float) / max(vmax, 1e-30), 0.0, 1.0)
+    return np.asarray(matplotlib.colormaps["viridis"](t))[..., :3]
 
 
 def nice_max(value):
@@ -92,32 +88,6 @@ def nice_max(value):
     return 10 * exp
 
 
-def upsample(field, cell):
-    """Bilinear interpolation of a (rows, cols) field given at cell centres onto a pixel grid
-    of `cell` pixels per cell (edges held), so contour lines run smoothly between receivers."""
-    rows, cols = field.shape
-
-    def coords(n):
-        return np.clip((np.arange(n * cell) + 0.5) / cell - 0.5, 0.0, n - 1)
-
-    r, c = coords(rows), coords(cols)
-    r0, c0 = np.minimum(r.astype(int), max(rows - 2, 0)), np.minimum(c.astype(int), max(cols - 2, 0))
-    r1, c1 = np.minimum(r0 + 1, rows - 1), np.minimum(c0 + 1, cols - 1)
-    fr, fc = (r - r0)[:, None], (c - c0)[None, :]
-    top = field[r0][:, c0] * (1 - fc) + field[r0][:, c1] * fc
-    bottom = field[r1][:, c0] * (1 - fc) + field[r1][:, c1] * fc
-    return top * (1 - fr) + bottom * fr
-
-
-def contour_mask(field, level):
-    """(H, W) bool: pixels where `field` crosses `level` toward a right or lower neighbour."""
-    above = field >= level
-    edge = np.zeros_like(above)
-    edge[:, :-1] |= above[:, :-1] != above[:, 1:]
-    edge[:-1, :] |= above[:-1, :] != above[1:, :]
-    return edge
-
-
 def _label(value, vmax):
     if vmax >= 10000:
         return f"{value / 1000:g}k"
@@ -129,60 +99,52 @@ INSIDE_GREY = np.array([0.62, 0.62, 0.62])
 
 
 def map_image(values, shape, cell_px=None, unit="lx", vmax=None, contours=(), title=None, inside=None):
-    """(H, W, 3) uint8 false-colour map of `values` (n,) on `shape` (rows, cols), with a
-    colour legend in `unit` (0 to `vmax`, default the largest value rounded up), black contour
-    lines labelled at the levels in `contours`, and an optional title above. `inside` (n,)
-    bool: receivers inside solids, drawn grey, left out of the legend's range and of the
-    contour lines."""
+    """(H, W, 3) uint8 false-colour map of `values` (n,) on `shape` (rows, cols), drawn with
+    matplotlib: cells of `cell_px` pixels (default: the map about 480 px a side), a colour bar in
+    `unit` (0 to `vmax`, default the largest value rounded up), black contour lines labelled at
+    the levels in `contours`, and an optional title above. `inside` (n,) bool: receivers inside
+    solids, drawn grey, keyed "inside" under the map, and left out of the colour bar's range and
+    of the contour lines."""
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+
     rows, cols = shape
     cell = cell_px or max(1, min(16, 480 // max(rows, cols)))
     values = np.asarray(values, float).reshape(rows, cols)
     inside = np.zeros((rows, cols), bool) if inside is None else np.asarray(inside, bool).reshape(rows, cols)
     shown = values[~inside]
     vmax = nice_max(float(shown.max()) if shown.size else 0.0) if vmax is None else float(vmax)
-    # Inside cells take their neighbours' mean, so that no contour line runs around them.
-    filled = values.copy()
-    if inside.any() and shown.size:
-        filled[inside] = float(shown.mean())
-    smooth = upsample(filled, cell) if contours else None
-    field = colour(np.repeat(np.repeat(values, cell, 0), cell, 1), vmax)
-    grey = np.repeat(np.repeat(inside, cell, 0), cell, 1)
-    field[grey] = INSIDE_GREY
-    h, w = field.shape[:2]
-    top = 24 if title else 10
+    data = np.ma.array(values, mask=inside)
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad=INSIDE_GREY)
+    dpi, w, h = 100, cols * cell, rows * cell
+    top, bottom, left, right = (28 if title else 10), 26, 10, 120
     height = max(h, 140)
-    legend_w = 110
-    canvas = np.ones((height + top + 22, w + legend_w + 20, 3))
-    canvas[top:top + h, 10:10 + w] = field
-    ink = np.zeros(canvas.shape[:2])
-    for level in contours:
-        mask = contour_mask(smooth, level) & ~grey
-        if not mask.any():
-            continue
-        ink[top:top + h, 10:10 + w][mask] = 1.0
-        ys, xs = np.nonzero(mask)
-        k = len(ys) // 2  # label the line near its middle pixel, kept inside the field
-        lx, ly = min(int(xs[k]) + 12, 10 + w - 24), min(max(int(ys[k]) + top - 5, top), top + h - 12)
-        text = f"{level:g}{'h' if unit == 'h' else ''}"
-        canvas[ly - 1:ly + 11, lx - 1:lx + 8 * len(text) + 1] = 1.0
-        draw_text(ink, lx, ly, text, 1.0)
+    fig = Figure(figsize=((left + w + right) / dpi, (top + height + bottom) / dpi), dpi=dpi)
+    W, H = left + w + right, top + height + bottom
+    ax = fig.add_axes([left / W, (bottom + height - h) / H, w / W, h / H])
+    image = ax.imshow(data, cmap=cmap, vmin=0.0, vmax=vmax, interpolation="nearest", extent=(0, cols, rows, 0),
+                      aspect="auto")
+    ax.set_axis_off()
+    if contours and shown.size:
+        levels = sorted(float(c) for c in contours)
+        lines = ax.contour(np.arange(cols) + 0.5, np.arange(rows) + 0.5, data, levels=levels, colors="black",
+                           linewidths=1.0)
+        if lines.allsegs and any(len(seg) for seg in lines.allsegs):
+            ax.clabel(lines, fmt=lambda v: f"{v:g}{'h' if unit == 'h' else ''}", fontsize=8, inline=True)
+    bar = fig.add_axes([(left + w + 14) / W, (bottom + 10) / H, 14 / W, (height - 20) / H])
+    colour_bar = fig.colorbar(image, cax=bar, ticks=np.linspace(0.0, vmax, 6))
+    colour_bar.ax.set_yticklabels([_label(v, vmax) for v in np.linspace(0.0, vmax, 6)], fontsize=8)
+    colour_bar.set_label(unit, fontsize=8)
     if title:
-        draw_text(ink, 10, 6, title, 1.0)
-    bar_h = height - 20
-    bar = colour(np.linspace(vmax, 0, bar_h)[:, None].repeat(14, 1), vmax)
-    bx = w + 20
-    canvas[top + 10:top + 10 + bar_h, bx:bx + 14] = bar
-    for k in range(6):
-        value = vmax * (1 - k / 5)
-        y = top + 10 + int(round(k / 5 * (bar_h - 1)))
-        ink[y, bx + 14:bx + 20] = 1.0
-        draw_text(ink, bx + 24, max(y - 5, 0), _label(value, vmax), 1.0)
-    draw_text(ink, bx + 24, top + 10 + bar_h + 8, unit, 1.0)
-    if inside.any():  # the grey swatch's key, under the field
-        canvas[top + h + 6:top + h + 16, 10:20] = INSIDE_GREY
-        draw_text(ink, 24, top + h + 6, "inside", 1.0)
-    canvas[ink > 0] = 0.0
-    return np.round(canvas * 255).astype(np.uint8)
+        fig.text(left / W, 1 - 6 / H, title, ha="left", va="top", fontsize=9)
+    if inside.any():
+        fig.legend(handles=[Patch(facecolor=INSIDE_GREY, label="inside")], loc="lower left", frameon=False,
+                   fontsize=8, bbox_to_anchor=(left / W, 0.0), handlelength=1.0)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.ascontiguousarray(np.asarray(canvas.buffer_rgba())[..., :3])
 
 
 def write_map(path, values, shape, **kw):

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from lumiscape.errors import InputError
-from lumiscape.studies.glyphs import draw_text
 from lumiscape.box.lighting import build_illumination
 from lumiscape.output import display_image
 from lumiscape.render.pipeline import render
@@ -77,7 +76,10 @@ def sample_points(result, count=2):
 
 
 def sheet(frames, picks, white):
-    """Side-by-side 8-bit sheet with labels and the sampled points marked."""
+    """Side-by-side 8-bit sheet with labels (Pillow's default font) and the sampled points
+    marked."""
+    from PIL import Image, ImageDraw, ImageFont
+
     images = [display_image(fr.result.radiance, white) for fr in frames]
     h, w = images[0].shape[:2]
     label_h = 34
@@ -85,13 +87,17 @@ def sheet(frames, picks, white):
     for k, (fr, img) in enumerate(zip(frames, images)):
         x0 = 6 + k * (w + 6)
         out[label_h:label_h + h, x0:x0 + w] = img / 255.0
-        draw_text(out, x0, 4, f"{fr.date.isoformat()} {fr.time.strftime('%H:%M')}")
-        draw_text(out, x0, 18, f"ALT {fr.altitude_deg:.2f} P {fr.P:.2f}")
         for name, (r, c) in picks.items():
             colour = (1.0, 0.9, 0.0) if name.startswith("sun") else (0.0, 0.9, 1.0)
             out[label_h + r, max(x0, x0 + c - 3):x0 + c + 4] = colour
             out[label_h + max(0, r - 3):label_h + r + 4, x0 + c] = colour
-    return np.round(out * 255).astype(np.uint8)
+    canvas = Image.fromarray(np.round(out * 255).astype(np.uint8))
+    draw, font = ImageDraw.Draw(canvas), ImageFont.load_default()
+    for k, fr in enumerate(frames):
+        x0 = 6 + k * (w + 6)
+        draw.text((x0, 3), f"{fr.date.isoformat()} {fr.time.strftime('%H:%M')}", fill=(255, 255, 255), font=font)
+        draw.text((x0, 17), f"alt {fr.altitude_deg:.2f} P {fr.P:.2f}", fill=(255, 255, 255), font=font)
+    return np.asarray(canvas)
 
 
 def colour_table(frames, picks, white):

@@ -32,8 +32,9 @@ def test_bad_grids(bad):
 
 def test_colour_scale_and_legend():
     assert nice_max(73_000) == 100_000 and nice_max(0.7) == 1.0 and nice_max(420) == 500
-    assert colour(0, 1) == pytest.approx([68 / 255, 1 / 255, 84 / 255])
-    assert colour(1, 1) == pytest.approx([253 / 255, 231 / 255, 37 / 255])
+    # viridis's published ends, #440154 and #FDE725
+    assert colour(0, 1) == pytest.approx([68 / 255, 1 / 255, 84 / 255], abs=1 / 255)
+    assert colour(1, 1) == pytest.approx([253 / 255, 231 / 255, 37 / 255], abs=1 / 255)
     img = map_image(np.linspace(0, 1000, 12), (3, 4))
     assert img.dtype == np.uint8 and img.shape[1] > 4 * 16
     assert (img == 0).all(axis=2).any()  # legend ticks and labels in black
