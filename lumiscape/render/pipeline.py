@@ -129,19 +129,19 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     mirror = reflect(to_camera, vis.normals)
     plan = plan_effects(scene, illum, options.forced_effects, bool((ks > 0).any()))
     specular = ks > 0 if not options.forced_effects.get("specular") else np.ones(len(ks), bool)
-    shared = {"index": culling_index}
 
     def lighting(sel):
         """Light the visible points `sel` (indices into vis.points); sparse points call it twice,
         and both calls share one culling index (it depends on the sun, not on the points)."""
+        nonlocal culling_index
         candidates = None
         if options.method == "proposed" and scene.n_polygons:
             from lumiscape.culling.candidates import CandidateSelector, CullingIndex
 
             with timings("candidate_limitation"):
-                if shared["index"] is None:
-                    shared["index"] = CullingIndex(scene, illum.box, options)
-                index = shared["index"]
+                if culling_index is None:
+                    culling_index = CullingIndex(scene, illum.box, options)
+                index = culling_index
                 candidates = CandidateSelector(scene, illum.box, options, vis.points[sel], vis.normals[sel],
                                                vis.primitive.ravel()[vis.pixels][sel], index=index)
             candidates.mark_booked()  # (booked by the block above)

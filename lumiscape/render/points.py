@@ -54,73 +54,137 @@ def light_points(gl, scene, illum: Illumination, points, normals, options, timin
     the passes' own progress bars).
     """
     plan = plan or plan_effects(scene, illum, options.forced_effects, None)
-    box = illum.box
-    P = len(points)
-    points = np.asarray(points, float)
-    normals = np.asarray(normals, float)
-    E_sky = np.zeros((P, 3))
-    E_sun = np.zeros((P, 3))
-    fraction = np.zeros(P)
-    spec = np.zeros((P, 3)) if mirror is not None else None
-    counts = {"points": P, "polygons": scene.n_polygons, "sky_tiles": 0, "sun_tiles": 0,
-              "sky_triangle_tiles": 0, "sun_triangle_tiles": 0}
-    lift = lift_offset(scene.radius)
-    eyes = points + lift * normals - scene.origin
-    verts = scene.vertices - scene.origin
-    sky_volumes = box.sky_volumes
-    proxies = candidates.proxy_vertices if candidates is not None and options.small_node else None
-    need_spec = None if mirror is None else (np.ones(P, bool) if shininess is None else np.isfinite(shininess))
+    passes = _PointPasses(gl, scene, illum, points, normals, options, timings, candidates, quiet, progress,
+                          mirror, shininess)
+    box, P = illum.box, passes.n_points
+    if box.sky_volumes and plan.runs("skylight"):
+        if scene.n_polygons == 0 or not plan.runs("sky_occlusion"):
+            with timings("illuminance_sky"):
+                passes.sky_irradiance(slice(0, P), np.ones((P, len(box.C)), np.float32))
+        else:
+            passes.run("skylight", box.sky_volumes, np.arange(P), box.volumes_in_front(passes.normals, box.sky_volumes),
+                       candidates.sky_lists if candidates is not None else None,
+                       lambda rows, H, S: passes.sky_irradiance(rows, H), horizon=True)
+    if plan.runs("direct_light"):
+        passes.direct_light(plan)
+    passes.counts["effects"] = plan.as_stats()
+    return PointLighting(passes.E_sky, passes.E_sun, passes.fraction, passes.spec, passes.counts)
 
-    def eq1(part, H):
-        E_sky[part] = sky_irradiance(box, H, normals[part])
-        if spec is not None:
-            sel = need_spec[part]
+
+class _Seconds:
+    """Seconds spent in the calls made through it (from any thread, one at a time)."""
+
+    def __init__(self):
+        self.total = 0.0
+
+    def call(self, fn, *args):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            self.total += time.perf_counter() - t0
+
+
+class _PointPasses:
+    """The occlusion passes of one `light_points` call and the arrays they fill: E_sky, E_sun
+    (P, 3) W/m^2, fraction (P,), spec (P, 3) or None, and the --stats counts."""
+
+    def __init__(self, gl, scene, illum, points, normals, options, timings, candidates, quiet, progress,
+                 mirror, shininess):
+        self.gl, self.scene, self.illum, self.box = gl, scene, illum, illum.box
+        self.options, self.timings, self.candidates = options, timings, candidates
+        self.quiet, self.progress = quiet, progress
+        self.points = np.asarray(points, float)
+        self.normals = np.asarray(normals, float)
+        self.n_points = P = len(self.points)
+        self.E_sky, self.E_sun, self.fraction = np.zeros((P, 3)), np.zeros((P, 3)), np.zeros(P)
+        self.mirror, self.shininess = mirror, shininess
+        self.spec = np.zeros((P, 3)) if mirror is not None else None
+        self.need_spec = None if mirror is None else (np.ones(P, bool) if shininess is None else np.isfinite(shininess))
+        self.counts = {"points": P, "polygons": scene.n_polygons, "sky_tiles": 0, "sun_tiles": 0,
+                       "sky_triangle_tiles": 0, "sun_triangle_tiles": 0}
+        self.lift = lift_offset(scene.radius)
+        self.eyes = self.points + self.lift * self.normals - scene.origin
+        self.vertices = scene.vertices - scene.origin
+        self.proxies = candidates.proxy_vertices if candidates is not None and options.small_node else None
+
+    def sky_irradiance(self, rows, H):
+        """Eq. 1 (and the sky's specular term) for the points `rows` (a slice) from their H."""
+        box, normals = self.box, self.normals
+        self.E_sky[rows] = sky_irradiance(box, H, normals[rows])
+        if self.spec is not None:
+            sel = self.need_spec[rows]
             if sel.any():
-                idx = np.arange(part.start, part.stop)[sel]
-                spec[idx] = sky_specular(box, H[sel], normals[idx], mirror[idx], shininess[idx])
+                idx = np.arange(rows.start, rows.stop)[sel]
+                self.spec[idx] = sky_specular(box, H[sel], normals[idx], self.mirror[idx], self.shininess[idx])
 
-    def run_pass(name, volumes, point_ids, mask, draw, consume, horizon):
-        """One family of occlusion passes (skylight or direct light), batch by batch."""
-        renderer = OcclusionRenderer(gl, box, verts, scene.triangles, volumes, options.supersample,
-                                     options.framebuffer_size, near=lift / 4, proxy_vertices=proxies,
+    def direct_light(self, plan):
+        """The sun's visible fraction (layer-3 passes) and E_sun of the points facing the sun."""
+        box, candidates, timings, scene = self.box, self.candidates, self.timings, self.scene
+        s = self.illum.sun.direction
+        facing = self.normals @ s > SEEN_COSINE  # as for sky samples: what the passes can see
+        idx = np.nonzero(facing)[0]
+        if candidates is not None and len(idx) and scene.n_polygons and plan.runs("sun_classification"):
+            # the effect a scene does not call for: a layer-3 pass where nothing can touch the disc
+            with timings("candidate_limitation"):
+                clear, hidden = candidates.classify_sun(idx)
+            candidates.mark_booked()
+            self.fraction[idx[clear]] = 1.0
+            self.fraction[idx[hidden & ~clear]] = 0.0
+            self.counts["sun_passes_skipped"] = int(clear.sum())
+            self.counts["sun_passes_skipped_hidden"] = int((hidden & ~clear).sum())
+            idx = idx[~(clear | hidden)]
+        if len(idx) and scene.n_polygons == 0:
+            self.fraction[idx] = 1.0
+        elif len(idx):
+            def visible_share(rows, H, S):  # rows index `idx`
+                self.fraction[idx[rows]] = sun_visible_fraction(box, S).mean(axis=1)
+
+            self.run("direct light", [box.sun_volume], idx, np.ones((len(idx), 1), bool),
+                     candidates.sun_lists(idx) if candidates is not None else None, visible_share, horizon=False)
+        with timings("illuminance_direct"):
+            self.E_sun = sun_irradiance(self.illum.direct_normal, s, self.normals, self.fraction[:, None]) * facing[:, None]
+
+    def run(self, name, volumes, point_ids, mask, draw, consume, horizon):
+        """One family of occlusion passes (skylight or direct light) over the points
+        `point_ids`, batch by batch; consume(rows of point_ids, H, S) takes each batch."""
+        options, candidates, timings, counts = self.options, self.candidates, self.timings, self.counts
+        renderer = OcclusionRenderer(self.gl, self.box, self.vertices, self.scene.triangles, volumes, options.supersample,
+                                     options.framebuffer_size, near=self.lift / 4, proxy_vertices=self.proxies,
                                      horizon=horizon, index_pool=None if candidates is None else candidates.index_pool,
                                      max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
                                      triangle_cull=candidates is not None and options.triangle_cull)
         row = "sky" if name == "skylight" else "direct"
-        bar = progress if progress is not None and row == "sky" else Progress(len(point_ids), name, quiet or progress is not None)
+        own_bar = self.progress is None or row != "sky"
+        bar = Progress(len(point_ids), name, self.quiet or self.progress is not None) if own_bar else self.progress
         stats = PassStats()
-        batches = renderer.render_batches(eyes[point_ids], normals[point_ids], mask, draw, overlap=options.overlap,
-                                          stats=stats)
+        batches = renderer.render_batches(self.eyes[point_ids], self.normals[point_ids], mask, draw,
+                                          overlap=options.overlap, stats=stats)
         # with overlap, each batch's illuminance is computed on a worker thread while the next
         # batches are drawn (batches write disjoint rows); the row books only the final wait
         worker = ThreadPoolExecutor(1, thread_name_prefix="lumiscape-illuminance") if options.overlap else None
-        pending, spent = [], [0.0]
-
-        def timed_consume(part, H, S):
-            t0 = time.perf_counter()
-            consume(part, H, S)
-            spent[0] += time.perf_counter() - t0
-
+        pending, consuming = [], _Seconds()
         try:
             while True:
                 with timings(f"occlusion_{row}"):
                     item = next(batches, None)
                 if item is None:
                     break
-                part, H, S = item
+                rows, H, S = item
                 with timings(f"illuminance_{row}"):
                     if worker:
-                        pending.append(worker.submit(timed_consume, part, H, S))
+                        pending.append(worker.submit(consuming.call, consume, rows, H, S))
                     else:
-                        timed_consume(part, H, S)
-                bar(part.stop - part.start)
+                        consuming.call(consume, rows, H, S)
+                bar(rows.stop - rows.start)
             t0 = time.perf_counter()
             with timings(f"illuminance_{row}"):
                 for job in pending:
                     job.result()
             if worker:
                 waited = time.perf_counter() - t0
-                counts["illuminance_overlapped_s"] = counts.get("illuminance_overlapped_s", 0.0) + max(spent[0] - waited, 0.0)
+                counts["illuminance_overlapped_s"] = (counts.get("illuminance_overlapped_s", 0.0)
+                                                      + max(consuming.total - waited, 0.0))
         finally:
             if worker:
                 worker.shutdown(wait=True, cancel_futures=True)
@@ -138,41 +202,6 @@ def light_points(gl, scene, illum: Illumination, points, normals, options, timin
         hidden = max(stats.lists_s - stats.lists_waited_s, 0.0)
         counts["candidate_lists_overlapped_s"] = counts.get("candidate_lists_overlapped_s", 0.0) + hidden
         _move_candidate_time(timings, candidates, f"occlusion_{row}", hidden)
-
-    if sky_volumes and plan.runs("skylight"):
-        if scene.n_polygons == 0 or not plan.runs("sky_occlusion"):
-            with timings("illuminance_sky"):
-                eq1(slice(0, P), np.ones((P, len(box.C)), np.float32))
-        else:
-            run_pass("skylight", sky_volumes, np.arange(P), box.volumes_in_front(normals, sky_volumes),
-                     candidates.sky_lists if candidates is not None else None,
-                     lambda part, H, S: eq1(part, H), horizon=True)
-    if plan.runs("direct_light"):
-        s = illum.sun.direction
-        facing = normals @ s > SEEN_COSINE  # as for sky samples: what the passes can see
-        idx = np.nonzero(facing)[0]
-        if candidates is not None and len(idx) and scene.n_polygons and plan.runs("sun_classification"):
-            # the effect a scene does not call for: a layer-3 pass where nothing can touch the disc
-            with timings("candidate_limitation"):
-                clear, hidden = candidates.classify_sun(idx)
-            candidates.mark_booked()
-            fraction[idx[clear]] = 1.0
-            fraction[idx[hidden & ~clear]] = 0.0
-            counts["sun_passes_skipped"] = int(clear.sum())
-            counts["sun_passes_skipped_hidden"] = int((hidden & ~clear).sum())
-            idx = idx[~(clear | hidden)]
-        if len(idx) and scene.n_polygons == 0:
-            fraction[idx] = 1.0
-        elif len(idx):
-            def visible_share(part, H, S):
-                fraction[idx[part]] = sun_visible_fraction(box, S).mean(axis=1)
-
-            run_pass("direct light", [box.sun_volume], idx, np.ones((len(idx), 1), bool),
-                     candidates.sun_lists(idx) if candidates is not None else None, visible_share, horizon=False)
-        with timings("illuminance_direct"):
-            E_sun = sun_irradiance(illum.direct_normal, s, normals, fraction[:, None]) * facing[:, None]
-    counts["effects"] = plan.as_stats()
-    return PointLighting(E_sky, E_sun, fraction, spec, counts)
 
 
 def _move_candidate_time(timings, candidates, row, hidden=0.0):

@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -81,6 +82,21 @@ COVERAGE_WRITE_SLACK = 1e-2
 #: Batches in flight with `render_batches(overlap=True)`: one drawn while the other waits for
 #: its CPU step (measured: a third adds nothing on the default view).
 IN_FLIGHT = 2
+
+
+@dataclass
+class FirstPass:
+    """What a batch's first pass draws (made on the CPU): its `DrawRanges`; keep (n,) the
+    ranges with triangles; passes, the number of near-first passes; drawn (n,) the ranges of
+    the first pass; culled, the triangle-tile pairs the open-pixel test left out; plan, the
+    `planner.plan_draw` of the drawn ranges."""
+
+    ranges: DrawRanges
+    keep: np.ndarray
+    passes: int
+    drawn: np.ndarray
+    culled: int
+    plan: dict
 
 
 class OcclusionRenderer:
@@ -421,13 +437,13 @@ class OcclusionRenderer:
             first = self._first_pass(ranges, pi, slot, eyes, normals)
         else:
             first = yield lists
-        ranges, keep, passes, first_pass, culled, plan = first
+        ranges, culled = first.ranges, first.culled
         fbo = self._begin_gl(target)
         fbo.clear(0.0, 0.0, 0.0, 0.0, viewport=(0, 0, self.fb_width, height))  # only the rows this batch reads
-        work = self._draw_plan(records, plan, stats)
-        n_commands = int(first_pass.sum())
-        for band in range(1, passes):
-            far = np.nonzero(keep & (ranges.band == band))[0]
+        work = self._draw_plan(records, first.plan, stats)
+        n_commands = int(first.drawn.sum())
+        for band in range(1, first.passes):
+            far = np.nonzero(first.keep & (ranges.band == band))[0]
             if not len(far):
                 continue
             image = self._read(fbo, height)[0]
@@ -444,7 +460,7 @@ class OcclusionRenderer:
                       "proxy_only_elements": proxy_only, "coverage_culled_triangle_tiles": culled})
         return H, S, stats
 
-    def _first_pass(self, ranges, pi, slot, eyes, normals):
+    def _first_pass(self, ranges, pi, slot, eyes, normals) -> "FirstPass":
         """CPU work before a batch's first pass (no GL): which ranges it draws and its plan."""
         keep = ranges.count > 0
         passes = int(ranges.band[keep].max()) + 1 if ranges.band is not None and keep.any() else 1
@@ -457,7 +473,7 @@ class OcclusionRenderer:
             meets = ranges_meet_open_pixels(self.elements, self.near, None, ranges, cand, pi, slot, eyes, normals)
             culled += int((ranges.count[cand[~meets]] // 3).sum())
             first_pass[cand[~meets]] = False
-        return ranges, keep, passes, first_pass, culled, self._plan_draw(ranges, first_pass)
+        return FirstPass(ranges, keep, passes, first_pass, culled, self._plan_draw(ranges, first_pass))
 
     def _later_pass(self, image, ranges, far, pi, slot, eyes, normals):
         """CPU work before a later pass (no GL): (which ranges it draws, its plan)."""
