@@ -113,3 +113,44 @@ def test_open_pixel_test_drops_boxes_outside_the_open_pixels_only(box):
     args = (ranges, np.arange(2), np.array([0]), np.array([slot]), np.zeros((1, 3)), np.zeros((1, 3)))
     assert ranges_meet_open_pixels(elements, 0.01, image, *args).tolist() == [False, True]
     assert ranges_meet_open_pixels(elements, 0.01, np.zeros_like(image), *args).tolist() == [True, True]
+
+
+@pytest.mark.parametrize("overlap", [False, True])
+def test_scheduler_runs_batches_in_order_with_lists_ahead(overlap):
+    """Batches of fake CPU steps: results come out in batch order, each batch sees its own
+    lists and its steps' results, at most `in_flight` batches are open at once, and the time
+    fields are filled; an error in a step reaches the caller."""
+    import threading
+    from types import SimpleNamespace
+
+    from lumiscape.gpu.occlusion.scheduler import run_batches
+
+    open_now, most = [0], [0]
+    lock = threading.Lock()
+
+    def make_lists(k):
+        return f"lists {k}", 0.001
+
+    def make_batch(k, lists_future, step):
+        with lock:
+            open_now[0] += 1
+            most[0] = max(most[0], open_now[0])
+        lists = yield lists_future
+        doubled = yield step(lambda x: 2 * x, k)
+        tripled = yield step(lambda x: 3 * x, k)
+        with lock:
+            open_now[0] -= 1
+        return lists, doubled + tripled
+
+    stats = SimpleNamespace(lists_s=0.0, lists_waited_s=0.0, steps_waited_s=0.0)
+    out = list(run_batches(7, make_batch, make_lists, in_flight=2, overlap=overlap, stats=stats))
+    assert [k for k, _ in out] == list(range(7))
+    assert [r for _, r in out] == [(f"lists {k}", 5 * k) for k in range(7)]
+    assert most[0] <= (2 if overlap else 1) and stats.lists_s == pytest.approx(0.007)
+
+    def failing(k, lists_future, step):
+        yield step(lambda: 1 / 0)
+        return k
+
+    with pytest.raises(ZeroDivisionError):
+        list(run_batches(3, failing, None, overlap=overlap))

@@ -56,7 +56,6 @@ lie below it (its sky part is a sliver) takes the H of the nearest element with 
 from __future__ import annotations
 
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,6 +66,7 @@ from lumiscape.gpu.constants import (BINDINGS, BLOCK_CULL_GROUP, CLIP_DISTANCES,
 from lumiscape.gpu.occlusion.coverage import ElementMap
 from lumiscape.gpu.occlusion.layout import make_layout, memory_budget_bytes
 from lumiscape.gpu.occlusion.open_pixels import PIXEL_CENTRE_MARGIN, ranges_meet_open_pixels
+from lumiscape.gpu.occlusion.scheduler import run_batches
 from lumiscape.gpu.occlusion.stats import PassStats
 from lumiscape.gpu.occlusion.planner import TRIANGLE_CULL_PAIRS_PER_CALL, WORK_PER_CALL, plan_draw, split_by_work
 from lumiscape.gpu.shaders import compute, program
@@ -340,66 +340,19 @@ class OcclusionRenderer:
             ranges = ranges if isinstance(ranges, DrawRanges) else DrawRanges(*ranges)
             return self._first_pass(ranges, pi, slot, eyes[part], normals[part]), spent
 
-        workers = ([ThreadPoolExecutor(1, thread_name_prefix=f"lumiscape-{name}") for name in ("lists", "steps")]
-                   if overlap else [])
+        def batch(k, lists_future, step):
+            part = slice(starts[k], min(len(eyes), starts[k] + self.points_per_batch))
+            return self._batch_steps(self._targets[k % IN_FLIGHT], eyes[part], normals[part], tile_mask[part],
+                                     lists_future, step)
 
-        def run(worker, fn, *args):
-            if workers:
-                return workers[worker].submit(fn, *args)
-            done = Future()
-            done.set_result(fn(*args))
-            return done
-
-        def step(fn, *args):  # a CPU step of `_batch_steps`, for the steps worker
-            return run(1, fn, *args)
-
-        listing = {}  # batch -> future of its lists
-        list_futures = set()  # (their results carry the time they took)
-        active = []  # batches in flight, oldest first: [k, steps generator, awaited future or None]
-        finished = {}
-        admitted = emitted = 0
+        batches = run_batches(len(starts), batch, (lambda k: lists(starts[k])) if draw_lists is not None else None,
+                              in_flight=IN_FLIGHT, overlap=overlap, stats=stats)
         try:
-            while emitted < len(starts):
-                while len(active) < (IN_FLIGHT if workers else 1) and admitted < len(starts):
-                    k = admitted
-                    if draw_lists is not None:
-                        for j in (k, k + 1) if workers else (k,):  # and the next one's, ahead
-                            if j < len(starts) and j not in listing:
-                                listing[j] = run(0, lists, starts[j])
-                                list_futures.add(listing[j])
-                    stop = min(len(eyes), starts[k] + self.points_per_batch)
-                    part = slice(starts[k], stop)
-                    steps = self._batch_steps(self._targets[k % IN_FLIGHT], eyes[part], normals[part], tile_mask[part],
-                                              listing.pop(k) if draw_lists is not None else None, step)
-                    active.append([k, steps, None])
-                    admitted += 1
-                # resume the oldest batch that can go on; if none can, wait for the oldest
-                entry = next((e for e in active if e[2] is None or e[2].done()), active[0])
-                k, steps, awaited = entry
-                t0 = time.perf_counter()
-                value = awaited.result() if awaited is not None else None
-                if awaited in list_futures:
-                    list_futures.discard(awaited)
-                    value, spent = value
-                    # made on the worker, they cost the batch only the wait (at most the lists'
-                    # own time: the rest of it was the plan); made here, all of it
-                    stats.lists_waited_s += min(time.perf_counter() - t0, spent) if workers else spent
-                    stats.lists_s += spent
-                elif awaited is not None:
-                    stats.steps_waited_s += time.perf_counter() - t0
-                try:
-                    entry[2] = steps.send(value) if awaited is not None else next(steps)
-                except StopIteration as done:
-                    active.remove(entry)
-                    finished[k] = done.value
-                while emitted in finished:
-                    h, s_, batch_counts = finished.pop(emitted)
-                    stats.add({**batch_counts, "batches": 1})
-                    yield slice(starts[emitted], min(len(eyes), starts[emitted] + self.points_per_batch)), h, s_
-                    emitted += 1
+            for k, (h, s_, batch_counts) in batches:
+                stats.add({**batch_counts, "batches": 1})
+                yield slice(starts[k], min(len(eyes), starts[k] + self.points_per_batch)), h, s_
         finally:
-            for worker in workers:
-                worker.shutdown(wait=True, cancel_futures=True)
+            batches.close()  # its worker threads end here, also when the caller stops early
             if self.channels == 2:
                 self.ctx.blend_equation = self.ctx.FUNC_ADD
                 self.ctx.disable(self.ctx.BLEND)
