@@ -300,15 +300,6 @@ def cmd_irradiance(args):
     return 0
 
 
-def _candidates(scene, illum, options, points, normals, timings):
-    if options.method != "proposed" or scene.n_polygons == 0:
-        return None
-    from lumiscape.culling.candidates import CandidateSelector
-
-    with timings("candidate_limitation"):
-        return CandidateSelector(scene, illum.box, options, points, normals, None)
-
-
 def cmd_sun(args):
     from lumiscape.scene.site import parse_time, validate_site
     from lumiscape.sky.sun import solar_position

@@ -221,7 +221,7 @@ def write_render(path, radiance, layers: dict, white_radiance, exposure=1.0, att
 def write_csv_chunks(path, header, chunks, stream=None):
     """CSV with a header row from an iterable of column lists (one per chunk of rows), written
     as the chunks come: to `path` atomically (the real name appears only once every chunk is
-    written), or to `stream` when path is None. Numbers as in `write_csv`."""
+    written), or to `stream` when path is None. Numbers with 10 significant digits."""
     def write(fh):
         fh.write(",".join(header) + "\n")
         for columns in chunks:
@@ -237,11 +237,4 @@ def write_csv_chunks(path, header, chunks, stream=None):
 
 def write_csv(path, header, columns, stream=None):
     """CSV with a header row; to `path` atomically, or to `stream` when path is None."""
-    rows = np.column_stack(columns)
-    lines = [",".join(header)] + [",".join(f"{v:.10g}" for v in row) for row in rows]
-    text = "\n".join(lines) + "\n"
-    if path is None:
-        stream.write(text)
-        return
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text(text)
+    write_csv_chunks(path, header, [columns], stream)

@@ -3,7 +3,7 @@
 // and primitive ids (primitive + 1; 0 = no geometry), the base colour (linear diffuse
 // reflectance: material factor x vertex colour x texture) and the texture coordinates.
 // Per-triangle data come from storage buffers indexed by gl_PrimitiveID.
-// WRAP_PAIRS and NO_TEXTURE are defined by lumiscape.render.visible.
+// WRAP_PAIRS and NO_TEXTURE are defined by lumiscape.gpu.constants.
 layout(std430, binding = BINDING_TRIANGLE_NORMALS) readonly buffer TriangleNormals { vec4 triangle_normal[]; };
 layout(std430, binding = BINDING_TRIANGLE_IDS) readonly buffer TriangleIds { ivec2 triangle_ids[]; };  // material, object
 struct Material {

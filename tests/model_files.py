@@ -205,7 +205,7 @@ def write_site(folder):
     rng = np.random.default_rng(7)
     for k in range(14):
         x, y = rng.uniform(-50, 50, 2)
-        if min(abs(x - cx) < w / 2 + 3 and abs(y - cy) < dpt / 2 + 3 for cx, cy, w, dpt in
+        if any(abs(x - cx) < w / 2 + 3 and abs(y - cy) < dpt / 2 + 3 for cx, cy, w, dpt in
                [(-20, 12, 14, 10), (8, 18, 18, 12), (22, -14, 12, 16), (-14, -20, 10, 10)]):
             continue
         base = float(terrain_height(x, y)) - 0.3

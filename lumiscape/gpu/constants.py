@@ -7,6 +7,7 @@ tests/test_layout.py fails if it does.
 from __future__ import annotations
 
 from lumiscape.box.illuminance import SEEN_COSINE
+from lumiscape.scene.models import WRAP_MODES
 
 #: View volumes a point can draw (skylight layers and faces, the sun's layer 3): the shaders'
 #: arrays of per-volume uniforms.
@@ -42,6 +43,10 @@ WRITE_DEPTH_RATIO = 16.0
 BINDINGS = {"POOL": 1, "RECORDS": 2, "UNITS": 3, "INDIRECT": 4, "KEPT": 5, "SURVIVORS": 6, "DISPATCH": 7,
             "BLOCKS": 8, "WRITTEN": 9, "CORNERS": 10}
 COVERAGE_IMAGE_UNIT = 0
+#: Texture units of the visible-surface pass: one per pair of wrap modes (s, t), 3 * s + t.
+WRAP_PAIRS = len(WRAP_MODES) ** 2
+#: A material's texture layer when it has no texture.
+NO_TEXTURE = -1
 #: Storage-buffer bindings of the visible-surface pass.
 VISIBLE_BINDINGS = {"TRIANGLE_NORMALS": 0, "TRIANGLE_IDS": 1, "MATERIALS": 2}
 
@@ -59,7 +64,7 @@ SHADER_DEFINES = {
     "UNITS_PER_GROUP": UNITS_PER_GROUP, "TRIANGLE_CULL_GROUP": UNITS_PER_GROUP * TRIANGLE_CULL_BLOCK,
     "MAX_CENTRES": MAX_CENTRES, "COMMAND_WORDS": COMMAND_WORDS, "CLIP_DISTANCES": CLIP_DISTANCES, "TILE_RECORD_VECS": TILE_RECORD_VECS,
     "FRONT_COSINE": FRONT_COSINE, "DRAWABLE_SLACK": DRAWABLE_SLACK, "WRITE_DEPTH_RATIO": WRITE_DEPTH_RATIO,
-    "COVERAGE_IMAGE_UNIT": COVERAGE_IMAGE_UNIT,
+    "COVERAGE_IMAGE_UNIT": COVERAGE_IMAGE_UNIT, "WRAP_PAIRS": WRAP_PAIRS, "NO_TEXTURE": NO_TEXTURE,
     **{f"BINDING_{k}": v for k, v in BINDINGS.items()},
     **{f"BINDING_{k}": v for k, v in VISIBLE_BINDINGS.items()},
 }

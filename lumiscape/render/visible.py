@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lumiscape.errors import InputError, notice
-from lumiscape.gpu.constants import VISIBLE_BINDINGS
+from lumiscape.gpu.constants import NO_TEXTURE, VISIBLE_BINDINGS
 from lumiscape.gpu.shaders import program
 from lumiscape.scene.models import WRAP_MODES, srgb_to_linear
 
@@ -50,7 +50,6 @@ GBUFFER_TARGETS = ((1, "i4"), (4, "f4"), (4, "f4"), (2, "i4"), (4, "f4"), (2, "f
 # most MAX_TEXTURE_SIDE, and smaller where the array would exceed TEXTURE_BUDGET_BYTES.
 MAX_TEXTURE_SIDE = 2048
 TEXTURE_BUDGET_BYTES = 512 << 20
-TEXTURE_DEFINES = {"WRAP_PAIRS": len(WRAP_MODES) ** 2, "NO_TEXTURE": -1}
 
 
 @dataclass
@@ -150,7 +149,7 @@ def material_table(scene) -> np.ndarray:
     for k, mat in enumerate(scene.materials):
         factors[k, :3] = mat.diffuse
         tex = scene.textures[mat.texture] if mat.texture >= 0 else None
-        table[k, 4] = mat.texture if tex is not None else -1
+        table[k, 4] = mat.texture if tex is not None else NO_TEXTURE
         table[k, 5:7] = [WRAP_MODES.index(w) for w in tex.wrap] if tex is not None else 0
     return table
 
@@ -200,7 +199,7 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
     near = 0.0
     if scene.n_polygons:
         near = max(NEAR_FRACTION * nearest_triangle_distance(rel, scene.triangles), MIN_NEAR_M)
-        prog = program(ctx, "visible", TEXTURE_DEFINES)
+        prog = program(ctx, "visible")
         # moderngl writes a numpy matrix row by row; GLSL reads it column by column: transpose.
         prog["view_projection"].write(np.ascontiguousarray(camera.reversed_z_projection(near).T, dtype="f4").tobytes())
         vbo = ctx.buffer(np.ascontiguousarray(rel, dtype="f4").tobytes())

@@ -30,6 +30,7 @@ file's frame (its node transforms applied), metres as the file gives them.
 from __future__ import annotations
 
 import json
+import re
 import shlex
 import struct
 from dataclasses import dataclass, field
@@ -150,34 +151,38 @@ def _rgba(pixels) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------------- MTL
 
-def _obj_material_libraries(path: Path, where: str) -> list:
-    """The MTL files an OBJ names (``mtllib``), each checked to exist."""
-    libs, order, vertices, first_face = [], [], [], {}
-    current = None
+def _obj_material_libraries(path: Path, where: str):
+    """(the MTL files an OBJ names, each checked to exist; its usemtl names in file order)."""
     try:
-        with open(path, "r", errors="replace") as fh:
-            for line in fh:
-                if line.startswith("v "):
-                    vertices.append(line.split()[1:4])
-                elif line.startswith("f ") and current is not None and current not in first_face:
-                    corners = [int(w.split("/")[0]) for w in line.split()[1:4]]
-                    first_face[current] = [vertices[c - 1 if c > 0 else len(vertices) + c] for c in corners]
-                elif line.startswith("mtllib"):
-                    rest = line.split(None, 1)[1].strip().replace("\\", "/") if len(line.split()) > 1 else ""
-                    # one name with spaces, else several names (the OBJ specification's list)
-                    names = [rest] if (path.parent / rest).is_file() else rest.split()
-                    libs += [(path.parent / name).resolve() for name in names]
-                elif line.startswith("usemtl"):
-                    current = line.split(None, 1)[1].strip() if len(line.split()) > 1 else ""
-                    if current not in order:
-                        order.append(current)
-    except (OSError, ValueError, IndexError) as exc:
-        raise InputError(f"{where}: cannot read {path} ({getattr(exc, 'strerror', None) or exc})") from None
+        text = path.read_text(errors="replace")
+    except OSError as exc:
+        raise InputError(f"{where}: cannot read {path} ({exc.strerror})") from None
+    libs = []
+    for rest in re.findall(r"^mtllib[ \t]+(.+?)\s*$", text, re.M):
+        rest = rest.replace("\\", "/")
+        # one name with spaces, else several names (the OBJ specification's list)
+        libs += [(path.parent / name).resolve() for name in ([rest] if (path.parent / rest).is_file() else rest.split())]
     for lib in libs:
         if not lib.is_file():
             raise InputError(f"{where}: material library not found: {lib} (named by mtllib in {path.name})")
-    faces = {m: np.array(c, float) for m, c in first_face.items() if len(c) == 3}
-    return libs, order, faces
+    order = list(dict.fromkeys(re.findall(r"^usemtl[ \t]+(.+?)\s*$", text, re.M)))
+    return libs, order, text
+
+
+def _obj_first_faces(text: str) -> dict:
+    """{usemtl name: (3, 3) corners of its group's first face} of an OBJ's text. Only needed
+    where the file names several material libraries, of which trimesh keeps the last one's
+    materials alone: the parts are then matched to their groups by their first faces."""
+    vertices, first, current = [], {}, None
+    for line in text.splitlines():
+        if line.startswith("v "):
+            vertices.append(line.split()[1:4])
+        elif line.startswith("usemtl"):
+            current = line.split(None, 1)[1].strip() if len(line.split()) > 1 else ""
+        elif line.startswith("f ") and current is not None and current not in first:
+            corners = [int(w.split("/")[0]) for w in line.split()[1:4]]
+            first[current] = np.array([vertices[c - 1 if c > 0 else len(vertices) + c] for c in corners], float)
+    return first
 
 
 def read_mtl(path: Path, where: str) -> dict:
@@ -359,11 +364,16 @@ def load_model(path: Path, where: str) -> list:
     if not path.is_file():
         raise InputError(f"{where}.mesh: file not found: {path}")
     suffix = path.suffix.lower()
-    mtl, usemtl_order = {}, []
+    mtl, usemtl_order, first_faces = {}, [], {}
     if suffix == ".obj":
-        libs, usemtl_order, first_faces = _obj_material_libraries(path, f"{where}.mesh")
+        libs, usemtl_order, text = _obj_material_libraries(path, f"{where}.mesh")
         for lib in libs:
             mtl.update(read_mtl(lib, f"{where}.mesh"))
+        if len(libs) > 1:
+            try:
+                first_faces = _obj_first_faces(text)
+            except (ValueError, IndexError) as exc:
+                raise InputError(f"{where}.mesh: cannot read {path} ({exc})") from None
     gltf = suffix in (".gltf", ".glb")
     doc = _gltf_json(path) if gltf else None
     json_materials = _gltf_materials(doc)
@@ -397,9 +407,7 @@ def load_model(path: Path, where: str) -> list:
         raw_uv = getattr(visual, "uv", None)
         if raw_uv is not None and len(raw_uv) == len(v):
             uv = np.asarray(raw_uv, float)
-        if suffix == ".obj" and first_faces:
-            # trimesh keeps the materials of one library only: a part's usemtl group is the
-            # one whose first face (in the file) is the part's first face
+        if first_faces:  # (an OBJ with several libraries: see `_obj_first_faces`)
             own = np.asarray(mesh.vertices, float)[f[0]] if len(f) else None
             mat_name = next((m for m, c in first_faces.items() if own is not None and
                              (np.allclose(c, own) or np.allclose(c, own[::-1]))), mat_name)
