@@ -36,16 +36,17 @@ def bare_draw(gl, scene, illum, points, normals):
     total, tiles = 0.0, 0
     for start in range(0, len(eyes), r.points_per_batch):
         sl = slice(start, start + r.points_per_batch)
-        _, _, records = r.instance_records(eyes[sl], normals[sl], mask[sl])
-        r._upload(records, np.zeros((1, 5), "u4"))
-        fbo = r._fbo
+        target = r._targets[0]
+        _, _, records = r.instance_records(target, eyes[sl], normals[sl], mask[sl])
+        r._upload(target, records, np.zeros((1, 5), "u4"))
+        fbo = target.fbo
         t0 = time.perf_counter()
         fbo.use()
         fbo.clear()
         r.gl.enable_clip_distances(5)
         r.prog["near"].value = r.near
-        r.vao.render(mode=gl.ctx.TRIANGLES, instances=len(records))
-        fbo.read(viewport=(0, 0, r.fb_width, r._fb_height), components=1, dtype="f1")
+        target.vao.render(mode=gl.ctx.TRIANGLES, instances=len(records))
+        fbo.read(viewport=(0, 0, r.fb_width, target.height), components=1, dtype="f1")
         total += time.perf_counter() - t0
         tiles += len(records)
     r.release()

@@ -114,13 +114,13 @@ def srgb_encode(linear):
 
 
 def display_image(radiance, white_radiance, exposure=1.0) -> np.ndarray:
-    """8-bit sRGB (H, W, 3) from linear radiance (H, W, 3); see the module docstring."""
+    """8-bit sRGB (rows, cols, 3) from linear radiance (rows, cols, 3); see the module docstring."""
     scale = 0.8 * exposure / max(white_radiance / 3.0, 1e-12)
     return np.round(srgb_encode(radiance * scale) * 255.0).astype(np.uint8)
 
 
 def write_image(path, pixels, channel_names, dtype, attributes=None):
-    """Write (H, W, C) `pixels` with OpenImageIO, atomically. attributes: header metadata, a
+    """Write (rows, cols, C) `pixels` with OpenImageIO, atomically. attributes: header metadata, a
     str value each, or a (4, 4) numpy array for a matrix attribute (OIIO's TypeMatrix)."""
     import OpenImageIO as oiio
 

@@ -157,16 +157,16 @@ def first_hits(position, look_at, up, fov_deg, width, height, vertices, triangle
 
     Candidate (pixel, triangle) pairs come from each triangle's projected bounding box grown by
     one pixel (the whole image for a triangle that reaches behind the camera); each pair is a
-    Moller-Trumbore test in camera-relative float64. Returns (t (H, W) distance to the first
-    hit, inf where none; tri (H, W) its triangle or -1; rays (H, W, 3))."""
+    Moller-Trumbore test in camera-relative float64. Returns (t (rows, cols) distance to the first
+    hit, inf where none; tri (rows, cols) its triangle or -1; rays (rows, cols, 3))."""
     position = np.asarray(position, float)
     rays = pinhole_rays(position, look_at, up, fov_deg, width, height)
-    H, W = height, width
-    best_t = np.full(H * W, np.inf)
-    best_tri = np.full(H * W, -1, np.int64)
+    rows, cols = height, width
+    best_t = np.full(rows * cols, np.inf)
+    best_tri = np.full(rows * cols, -1, np.int64)
     corners = (np.asarray(vertices, float) - position)[np.asarray(triangles)]
     if len(corners) == 0:
-        return best_t.reshape(H, W), best_tri.reshape(H, W), rays
+        return best_t.reshape(rows, cols), best_tri.reshape(rows, cols), rays
     forward = (np.asarray(look_at, float) - position)
     forward /= np.linalg.norm(forward)
     right = np.cross(forward, np.asarray(up, float))
@@ -177,13 +177,13 @@ def first_hits(position, look_at, up, fov_deg, width, height, vertices, triangle
     in_front = (z > 1e-9 * np.abs(corners).max(axis=(1, 2))[:, None]).all(axis=1)
     behind = (z <= 0).all(axis=1)
     zs = np.where(in_front[:, None], z, 1.0)
-    col = ((corners @ right) / zs / (half * W / H) + 1) / 2 * W - 0.5
-    row = (1 - (corners @ true_up) / zs / half) / 2 * H - 0.5
-    c0 = np.where(in_front, np.floor(col.min(axis=1)) - 1, 0).clip(0, W - 1).astype(np.int64)
-    c1 = np.where(in_front, np.ceil(col.max(axis=1)) + 1, W - 1).clip(0, W - 1).astype(np.int64)
-    r0 = np.where(in_front, np.floor(row.min(axis=1)) - 1, 0).clip(0, H - 1).astype(np.int64)
-    r1 = np.where(in_front, np.ceil(row.max(axis=1)) + 1, H - 1).clip(0, H - 1).astype(np.int64)
-    outside = in_front & ((col.max(axis=1) < -1) | (col.min(axis=1) > W) | (row.max(axis=1) < -1) | (row.min(axis=1) > H))
+    col = ((corners @ right) / zs / (half * cols / rows) + 1) / 2 * cols - 0.5
+    row = (1 - (corners @ true_up) / zs / half) / 2 * rows - 0.5
+    c0 = np.where(in_front, np.floor(col.min(axis=1)) - 1, 0).clip(0, cols - 1).astype(np.int64)
+    c1 = np.where(in_front, np.ceil(col.max(axis=1)) + 1, cols - 1).clip(0, cols - 1).astype(np.int64)
+    r0 = np.where(in_front, np.floor(row.min(axis=1)) - 1, 0).clip(0, rows - 1).astype(np.int64)
+    r1 = np.where(in_front, np.ceil(row.max(axis=1)) + 1, rows - 1).clip(0, rows - 1).astype(np.int64)
+    outside = in_front & ((col.max(axis=1) < -1) | (col.min(axis=1) > cols) | (row.max(axis=1) < -1) | (row.min(axis=1) > rows))
     keep = np.nonzero(~behind & ~outside)[0]
     widths = (c1 - c0 + 1)[keep]
     counts = widths * (r1 - r0 + 1)[keep]
@@ -198,7 +198,7 @@ def first_hits(position, look_at, up, fov_deg, width, height, vertices, triangle
         tri = np.repeat(sel, n)
         k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
         w = np.repeat(widths[start:stop], n)
-        pix = (r0[tri] + k // w) * W + c0[tri] + k % w
+        pix = (r0[tri] + k // w) * cols + c0[tri] + k % w
         d = flat_rays[pix]
         a, b, c = corners[tri, 0], corners[tri, 1], corners[tri, 2]
         e1, e2 = b - a, c - a
@@ -222,7 +222,7 @@ def first_hits(position, look_at, up, fov_deg, width, height, vertices, triangle
         best_t[pix[better]] = t[better]
         best_tri[pix[better]] = tri[better]
         start = stop
-    return best_t.reshape(H, W), best_tri.reshape(H, W), rays
+    return best_t.reshape(rows, cols), best_tri.reshape(rows, cols), rays
 
 
 def edge_distance_px(rays, tri, vertices, triangles, position, fov_deg, height):

@@ -53,14 +53,14 @@ def sparse_lighting(vis, camera, stride, lighting, scene, sun_term=None, rule="s
     """
     from lumiscape.render.points import PointLighting
 
-    H, W = camera.height, camera.width
-    point_of_pixel = np.full(H * W, -1, np.int64)
+    height, width = camera.height, camera.width
+    point_of_pixel = np.full(height * width, -1, np.int64)
     point_of_pixel[vis.pixels] = np.arange(len(vis.pixels))
-    rows, cols = np.divmod(vis.pixels, W)
+    rows, cols = np.divmod(vis.pixels, width)
     is_anchor = (rows % stride == 0) & (cols % stride == 0)
     # anchor grid includes the last row/column so that every pixel lies inside a cell
-    anchor_rows = np.unique(np.r_[np.arange(0, H, stride), H - 1])
-    anchor_cols = np.unique(np.r_[np.arange(0, W, stride), W - 1])
+    anchor_rows = np.unique(np.r_[np.arange(0, height, stride), height - 1])
+    anchor_cols = np.unique(np.r_[np.arange(0, width, stride), width - 1])
     is_anchor |= np.isin(rows, anchor_rows[-1:]) & np.isin(cols, anchor_cols) | \
         np.isin(cols, anchor_cols[-1:]) & np.isin(rows, anchor_rows)
     anchors = np.nonzero(is_anchor)[0]
@@ -79,7 +79,7 @@ def sparse_lighting(vis, camera, stride, lighting, scene, sun_term=None, rule="s
     j0 = np.searchsorted(anchor_cols, c, side="right") - 1
     r0, r1 = anchor_rows[i0], anchor_rows[np.minimum(i0 + 1, len(anchor_rows) - 1)]
     c0, c1 = anchor_cols[j0], anchor_cols[np.minimum(j0 + 1, len(anchor_cols) - 1)]
-    corner_pix = np.stack([r0 * W + c0, r0 * W + c1, r1 * W + c0, r1 * W + c1], axis=1)
+    corner_pix = np.stack([r0 * width + c0, r0 * width + c1, r1 * width + c0, r1 * width + c1], axis=1)
     corner_pt = point_of_pixel[corner_pix]
     ok = np.all(corner_pt >= 0, axis=1)
     safe = np.where(corner_pt >= 0, corner_pt, 0)

@@ -35,9 +35,9 @@ def moment_illumination(scene, box_settings, when=None) -> Illumination:
 
 @dataclass
 class RenderResult:
-    """Images (H, W, ...) rows top to bottom: radiance (3 channels, W m^-2 sr^-1), broadband
+    """Images (rows, cols, ...) rows top to bottom: radiance (3 channels, W m^-2 sr^-1), broadband
     E_sky, E_sun (W/m^2), sun_fraction, illuminance_lux; stats: Table 1 timings and counts;
-    irradiance_rgb (H, W, 3): E_sky + E_sun per channel (the light's colour, W/m^2);
+    irradiance_rgb (rows, cols, 3): E_sky + E_sun per channel (the light's colour, W/m^2);
     geometry: the standard layers of what each pixel sees (`geometry_layers`); provenance:
     what the image shows (`provenance`), as strings."""
 
@@ -62,20 +62,20 @@ class RenderResult:
 
 
 def geometry_layers(vis, camera: Camera) -> dict:
-    """The standard layers of an EXR renderer, (H, W) float each, by channel name:
+    """The standard layers of an EXR renderer, (rows, cols) float each, by channel name:
     ``Z`` distance along the camera's viewing axis (m; OpenEXR's convention: the camera-space z
     of `Camera.world_to_camera`), ``P.X P.Y P.Z`` world position (m), ``N.X N.Y N.Z`` world unit
     normal turned toward the camera, ``A`` 1 on scene pixels and 0 on sky and background,
     ``object_id`` the index of the scene's object (its order in the scene, from 0) plus 1, 0 on
     the background, ``albedo.R albedo.G albedo.B`` the linear diffuse reflectance (material x
     vertex colour x texture). Background pixels hold 0 in Z, P, N and albedo."""
-    H, W = camera.height, camera.width
+    rows, cols = camera.height, camera.width
     out = {}
 
     def image(values):
-        img = np.zeros(H * W)
+        img = np.zeros(rows * cols)
         img[vis.pixels] = values
-        return img.reshape(H, W)
+        return img.reshape(rows, cols)
 
     out["Z"] = image(vis.depth)
     for axis, name in enumerate("XYZ"):
@@ -167,9 +167,9 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     else:
         lit, candidates = lighting(np.arange(len(vis.points)))
     with timings("other"):
-        H, W = camera.height, camera.width
-        radiance = np.zeros((H * W, 3))
-        background = np.ones(H * W, bool)
+        rows, cols = camera.height, camera.width
+        radiance = np.zeros((rows * cols, 3))
+        background = np.ones(rows * cols, bool)
         background[vis.pixels] = False
         radiance[background] = background_radiance(illum, camera.pixel_rays().reshape(-1, 3)[background],
                                                    options.ground_albedo)
@@ -178,25 +178,25 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
         layers = {}
         for name, values in (("E_sky", lit.E_sky.sum(1)), ("E_sun", lit.E_sun.sum(1)),
                              ("sun_fraction", lit.sun_fraction), ("illuminance_lux", lit.lux)):
-            img = np.zeros(H * W)
+            img = np.zeros(rows * cols)
             img[vis.pixels] = values
-            layers[name] = img.reshape(H, W)
+            layers[name] = img.reshape(rows, cols)
     timings["total"] = time.perf_counter() - t_start
     # "other" is everything not in another row (file output is added by the caller).
     timings["other"] = max(timings["total"] - sum(timings[k] for k in TIMING_ROWS if k not in ("total", "other")), 0.0)
     counts = dict(lit.counts)
     effects = counts.pop("effects")
-    counts.update({"pixels": H * W, "background_pixels": int(background.sum()),
+    counts.update({"pixels": rows * cols, "background_pixels": int(background.sum()),
                    "box_elements": int(len(illum.box.C)), "sky_elements": int(illum.box.sky_mask.sum()),
                    "sun_elements": int(len(illum.box.sun_cell_i)), "removed_degenerate": scene.removed_degenerate})
     if candidates is not None:
         counts.update(candidates.counts)
     stats = {"timings": dict(timings), "counts": counts, "effects": effects, "method": options.method, "gl": gl.info()}
-    irradiance_rgb = np.zeros((H * W, 3))
+    irradiance_rgb = np.zeros((rows * cols, 3))
     irradiance_rgb[vis.pixels] = lit.E_sky + lit.E_sun
-    return RenderResult(radiance.reshape(H, W, 3), layers["E_sky"], layers["E_sun"], layers["sun_fraction"],
+    return RenderResult(radiance.reshape(rows, cols, 3), layers["E_sky"], layers["E_sun"], layers["sun_fraction"],
                         layers["illuminance_lux"], illum.horizontal_global() / np.pi, stats, illum,
-                        irradiance_rgb.reshape(H, W, 3), geometry_layers(vis, camera),
+                        irradiance_rgb.reshape(rows, cols, 3), geometry_layers(vis, camera),
                         provenance(scene, illum, camera, options), camera)
 
 

@@ -54,7 +54,7 @@ TEXTURE_BUDGET_BYTES = 512 << 20
 
 @dataclass
 class VisibleSurfaces:
-    """primitive (H, W) int64 triangle index or -1; points (n, 3) world m; normals (n, 3)
+    """primitive (rows, cols) int64 triangle index or -1; points (n, 3) world m; normals (n, 3)
     world unit vectors turned toward the camera; pixels (n,) flat pixel index of each point
     (rows top to bottom); rays (n, 3) unit view directions; albedo (n, 3) the base colour
     (material factor x vertex colour x texture sampled at the pixel, mipmapped); depth (n,) distance along the
@@ -168,24 +168,24 @@ def _texture_array(gl, scene):
     return tex, samplers
 
 
-def _gbuffer_targets(gl, W, H):
+def _gbuffer_targets(gl, width, height):
     """The G-buffer's targets, depth and framebuffer; an image the device cannot hold is an
     InputError that says the limit (not a GL error from deep inside)."""
     ctx = gl.ctx
     limit = min(int(ctx.info["GL_MAX_TEXTURE_SIZE"]), *(int(v) for v in ctx.info["GL_MAX_VIEWPORT_DIMS"]))
-    if W > limit or H > limit:
-        raise InputError(f"image {W} x {H}: beyond the GL device's limit of {limit} pixels a side ({gl.backend})")
+    if width > limit or height > limit:
+        raise InputError(f"image {width} x {height}: beyond the GL device's limit of {limit} pixels a side ({gl.backend})")
     made = []
     try:
         for comps, dtype in GBUFFER_TARGETS:
-            made.append(ctx.texture((W, H), comps, dtype=dtype))
-        made.append(gl.float_depth_renderbuffer((W, H)))
+            made.append(ctx.texture((width, height), comps, dtype=dtype))
+        made.append(gl.float_depth_renderbuffer((width, height)))
         fbo = ctx.framebuffer(color_attachments=made[:-1], depth_attachment=made[-1])
     except Exception as exc:  # moderngl raises plain Errors for a framebuffer the device cannot make
         for obj in made:
             obj.release()
-        mib = W * H * GBUFFER_BYTES_PER_PIXEL / 2 ** 20
-        raise InputError(f"image {W} x {H}: the GL device cannot make its {mib:,.0f} MiB G-buffer "
+        mib = width * height * GBUFFER_BYTES_PER_PIXEL / 2 ** 20
+        raise InputError(f"image {width} x {height}: the GL device cannot make its {mib:,.0f} MiB G-buffer "
                          f"({' '.join(str(exc).split())}); use a smaller --width/--height") from None
     return made[:-1], made[-1], fbo
 
@@ -193,9 +193,9 @@ def _gbuffer_targets(gl, W, H):
 def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
     ctx = gl.ctx
     gl.make_current()
-    W, H = camera.width, camera.height
+    width, height = camera.width, camera.height
     rel = scene.vertices - camera.position
-    prim = np.full((H, W), -1, dtype=np.int64)
+    prim = np.full((height, width), -1, dtype=np.int64)
     near = 0.0
     if scene.n_polygons:
         near = max(NEAR_FRACTION * nearest_triangle_distance(rel, scene.triangles), MIN_NEAR_M)
@@ -218,13 +218,13 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
         prog["base_colour_textures"].value = list(range(len(samplers)))
         vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position"), (uv_vbo, "2f", "in_uv"),
                                       (colour_vbo, "3f", "in_colour")], index_buffer=ibo, index_element_size=4)
-        targets, depth, fbo = _gbuffer_targets(gl, W, H)
+        targets, depth, fbo = _gbuffer_targets(gl, width, height)
         try:
             fbo.use()
-            fbo.viewport = (0, 0, W, H)
+            fbo.viewport = (0, 0, width, height)
             fbo.clear(depth=0.0)
             for tex, (comps, dtype) in zip(targets, GBUFFER_TARGETS):
-                tex.write(np.zeros((H, W, comps), dtype=dtype).tobytes())
+                tex.write(np.zeros((height, width, comps), dtype=dtype).tobytes())
             gl.clip_depth_zero_to_one(True)
             ctx.enable(ctx.DEPTH_TEST)
             ctx.depth_func = ">"
@@ -238,7 +238,7 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
 
         def read(index, comps, dtype):
             raw = np.frombuffer(fbo.read(components=comps, attachment=index, dtype=dtype), dtype=np.dtype(dtype))
-            return raw.reshape(H, W, comps)[::-1]
+            return raw.reshape(height, width, comps)[::-1]
 
         prim = read(0, 1, "i4")[..., 0].astype(np.int64) - 1
         ids_img = read(3, 2, "i4")
@@ -249,7 +249,7 @@ def extract_visible_surfaces(gl, scene, camera) -> VisibleSurfaces:
                     textures] + samplers + targets:  # (prog: shared, cached)
             obj.release()
     else:
-        gbuffer = {"primitive": prim, "albedo": np.zeros((H, W, 3), np.float32)}
+        gbuffer = {"primitive": prim, "albedo": np.zeros((height, width, 3), np.float32)}
     rays = camera.pixel_rays().reshape(-1, 3)
     pixels = np.nonzero(prim.ravel() >= 0)[0]
     tri = prim.ravel()[pixels]

@@ -99,7 +99,7 @@ INSIDE_GREY = np.array([0.62, 0.62, 0.62])
 
 
 def map_image(values, shape, cell_px=None, unit="lx", vmax=None, contours=(), title=None, inside=None):
-    """(H, W, 3) uint8 false-colour map of `values` (n,) on `shape` (rows, cols), drawn with
+    """(rows, cols, 3) uint8 false-colour map of `values` (n,) on `shape` (rows, cols), drawn with
     matplotlib: cells of `cell_px` pixels (default: the map about 480 px a side), a colour bar in
     `unit` (0 to `vmax`, default the largest value rounded up), black contour lines labelled at
     the levels in `contours`, and an optional title above. `inside` (n,) bool: receivers inside
@@ -122,8 +122,8 @@ def map_image(values, shape, cell_px=None, unit="lx", vmax=None, contours=(), ti
     top, bottom, left, right = (28 if title else 10), 26, 10, 120
     height = max(h, 140)
     fig = Figure(figsize=((left + w + right) / dpi, (top + height + bottom) / dpi), dpi=dpi)
-    W, H = left + w + right, top + height + bottom
-    ax = fig.add_axes([left / W, (bottom + height - h) / H, w / W, h / H])
+    fig_w, fig_h = left + w + right, top + height + bottom
+    ax = fig.add_axes([left / fig_w, (bottom + height - h) / fig_h, w / fig_w, h / fig_h])
     image = ax.imshow(data, cmap=cmap, vmin=0.0, vmax=vmax, interpolation="nearest", extent=(0, cols, rows, 0),
                       aspect="auto")
     ax.set_axis_off()
@@ -133,15 +133,15 @@ def map_image(values, shape, cell_px=None, unit="lx", vmax=None, contours=(), ti
                            linewidths=1.0)
         if lines.allsegs and any(len(seg) for seg in lines.allsegs):
             ax.clabel(lines, fmt=lambda v: f"{v:g}{'h' if unit == 'h' else ''}", fontsize=8, inline=True)
-    bar = fig.add_axes([(left + w + 14) / W, (bottom + 10) / H, 14 / W, (height - 20) / H])
+    bar = fig.add_axes([(left + w + 14) / fig_w, (bottom + 10) / fig_h, 14 / fig_w, (height - 20) / fig_h])
     colour_bar = fig.colorbar(image, cax=bar, ticks=np.linspace(0.0, vmax, 6))
     colour_bar.ax.set_yticklabels([_label(v, vmax) for v in np.linspace(0.0, vmax, 6)], fontsize=8)
     colour_bar.set_label(unit, fontsize=8)
     if title:
-        fig.text(left / W, 1 - 6 / H, title, ha="left", va="top", fontsize=9)
+        fig.text(left / fig_w, 1 - 6 / fig_h, title, ha="left", va="top", fontsize=9)
     if inside.any():
         fig.legend(handles=[Patch(facecolor=INSIDE_GREY, label="inside")], loc="lower left", frameon=False,
-                   fontsize=8, bbox_to_anchor=(left / W, 0.0), handlelength=1.0)
+                   fontsize=8, bbox_to_anchor=(left / fig_w, 0.0), handlelength=1.0)
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
     return np.ascontiguousarray(np.asarray(canvas.buffer_rgba())[..., :3])

@@ -4,7 +4,6 @@ option, no traceback, no output file, and an existing output left untouched."""
 import json
 import math
 
-import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 

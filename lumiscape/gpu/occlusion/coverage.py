@@ -21,10 +21,10 @@ class ElementMap:
 
     def __init__(self, box, layout, slot_of_volume, supersample, fb_width, blocks_per_row, horizon):
         """Pixel offsets (relative to a block's origin, as dy * fb_width + dx) of every element."""
-        self.box, self.layout, self.slot_of_volume, self.k = box, layout, slot_of_volume, int(supersample)
+        self.box, self.layout, self.slot_of_volume, self.supersample = box, layout, slot_of_volume, int(supersample)
         self.fb_width, self.blocks_per_row, self.horizon = int(fb_width), int(blocks_per_row), bool(horizon)
-        box, k, lay = self.box, self.k, self.layout
-        sub = np.arange(k)
+        box, ss, lay = self.box, self.supersample, self.layout  # ss x ss coverage samples per element
+        sub = np.arange(ss)
         dx, dy = np.meshgrid(sub, sub, indexing="ij")
         dx, dy = dx.ravel(), dy.ravel()
 
@@ -35,8 +35,8 @@ class ElementMap:
         def offsets(vol_idx, ci, cj):
             slot = slot_lookup[np.asarray(vol_idx, np.int64)]
             ox = np.where(slot >= 0, lay.offsets[np.maximum(slot, 0), 0], 0)
-            px = ox[:, None] + ci[:, None] * k + dx[None, :]
-            py = cj[:, None] * k + dy[None, :]
+            px = ox[:, None] + ci[:, None] * ss + dx[None, :]
+            py = cj[:, None] * ss + dy[None, :]
             flat = (py * self.fb_width + px).astype(np.int64)
             flat[slot < 0] = 0  # not drawn by this renderer: read anywhere, then forced to 1
             return flat, slot
@@ -47,13 +47,13 @@ class ElementMap:
         self.sample_dirs = np.zeros(self.sky_offsets.shape + (3,), np.float32)
         for v in set(box.volume_index.tolist()):
             sel = np.nonzero(box.volume_index == v)[0]
-            grid = pixel_centre_points(box.volumes[v], k)
-            d = grid[box.cell_j[sel][:, None] * k + dy[None, :], box.cell_i[sel][:, None] * k + dx[None, :]]
+            grid = pixel_centre_points(box.volumes[v], ss)
+            d = grid[box.cell_j[sel][:, None] * ss + dy[None, :], box.cell_i[sel][:, None] * ss + dx[None, :]]
             self.sample_dirs[sel] = unit_vectors(d)
             above[sel] = d[..., 2] >= 0.0
         self.sample_above = above
         n_above = above.sum(axis=1)
-        self.sky_samples = np.maximum(n_above, 1).astype(np.float32) if self.horizon else np.full(len(above), k * k, np.float32)
+        self.sky_samples = np.maximum(n_above, 1).astype(np.float32) if self.horizon else np.full(len(above), ss * ss, np.float32)
         # An element whose samples all lie below the horizon (a sliver of sky) takes the H of the
         # nearest element, by direction, that has samples above it.
         mine = self.sky_slot >= 0
@@ -68,7 +68,7 @@ class ElementMap:
         self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
         self.draws_sky = bool((self.sky_slot >= 0).any())
         # unit direction through each coverage pixel's centre, per slot: (h, w, 3), row j col i
-        self.slot_pixel_dirs = [unit_vectors(pixel_centre_points(box.volumes[v], k)) for v in lay.volumes]
+        self.slot_pixel_dirs = [unit_vectors(pixel_centre_points(box.volumes[v], ss)) for v in lay.volumes]
 
     def tile_origins(self, pi, slot):
         """Pixel (x, y) of the lower-left corner of tile (point pi, volume slot) in the target."""
@@ -101,7 +101,7 @@ class ElementMap:
     def sky_coverage(self, image, base, normals, tile_mask):
         """H (b, n_sky) of one batch from its coverage image (see `render_batches`)."""
         covered = image[base[:, None, None] + self.sky_offsets[None]].sum(axis=2, dtype=np.float32) / 255.0
-        if self.k > 1 and np.any(normals):
+        if self.supersample > 1 and np.any(normals):
             # judge each element by its samples that the shader can draw: above the horizon (in
             # the skylight passes) and in front of this receiver's plane
             front = np.einsum("bk,esk->bes", normals.astype(np.float32), self.sample_dirs) > FRONT_COSINE

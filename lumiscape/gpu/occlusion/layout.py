@@ -37,13 +37,14 @@ class TileLayout:
 
 
 def pixel_centre_points(vol, supersample: int) -> np.ndarray:
-    """(n_j k, n_i k, 3) window points (world vectors from the eye, not unit) through the centre
-    of every coverage pixel of view volume `vol`, row j (window y) and column i (window x)."""
-    k = supersample
+    """(n_j ss, n_i ss, 3) window points (world vectors from the eye, not unit) through the
+    centre of every coverage pixel of view volume `vol` (ss = supersample), row j (window y)
+    and column i (window x)."""
+    ss = supersample
     xs, ys = vol.cell_edges()
-    i, j = np.arange(vol.n_i * k), np.arange(vol.n_j * k)
-    x = xs[i // k] + (i % k + 0.5) * ((xs[1] - xs[0]) / k)
-    y = ys[j // k] + (j % k + 0.5) * ((ys[1] - ys[0]) / k)
+    i, j = np.arange(vol.n_i * ss), np.arange(vol.n_j * ss)
+    x = xs[i // ss] + (i % ss + 0.5) * ((xs[1] - xs[0]) / ss)
+    y = ys[j // ss] + (j % ss + 0.5) * ((ys[1] - ys[0]) / ss)
     return vol.point(x[None, :], y[:, None])
 
 
@@ -54,10 +55,10 @@ def unit_vectors(d):
 
 def make_layout(box, active_volumes, supersample: int) -> TileLayout:
     """Lay the active volumes of one point side by side in a row (one block per point)."""
-    k = supersample
-    sizes = np.array([[box.volumes[v].n_i * k, box.volumes[v].n_j * k] for v in active_volumes], dtype=np.int64)
+    ss = supersample
+    sizes = np.array([[box.volumes[v].n_i * ss, box.volumes[v].n_j * ss] for v in active_volumes], dtype=np.int64)
     offsets = np.zeros_like(sizes)
     if len(sizes):
         offsets[1:, 0] = np.cumsum(sizes[:-1, 0])
     block = (int(sizes[:, 0].sum()) if len(sizes) else 1, int(sizes[:, 1].max()) if len(sizes) else 1)
-    return TileLayout(list(active_volumes), offsets, sizes, block, k)
+    return TileLayout(list(active_volumes), offsets, sizes, block, ss)

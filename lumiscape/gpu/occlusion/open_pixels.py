@@ -70,10 +70,10 @@ def ranges_meet_open_pixels(elements, near, image, ranges, sel, pi, slot, eyes, 
         y1 = np.minimum(-vol.half_j + (j1 + 1 + m) * py, vol.half_j)
         corners = np.stack([vol.point(x0, y0), vol.point(x1, y0), vol.point(x1, y1), vol.point(x0, y1)], axis=1)
         mid = corners.mean(axis=1)
-        for k in range(4):
-            plane = np.cross(corners[:, k], corners[:, (k + 1) % 4])
+        for side in range(4):
+            plane = np.cross(corners[:, side], corners[:, (side + 1) % 4])
             plane /= np.linalg.norm(plane, axis=1, keepdims=True)
-            planes[t, k] = plane * np.sign(np.einsum("tk,tk->t", plane, mid))[:, None]
+            planes[t, side] = plane * np.sign(np.einsum("tk,tk->t", plane, mid))[:, None]
         # the boxes of this chunk's ranges: does their projection hold an open pixel centre?
         position[t] = np.arange(len(t))
         mine = np.nonzero(position[owner] >= 0)[0]
@@ -110,10 +110,10 @@ def box_holds_open_centre(lo, hi, eyes, projection, near, w, h, sat, tile):
     x0 = np.full(n, np.inf, np.float32)
     x1 = np.full(n, -np.inf, np.float32)
     y0, y1 = x0.copy(), x1.copy()
-    for k in range(8):
-        if k:
-            d = (k & -k).bit_length() - 1  # the bit that flips from Gray code k - 1 to k
-            c = c + edge[d] if (k ^ (k >> 1)) >> d & 1 else c - edge[d]
+    for step in range(8):
+        if step:
+            d = (step & -step).bit_length() - 1  # the bit that flips from Gray code step - 1 to step
+            c = c + edge[d] if (step ^ (step >> 1)) >> d & 1 else c - edge[d]
         beyond &= c[2] > near
         z = np.where(c[2] > near, c[2], np.float32(1.0))
         x, y = c[0] / z, c[1] / z
@@ -122,7 +122,7 @@ def box_holds_open_centre(lo, hi, eyes, projection, near, w, h, sat, tile):
         np.minimum(y0, y, out=y0)
         np.maximum(y1, y, out=y1)
     m = PIXEL_CENTRE_MARGIN
-    # pixel centres k + 0.5 within [min - m, max + m]: k from ceil(min - m - 0.5) to floor(max + m - 0.5)
+    # pixel centres c + 0.5 within [min - m, max + m]: c from ceil(min - m - 0.5) to floor(max + m - 0.5)
     with np.errstate(invalid="ignore"):
         i0 = np.clip(np.ceil((x0 + 1.0) * (0.5 * w) - m - 0.5), 0, w).astype(np.int64)
         i1 = np.clip(np.floor((x1 + 1.0) * (0.5 * w) + m - 0.5), -1, w - 1).astype(np.int64)

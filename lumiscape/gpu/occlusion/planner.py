@@ -56,10 +56,10 @@ def plan_culled_calls(commands, work, cull_pairs_per_call) -> list:
         indirect[:, 4] = tiles
         nu = n_units[a:b]
         command = np.repeat(np.arange(len(w)), nu)
-        k = np.arange(int(nu.sum())) - np.repeat(np.cumsum(nu) - nu, nu)
+        nth = np.arange(int(nu.sum())) - np.repeat(np.cumsum(nu) - nu, nu)  # unit's place in its command
         head = first_tri[a:b][command]
-        start = np.maximum(head, (head // B + k) * B)
-        stop = np.minimum(head + w[command], (head // B + k + 1) * B)
+        start = np.maximum(head, (head // B + nth) * B)
+        stop = np.minimum(head + w[command], (head // B + nth + 1) * B)
         units = np.empty((len(command), 4), dtype="u4")
         units[:, 0] = 3 * start
         units[:, 1] = commands[a:b, 4][command]

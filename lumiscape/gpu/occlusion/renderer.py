@@ -105,7 +105,7 @@ class OcclusionRenderer:
     gl: a `GLContext`; box: a `ReceivingBox`; vertices (V, 3) scene-frame metres; triangles
     (T, 3) vertex indices; volumes: indices into box.volumes drawn by this renderer (the sky's
     volumes for the skylight pass, layer 3 for the direct-light pass). supersample: each
-    element drawn as k x k pixels (H fractional). index_pool: the index list that draw ranges
+    element drawn as supersample x supersample pixels (H fractional). index_pool: the index list that draw ranges
     point into (default: `triangles`). triangle_cull: test every (tile, triangle) pair of the
     draw ranges on the device before drawing (module docstring).
     """
@@ -116,9 +116,9 @@ class OcclusionRenderer:
         self.gl, self.ctx, self.box = gl, gl.ctx, box
         gl.make_current()
         self.near = float(near)
-        self.k = int(supersample)
+        self.supersample = int(supersample)
         active = list(volumes)
-        self.layout = make_layout(box, active, self.k)
+        self.layout = make_layout(box, active, self.supersample)
         self.slot_of_volume = {v: s for s, v in enumerate(active)}
         limit = min(int(self.ctx.info["GL_MAX_TEXTURE_SIZE"]), 4096)
         self.fb_width = int(framebuffer_size or limit)
@@ -127,7 +127,7 @@ class OcclusionRenderer:
         self.max_rows = max(1, (framebuffer_size or limit) // self.layout.block[1])
         self.points_per_batch = self.blocks_per_row * self.max_rows
         # ... and by memory: the per-batch gathers hold about 12 bytes per coverage sample.
-        samples = (len(box.C) + len(box.sun_cell_i)) * self.k * self.k
+        samples = (len(box.C) + len(box.sun_cell_i)) * self.supersample ** 2
         by_memory = int(memory_budget_bytes() // max(12 * samples, 1))
         self.points_per_batch = max(1, min(self.points_per_batch, by_memory))
         if max_points:
@@ -157,37 +157,24 @@ class OcclusionRenderer:
         self.indirect = self.ctx.buffer(reserve=4 * COMMAND_WORDS, dynamic=True)
         # Two sets of what one batch draws into (target, instance records, vertex arrays): with
         # `render_batches(overlap=True)` a batch is drawn while the one before it waits for its
-        # open-pixel test on the worker thread. `_target` is the set the GL calls use.
+        # open-pixel test on the worker thread. Every GL call names the set it draws into.
         self._targets = [_Target(self.ctx) for _ in range(IN_FLIGHT)]
-        self._target = self._targets[0]
         for target in self._targets:
-            self._target = target
-            self._make_vao()
-        self._target = self._targets[0]
-        self.elements = ElementMap(box, self.layout, self.slot_of_volume, self.k, self.fb_width, self.blocks_per_row,
+            self._make_vao(target)
+        self.elements = ElementMap(box, self.layout, self.slot_of_volume, self.supersample, self.fb_width, self.blocks_per_row,
                                    self.horizon)
         self.triangle_cull = bool(triangle_cull)
         self.coverage_write = bool(coverage_write) and self.triangle_cull
         if self.triangle_cull:
             self._init_triangle_cull(proj)
 
-    # the current target's resources (see `_Target`)
-    def _target_attribute(name):
-        return property(lambda self: getattr(self._target, name),
-                        lambda self, value: setattr(self._target, name, value))
-
-    _fbo = _target_attribute("fbo")
-    _textures = _target_attribute("textures")
-    _fb_height = _target_attribute("height")
-    instance = _target_attribute("instance")
-    vao = _target_attribute("vao")
-    cull_vao = _target_attribute("cull_vao")
-    del _target_attribute
-
-    def _make_vao(self):
-        self.vao = self.ctx.vertex_array(
+    def _make_vao(self, target):
+        """`target`'s vertex array over the static index pool (its own instance records)."""
+        if target.vao is not None:
+            target.vao.release()
+        target.vao = self.ctx.vertex_array(
             self.prog, [(self.vbo, "4f", "in_position"),
-                        (self.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
+                        (target.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
             index_buffer=self.ibo, index_element_size=4)
 
     def _init_triangle_cull(self, projections):
@@ -254,40 +241,37 @@ class OcclusionRenderer:
             else:
                 prog[name].value = value
 
-    def _make_cull_vao(self):
-        """The current target's vertex array over the culling pass's output index list."""
-        if self.cull_vao is not None:
-            self.cull_vao.release()
-        self.cull_vao = self.ctx.vertex_array(
+    def _make_cull_vao(self, target):
+        """`target`'s vertex array over the culling pass's output index list."""
+        if target.cull_vao is not None:
+            target.cull_vao.release()
+        target.cull_vao = self.ctx.vertex_array(
             self.prog, [(self.vbo, "4f", "in_position"),
-                        (self.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
+                        (target.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
             index_buffer=self.cull_kept, index_element_size=4)
 
     def _make_cull_vaos(self):
-        current = self._target
         for target in self._targets:
-            self._target = target
-            self._make_cull_vao()
-        self._target = current
+            self._make_cull_vao(target)
 
     def _rows(self, n_points):
         return -(-int(n_points) // self.blocks_per_row)
 
-    def _framebuffer(self, height):
-        """The target, at least `height` rows tall: sized to the batch (a few rows for a small
-        pass), grown when a batch needs more; tiles map into it by its current height."""
-        if self._fbo is None or self._fb_height < height:
-            if self._fbo is not None:
-                self._fbo.release()
-                for tex in self._textures:
+    def _framebuffer(self, target, height):
+        """`target`'s framebuffer, at least `height` rows tall: sized to the batch (a few rows
+        for a small pass), grown when a batch needs more; tiles map into it by its current
+        height."""
+        if target.fbo is None or target.height < height:
+            if target.fbo is not None:
+                target.fbo.release()
+                for tex in target.textures:
                     tex.release()
-                self._textures = []
             # one single-channel target per coverage channel (real polygons, small-node boxes):
             # the culling pass then writes real coverage without reading what the boxes left
-            self._textures = [self.ctx.texture((self.fb_width, height), 1, dtype="f1") for _ in range(self.channels)]
-            self._fbo = self.ctx.framebuffer(color_attachments=self._textures)
-            self._fb_height = height
-        return self._fbo
+            target.textures = [self.ctx.texture((self.fb_width, height), 1, dtype="f1") for _ in range(self.channels)]
+            target.fbo = self.ctx.framebuffer(color_attachments=target.textures)
+            target.height = height
+        return target.fbo
 
     def render(self, eyes, normals, tile_mask, draw_lists=None):
         """Occlusion of every point's view volumes, all batches; see `render_batches`.
@@ -340,17 +324,17 @@ class OcclusionRenderer:
             ranges = ranges if isinstance(ranges, DrawRanges) else DrawRanges(*ranges)
             return self._first_pass(ranges, pi, slot, eyes[part], normals[part]), spent
 
-        def batch(k, lists_future, step):
-            part = slice(starts[k], min(len(eyes), starts[k] + self.points_per_batch))
-            return self._batch_steps(self._targets[k % IN_FLIGHT], eyes[part], normals[part], tile_mask[part],
+        def batch(index, lists_future, step):
+            part = slice(starts[index], min(len(eyes), starts[index] + self.points_per_batch))
+            return self._batch_steps(self._targets[index % IN_FLIGHT], eyes[part], normals[part], tile_mask[part],
                                      lists_future, step)
 
-        batches = run_batches(len(starts), batch, (lambda k: lists(starts[k])) if draw_lists is not None else None,
+        batches = run_batches(len(starts), batch, (lambda index: lists(starts[index])) if draw_lists is not None else None,
                               in_flight=IN_FLIGHT, overlap=overlap, stats=stats)
         try:
-            for k, (h, s_, batch_counts) in batches:
+            for index, (h, s_, batch_counts) in batches:
                 stats.add({**batch_counts, "batches": 1})
-                yield slice(starts[k], min(len(eyes), starts[k] + self.points_per_batch)), h, s_
+                yield slice(starts[index], min(len(eyes), starts[index] + self.points_per_batch)), h, s_
         finally:
             batches.close()  # its worker threads end here, also when the caller stops early
             if self.channels == 2:
@@ -358,11 +342,10 @@ class OcclusionRenderer:
                 self.ctx.disable(self.ctx.BLEND)
 
     def _begin_gl(self, target):
-        """Make `target` current and set the GL state of an occlusion draw into it."""
-        self._target = target
-        fbo = self._fbo
+        """Bind `target`'s framebuffer and set the GL state of an occlusion draw into it."""
+        fbo = target.fbo
         fbo.use()
-        fbo.viewport = (0, 0, self.fb_width, self._fb_height)
+        fbo.viewport = (0, 0, self.fb_width, target.height)
         self.ctx.disable(self.ctx.DEPTH_TEST | self.ctx.CULL_FACE | self.ctx.BLEND)
         if self.channels == 2:
             # each channel the union of its own polygons (real, small-node boxes), whatever the
@@ -381,8 +364,7 @@ class OcclusionRenderer:
         (H, S, stats)."""
         lay, n = self.layout, len(eyes)
         stats = {"triangle_culled_triangle_tiles": 0, "block_culled_triangle_tiles": 0, "written_triangle_tiles": 0}
-        self._target = target
-        pi, slot, records = self.instance_records(eyes, normals, tile_mask)
+        pi, slot, records = self.instance_records(target, eyes, normals, tile_mask)
         height = self._rows(n) * lay.block[1]
         if lists is None:
             ranges = DrawRanges(np.arange(len(pi)), np.zeros(len(pi), dtype=np.int64),
@@ -393,7 +375,7 @@ class OcclusionRenderer:
         ranges, culled = first.ranges, first.culled
         fbo = self._begin_gl(target)
         fbo.clear(0.0, 0.0, 0.0, 0.0, viewport=(0, 0, self.fb_width, height))  # only the rows this batch reads
-        work = self._draw_plan(records, first.plan, stats)
+        work = self._draw_plan(target, records, first.plan, stats)
         n_commands = int(first.drawn.sum())
         for band in range(1, first.passes):
             far = np.nonzero(first.keep & (ranges.band == band))[0]
@@ -403,9 +385,8 @@ class OcclusionRenderer:
             later, plan = yield step(self._later_pass, image, ranges, far, pi, slot, eyes, normals)
             culled += int((ranges.count[far[~later[far]]] // 3).sum())
             fbo = self._begin_gl(target)
-            work += self._draw_plan(None, plan, stats)  # into the same target: coverage is a union
+            work += self._draw_plan(target, None, plan, stats)  # into the same target: coverage is a union
             n_commands += int(later.sum())
-        self._target = target
         image, only = self._read(fbo, height)
         # (here, not on the worker: it is short, and the batch's target is free once it is done)
         H, S, proxy_only = self.elements.batch_result(image, only, n, normals, tile_mask)
@@ -439,47 +420,47 @@ class OcclusionRenderer:
         """`planner.plan_draw` with this renderer's culling call size (None: no culling)."""
         return plan_draw(ranges, which, self.cull_pairs_per_call if self.triangle_cull else None)
 
-    def _draw_plan(self, records, plan, stats) -> int:
-        """Upload `records` (unless None) and the plan's commands and draw them; returns the
-        triangle-tile pairs drawn."""
+    def _draw_plan(self, target, records, plan, stats) -> int:
+        """Upload `records` (unless None) into `target` and the plan's commands, and draw them
+        into `target`; returns the triangle-tile pairs drawn."""
         if self.triangle_cull:
-            self._upload(records, None)
-            return self._draw_culled(plan, stats)
+            self._upload(target, records, None)
+            return self._draw_culled(target, plan, stats)
         commands, work = plan["commands"], plan["work"]
-        self._upload(records, commands)
+        self._upload(target, records, commands)
         bounds = split_by_work(work, WORK_PER_CALL)
         for a, b in zip(bounds[:-1], bounds[1:]):
-            self.gl.device.draw_indirect(self.vao, self.indirect, int(b - a), int(a))
+            self.gl.device.draw_indirect(target.vao, self.indirect, int(b - a), int(a))
         return int(work.sum())
 
-    def _draw_culled(self, plan, stats) -> int:
+    def _draw_culled(self, target, plan, stats) -> int:
         """Draw a plan's calls through triangle culling (block_cull.comp, then
         triangle_cull.comp); returns the triangle-tile pairs drawn (the culled and the written
         ones go to `stats`)."""
         drawn = written = 0
         for units, indirect, total in plan["calls"]:
-            self._ensure(("cull_units", units), ("cull_indirect", indirect),
-                         ("cull_dispatch", np.array([0, 1, 1, 0, 0], dtype="u4")))
-            self._grow("cull_survivors", units.nbytes, dynamic=False)
-            if self._grow("cull_kept", 12 * total, dynamic=False):
+            _ensure(self, ("cull_units", units), ("cull_indirect", indirect),
+                    ("cull_dispatch", np.array([0, 1, 1, 0, 0], dtype="u4")))
+            _grow(self, "cull_survivors", units.nbytes, dynamic=False)
+            if _grow(self, "cull_kept", 12 * total, dynamic=False):
                 self._make_cull_vaos()
             self.cull_written.write(np.zeros(1, dtype="u4").tobytes())
             # the bindings the two culling shaders declare (constants.BINDINGS)
-            for name, buf in (("POOL", self.ibo), ("RECORDS", self.instance), ("UNITS", self.cull_units),
+            for name, buf in (("POOL", self.ibo), ("RECORDS", target.instance), ("UNITS", self.cull_units),
                               ("INDIRECT", self.cull_indirect), ("KEPT", self.cull_kept), ("SURVIVORS", self.cull_survivors),
                               ("DISPATCH", self.cull_dispatch), ("BLOCKS", self.cull_block_boxes),
                               ("WRITTEN", self.cull_written), ("CORNERS", self.cull_corners)):
                 buf.bind_to_storage_buffer(BINDINGS[name])
-            self._textures[0].bind_to_image(COVERAGE_IMAGE_UNIT, read=False, write=True)
+            target.textures[0].bind_to_image(COVERAGE_IMAGE_UNIT, read=False, write=True)
             self._set_uniforms(self.cull_blocks_pass, {**self.cull_uniforms, "n_units": len(units)})
             self._set_uniforms(self.cull, {**self.cull_uniforms, **self.write_uniforms,
-                                           "target_size": (float(self.fb_width), float(self._fb_height))})
+                                           "target_size": (float(self.fb_width), float(target.height))})
             device = self.gl.device  # (no GIL held while the device works: see `render_batches`)
             device.dispatch(self.cull_blocks_pass, -(-len(units) // BLOCK_CULL_GROUP))
             device.barrier()
             device.dispatch_indirect(self.cull, self.cull_dispatch)
             device.barrier()
-            device.draw_indirect(self.cull_vao, self.cull_indirect, len(indirect))
+            device.draw_indirect(target.cull_vao, self.cull_indirect, len(indirect))
             device.finish()  # before the reads below, which would wait holding the GIL
             kept = np.frombuffer(self.cull_indirect.read(4 * COMMAND_WORDS * len(indirect)), dtype="u4").reshape(-1, COMMAND_WORDS)[:, 0]
             drawn += int(kept.sum()) // 3
@@ -492,8 +473,8 @@ class OcclusionRenderer:
     def _read(self, fbo, height):
         """(coverage (pixels,) uint8, proxy-only mask or None) of the batch's rows."""
         self.gl.device.finish()  # wait here, without the GIL, not in the read
-        def channel(k):
-            raw = fbo.read(viewport=(0, 0, self.fb_width, height), components=1, attachment=k, dtype="f1")
+        def channel(attachment):
+            raw = fbo.read(viewport=(0, 0, self.fb_width, height), components=1, attachment=attachment, dtype="f1")
             return np.frombuffer(raw, dtype=np.uint8)
 
         real = channel(0)
@@ -502,58 +483,37 @@ class OcclusionRenderer:
             return np.maximum(real, boxes), (boxes > 0) & (real == 0)
         return real, None
 
-    def instance_records(self, eyes, normals, tile_mask):
-        """(point index, volume slot, records (n, 12) float32) of the tiles of one batch.
+    def instance_records(self, target, eyes, normals, tile_mask):
+        """(point index, volume slot, records (n, 12) float32) of the tiles of one batch drawn
+        into `target` (its framebuffer grown to the batch first: NDC follows its height).
 
         A record holds the eye (scene frame) and the volume slot, the tile's centre and half
         size in the framebuffer's NDC, and the receiver normal.
         """
         lay = self.layout
-        self._framebuffer(self._rows(len(eyes)) * lay.block[1])
+        self._framebuffer(target, self._rows(len(eyes)) * lay.block[1])
         pi, slot = np.nonzero(tile_mask)
         tile_x, tile_y = self.elements.tile_origins(pi, slot)
-        W, Hf = float(self.fb_width), float(self._fb_height)
+        fb_width, fb_height = float(self.fb_width), float(target.height)
         records = np.zeros((len(pi), 12), dtype="f4")
         records[:, 0:3] = eyes[pi]
         records[:, 3] = slot
-        records[:, 4] = (tile_x + lay.sizes[slot, 0] / 2.0) / W * 2.0 - 1.0
-        records[:, 5] = (tile_y + lay.sizes[slot, 1] / 2.0) / Hf * 2.0 - 1.0
-        records[:, 6] = lay.sizes[slot, 0] / W
-        records[:, 7] = lay.sizes[slot, 1] / Hf
+        records[:, 4] = (tile_x + lay.sizes[slot, 0] / 2.0) / fb_width * 2.0 - 1.0
+        records[:, 5] = (tile_y + lay.sizes[slot, 1] / 2.0) / fb_height * 2.0 - 1.0
+        records[:, 6] = lay.sizes[slot, 0] / fb_width
+        records[:, 7] = lay.sizes[slot, 1] / fb_height
         records[:, 8:11] = normals[pi]
         return pi, slot, records
 
-    def _rebuild_vao(self):
-        self.vao.release()
-        self._make_vao()
-
-    def _grow(self, name, nbytes, dynamic=True) -> bool:
-        """Make buffer attribute `name` hold at least `nbytes` (a quarter more when it must
-        grow: calls vary); True if it was replaced (vertex arrays that use it must be rebuilt)."""
-        if nbytes <= getattr(self, name).size:
-            return False
-        getattr(self, name).release()
-        setattr(self, name, self.ctx.buffer(reserve=int(nbytes * 1.25) + 64, dynamic=dynamic))
-        return True
-
-    def _ensure(self, *named):
-        """Write each (buffer attribute name, array), growing the buffer when it is too small;
-        True if any buffer was replaced."""
-        grown = False
-        for name, array in named:
-            data = array.tobytes()
-            grown |= self._grow(name, len(data))
-            if data:
-                getattr(self, name).write(data)
-        return grown
-
-    def _upload(self, records, commands):
-        if records is not None and self._ensure(("instance", records)):
-            self._rebuild_vao()
-            if self.cull_vao is not None:
-                self._make_cull_vao()
+    def _upload(self, target, records, commands):
+        """Write a batch's instance records into `target` (its vertex arrays rebuilt when the
+        buffer grows) and its draw commands (unless None)."""
+        if records is not None and _ensure(target, ("instance", records)):
+            self._make_vao(target)
+            if target.cull_vao is not None:
+                self._make_cull_vao(target)
         if commands is not None:
-            self._ensure(("indirect", commands))
+            _ensure(self, ("indirect", commands))
 
     def release(self):
         for target in self._targets:
@@ -566,9 +526,35 @@ class OcclusionRenderer:
                 obj.release()
 
 
+def _grow(owner, name, nbytes, dynamic=True) -> bool:
+    """Make buffer attribute `name` of `owner` (a renderer or a `_Target`) hold at least
+    `nbytes` (a quarter more when it must grow: calls vary); True if it was replaced (vertex
+    arrays that use it must be rebuilt)."""
+    old = getattr(owner, name)
+    if nbytes <= old.size:
+        return False
+    ctx = old.ctx
+    old.release()
+    setattr(owner, name, ctx.buffer(reserve=int(nbytes * 1.25) + 64, dynamic=dynamic))
+    return True
+
+
+def _ensure(owner, *named) -> bool:
+    """Write each (buffer attribute name of `owner`, array), growing the buffer when it is too
+    small; True if any buffer was replaced."""
+    grown = False
+    for name, array in named:
+        data = array.tobytes()
+        grown |= _grow(owner, name, len(data))
+        if data:
+            getattr(owner, name).write(data)
+    return grown
+
+
 class _Target:
     """What one batch in flight draws into: the coverage targets (one single-channel texture
-    per channel, `height` rows), its instance records and the vertex arrays that read them."""
+    per channel, `height` rows), its instance records and the vertex arrays that read them.
+    The renderer owns it and passes it to every call that draws."""
 
     def __init__(self, ctx):
         self.fbo, self.textures, self.height = None, [], 0

@@ -14,10 +14,10 @@ from concurrent.futures import Future, ThreadPoolExecutor
 
 
 def run_batches(n_batches, make_batch, make_lists=None, in_flight=2, overlap=True, stats=None):
-    """Yield (k, result) for k = 0 .. n_batches - 1, in order.
+    """Yield (index, result) for index = 0 .. n_batches - 1, in order.
 
-    make_batch(k, lists_future or None, step) -> the batch's generator (see the module
-    docstring); make_lists(k) -> (value, seconds it took), or None for batches without lists.
+    make_batch(index, lists_future or None, step) -> the batch's generator (see the module
+    docstring); make_lists(index) -> (value, seconds it took), or None for batches without lists.
     stats (optional): an object with float fields lists_s (seconds making lists),
     lists_waited_s (of them, the seconds a batch waited for) and steps_waited_s (seconds the
     calling thread waited for other steps), which are added to.
@@ -37,23 +37,23 @@ def run_batches(n_batches, make_batch, make_lists=None, in_flight=2, overlap=Tru
 
     listing = {}  # batch -> future of its lists
     list_futures = set()  # (their results carry the time they took)
-    active = []  # batches open, oldest first: [k, generator, awaited future or None]
+    active = []  # batches open, oldest first: [index, generator, awaited future or None]
     finished = {}
     admitted = emitted = 0
     try:
         while emitted < n_batches:
             while len(active) < (in_flight if workers else 1) and admitted < n_batches:
-                k = admitted
+                index = admitted
                 if make_lists is not None:
-                    for j in (k, k + 1) if workers else (k,):  # and the next one's, ahead
+                    for j in (index, index + 1) if workers else (index,):  # and the next one's, ahead
                         if j < n_batches and j not in listing:
                             listing[j] = run(0, make_lists, j)
                             list_futures.add(listing[j])
-                active.append([k, make_batch(k, listing.pop(k) if make_lists is not None else None, step), None])
+                active.append([index, make_batch(index, listing.pop(index) if make_lists is not None else None, step), None])
                 admitted += 1
             # resume the oldest batch that can go on; if none can, wait for the oldest
             entry = next((e for e in active if e[2] is None or e[2].done()), active[0])
-            k, steps, awaited = entry
+            index, steps, awaited = entry
             t0 = time.perf_counter()
             value = awaited.result() if awaited is not None else None
             if awaited in list_futures:
@@ -70,7 +70,7 @@ def run_batches(n_batches, make_batch, make_lists=None, in_flight=2, overlap=Tru
                 entry[2] = steps.send(value) if awaited is not None else next(steps)
             except StopIteration as done:
                 active.remove(entry)
-                finished[k] = done.value
+                finished[index] = done.value
             while emitted in finished:
                 yield emitted, finished.pop(emitted)
                 emitted += 1
