@@ -33,8 +33,8 @@ from lumiscape.scene.loader import load_scene
 from lumiscape.render.visible import extract_visible_surfaces
 
 SETTINGS = [
-    ("point_stride=2", {"point_stride": 2}), ("point_stride=3", {"point_stride": 3}),
-    ("point_stride=2 loose", {"point_stride": 2, "interpolation": "loose"}),
+    ("adaptive, point_stride=8", {"point_stride": 8}), ("adaptive, point_stride=16", {"point_stride": 16}),
+    ("adaptive, point_stride=8 loose", {"point_stride": 8, "interpolation": "loose"}),
     ("small_node_factor=16", {"small_node_factor": 16.0}), ("small_node_factor=32", {"small_node_factor": 32.0}),
     ("draft", QUALITY_PRESETS["draft"]),
     ("default", QUALITY_PRESETS["default"]),
@@ -99,7 +99,8 @@ def main():
     converged_png = None
     for name, cfg in [("converged", CONVERGED)] + SETTINGS:
         # time: a whole render of the view; errors: its pixels at the sampled points
-        box, options = options_from_config(cfg)
+        # (every pixel a calculation point unless the setting says otherwise: the grid's own error)
+        box, options = options_from_config({"point_stride": 1, **cfg})
         t = time.perf_counter()
         result = render(gl, scene, cam, box, options)
         seconds = time.perf_counter() - t

@@ -32,7 +32,7 @@ def main():
     gl = create_context(args.gl)
     # one warm-up render, so that the first point of the fit pays no first-call costs
     warm = load_scene(ROOT / "scenes" / "default.toml", ["generate.polygons=1000"])
-    box, options = options_from_config({**warm.section("render"), "supersample": 1}, "proposed")
+    box, options = options_from_config({**warm.section("render"), "supersample": 1, "point_stride": 1}, "proposed")
     render(gl, warm, Camera.from_config(warm.section("camera"), 16, 12), box, options)
     times = {"conventional": {}, "proposed": {}}
     occlusion = {"conventional": {}, "proposed": {}}
@@ -45,7 +45,7 @@ def main():
                 last_n = max(done)
                 if done[last_n] * (n / last_n) ** max(fit_exponent(list(done), list(done.values())), 1.0) > args.cap:
                     continue
-            box, options = options_from_config({**scene.section("render"), "supersample": 1}, method)
+            box, options = options_from_config({**scene.section("render"), "supersample": 1, "point_stride": 1}, method)
             st = render(gl, scene, camera, box, options).stats
             done[n] = st["timings"]["total"]
             occlusion[method][n] = st["timings"]["occlusion_sky"] + st["timings"]["occlusion_direct"]

@@ -22,7 +22,7 @@ from lumiscape.render.options import options_from_config
 from lumiscape.render.pipeline import render
 from lumiscape.scene.loader import load_scene
 scene = load_scene({scene!r}, ["generate.polygons={n}"])
-box, options = options_from_config({{**scene.section("render"), "supersample": 1}})
+box, options = options_from_config({{**scene.section("render"), "supersample": 1, "point_stride": 1}})
 cam = Camera.from_config(scene.section("camera"), {w}, {h})
 t0 = time.perf_counter()
 res = render(create_context(), scene, cam, box, options)

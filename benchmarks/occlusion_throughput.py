@@ -57,7 +57,7 @@ def main():
     ap = image_parser(64, 48)
     args = ap.parse_args()
     scene = load_scene(ROOT / "scenes" / "default.toml")
-    box, options = options_from_config({**scene.section("render"), "supersample": 1}, "conventional")
+    box, options = options_from_config({**scene.section("render"), "supersample": 1, "point_stride": 1}, "conventional")
     camera = Camera.from_config(scene.section("camera"), args.width, args.height)
     gl = create_context(args.gl)
     result = render(gl, scene, camera, box, options)

@@ -107,7 +107,7 @@ def main():
     gl = create_context(args.gl)
     stats = {}
     # one warm-up render, so that no column pays for first-call costs (imports, shader compiles)
-    box, options = options_from_config({**scene.section("render"), "supersample": 1}, "proposed")
+    box, options = options_from_config({**scene.section("render"), "supersample": 1, "point_stride": 1}, "proposed")
     render(gl, scene, Camera.from_config(scene.section("camera"), 16, 12), box, options)
     columns = [("conventional", "conventional", {}, "ours conventional"),
                ("proposed_s4", "proposed", {"near_first": False, "triangle_cull": False}, "ours proposed, §4"),
@@ -117,7 +117,7 @@ def main():
     for _ in range(max(args.repeat, 1)):
         for name, method, extra, _label in columns:
             optical_depth_table.cache_clear()  # each column builds its own tables: a fair first row
-            box, options = options_from_config({**scene.section("render"), "supersample": args.supersample, **extra}, method)
+            box, options = options_from_config({**scene.section("render"), "supersample": args.supersample, "point_stride": 1, **extra}, method)
             result = render(gl, scene, camera, box, options)
             pngs[name] = display_image(result.radiance, result.white_radiance, options.exposure).astype(int)
             if name not in stats or result.stats["timings"]["total"] < stats[name]["timings"]["total"]:
@@ -168,7 +168,7 @@ def main():
         vis = extract_visible_surfaces(gl, scene, camera)
         from lumiscape.render.pipeline import moment_illumination
 
-        box, _ = options_from_config({**scene.section("render"), "supersample": 1}, "proposed")
+        box, _ = options_from_config({**scene.section("render"), "supersample": 1, "point_stride": 1}, "proposed")
         illum = moment_illumination(scene, box)
         seconds, agree, total = embree_peer(scene, illum, vis.points, vis.normals, gl)
         occl = p["occlusion_sky"] + p["occlusion_direct"] + p["candidate_limitation"]

@@ -39,6 +39,25 @@ def sky_irradiance(box, visible, normals, chunk=2048) -> np.ndarray:
     return out
 
 
+def open_sky_irradiance(box, normals, chunk=65536) -> np.ndarray:
+    """Eq. 1 with nothing occluded (every H_i = 1): the sky irradiance (p, 3) W/m^2 per channel
+    that a surface of each unit normal (p, 3) receives from the whole sky above its horizon and
+    the receiver plane; the same weights as `sky_irradiance`, summed once per distinct normal."""
+    normals = np.asarray(normals, dtype=np.float64)
+    out = np.empty((len(normals), 3))
+    for s in range(0, len(normals), chunk):
+        distinct, which = np.unique(normals[s:s + chunk], axis=0, return_inverse=True)
+        which = which.ravel()
+        total = np.empty((len(distinct), 3))
+        for d in range(0, len(distinct), 2048):
+            part = distinct[d:d + 2048]
+            cosw = np.maximum(np.einsum("pk,eck->pec", part, box.G), 0.0)
+            seen = np.einsum("pk,ek->pe", part, box.sample_direction) > SEEN_COSINE
+            total[d:d + 2048] = np.einsum("pe,pec->pc", seen.astype(np.float64), cosw)
+        out[s:s + chunk] = total[which]
+    return out
+
+
 def sun_visible_fraction(box, sun_visible) -> np.ndarray:
     """Visible fraction of the sun disc per channel (p, 3) from layer 3 (paper §3 (1)).
 

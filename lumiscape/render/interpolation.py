@@ -1,115 +1,416 @@
-"""Sparse calculation points with interpolation that refines where it must (issue: accuracy).
+"""Adaptive calculation points: skylight computed where the image needs it, interpolated
+elsewhere, the sun at every pixel (issue: cost that follows the image's detail).
 
-With ``render.point_stride = s`` the occlusion passes run at every s-th pixel in each direction
-("anchors"). Every other visible pixel inside a cell of four anchors is interpolated
-bilinearly from them when the cell is uniform; ``render.interpolation`` picks the rule:
+With ``render.point_stride = s`` (a power of two; 1 = every visible pixel is a calculation
+point, as in the paper) the image is covered by cells of s x s pixels whose corners are
+calculation points, and each cell is refined, as a quadtree, until its skylight can be
+interpolated:
 
-``strict`` (the default):
-- all four anchors see geometry, lie on the same object, and their normals agree with the
-  pixel's within 2 deg (so the cell spans no edge or crease);
-- their sun visible fractions are all 1 or all 0 (no shadow edge crosses the cell);
-- their total irradiance agrees within 5% of the largest (no sky-light gradient to miss).
+1. Geometry first, from the G-buffer alone (no occlusion work): a cell is split while any of
+   its pixels (corners and edges included) is background, lies on another scene object than its
+   first corner, has a normal more than the rule's angle from that corner's, or lies off that
+   corner's tangent plane by more than PLANE_TOLERANCE of the cell's width in metres. So no cell
+   spans an object edge, a crease or a step.
+2. Then the light: the corners of the geometrically uniform cells are computed (skylight passes,
+   eq. 1), and a cell is split again while its corners' sky irradiance (the sum over channels)
+   spreads by more than the rule's tolerance of the largest of them (and of FLOOR_SHARE of the
+   unoccluded horizontal sky irradiance, so that deep shade is not refined for noise-sized
+   differences), until it passes or is one pixel across. Each level's new corners are computed in
+   one call.
 
-``loose`` (the draft preset): the anchors may lie on other objects, normals may differ from
-the pixel's by up to 30 deg and totals by 20%; shadow edges are still refined.
+Interior pixels of a passing cell get the corners' sky irradiance (and sky specular term)
+bilinearly; its value lies within the corners' range, which the tolerance bounds. Cells of one
+pixel across have no interior: every pixel along object edges is computed.
 
-Either way the sun's term of an interpolated pixel is recomputed with its own normal from the
-interpolated visible fraction (exactly 0 or 1 in a uniform cell), so it is exact across
-creases; only the skylight is interpolated. Every other pixel is refined: computed by the
-passes like an anchor. The rules are conservative for shadow edges a cell's corners can see,
-and their error is measured by benchmarks/accuracy.py like any other setting. Units follow
-`render.points.PointLighting`.
+The sun is never interpolated: every visible pixel gets its own sun term, from a layer-3 pass
+or from the candidate culling's proof that nothing can touch its sun disc or that the disc is
+wholly hidden (`culling.CandidateSelector.classify_sun`); shadow edges and penumbrae are therefore
+exact to the pixel, and the direct-light passes are about a fiftieth of the skylight's cost.
+
+Where it fails: skylight that varies inside a cell without changing at its corners, such as the
+shade of a thin occluder (a cable, a pole) that is not itself in the cell, or a dip narrower than
+the cell; and a smooth gradient whose curvature the corners do not show. benchmarks/adaptive.py
+measures the error against every pixel computed.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-#: rule -> (same object required, largest normal angle deg, irradiance tolerance)
-RULES = {"strict": (True, 2.0, 0.05), "loose": (False, 30.0, 0.20)}
+#: rule -> (largest normal angle between a pixel and its cell's first corner, deg; tolerance of
+#: the corners' relative spread of sky irradiance)
+RULES = {"strict": (10.0, 0.04), "loose": (20.0, 0.12)}
 INTERPOLATION_RULES = tuple(RULES)
+#: a pixel off the cell's first corner's tangent plane by more than this share of the cell's
+#: width in metres (plus 1e-6 of the point's distance from the origin, float32's grain) is a step
+PLANE_TOLERANCE = 0.05
+#: spreads below this share of the unoccluded horizontal sky irradiance are not refined
+FLOOR_SHARE = 0.02
+#: the quantities that decide refinement: E_sky's three channels (others, such as the sky's
+#: specular term, follow the same cells), so that a forced effect changes no decision
+DECISIVE = 3
+#: a corner more than this many footprints per pixel away on the surface is not adjacent to it
+CONTINUOUS_STEPS = 2.0
+#: a touching surface is concave (it hides sky) where it rises above the pixel's tangent plane
+#: by more than this share of the pixel's footprint
+RISE_SHARE = 0.05
+#: cells that span an edge are split down to this side (pixels); a pixel inside one takes the
+#: corners on its own surface
+EDGE_CELL_SIDE = 2
 
 
-def refinement_mask(anchor_ok, same_object, normal_cos, fractions, totals, rule="strict"):
-    """(n,) bool: which in-cell pixels may be interpolated (see the module docstring).
+@dataclass
+class Cells:
+    """Rectangles of pixels with calculation points at their corners: rows r0..r1 and columns
+    c0..c1 inclusive (arrays of equal length)."""
 
-    anchor_ok, same_object: (n,) bool; normal_cos: (n, 4) cosines between the pixel's normal and
-    its anchors'; fractions, totals: (n, 4) the anchors' sun fractions and E_total sums.
+    r0: np.ndarray
+    c0: np.ndarray
+    r1: np.ndarray
+    c1: np.ndarray
+
+    def __len__(self):
+        return len(self.r0)
+
+    def take(self, which) -> "Cells":
+        return Cells(self.r0[which], self.c0[which], self.r1[which], self.c1[which])
+
+    def corners(self, cols) -> np.ndarray:
+        """(n, 4) flat pixel indices of the corners: (r0, c0), (r0, c1), (r1, c0), (r1, c1)."""
+        return np.stack([self.r0 * cols + self.c0, self.r0 * cols + self.c1,
+                         self.r1 * cols + self.c0, self.r1 * cols + self.c1], axis=1)
+
+    def splittable(self) -> np.ndarray:
+        """(n,) bool: cells with a pixel that is no corner (wider or taller than one step)."""
+        return (self.r1 - self.r0 > 1) | (self.c1 - self.c0 > 1)
+
+    def split(self, with_parent=False):
+        """Up to four children of each cell, halved along each side longer than one pixel
+        (and, with_parent, the index of each child's cell)."""
+        rm = np.where(self.r1 - self.r0 > 1, (self.r0 + self.r1) // 2, self.r1)
+        cm = np.where(self.c1 - self.c0 > 1, (self.c0 + self.c1) // 2, self.c1)
+        parts = []
+        for top in (True, False):
+            for left in (True, False):
+                r0, r1 = (self.r0, rm) if top else (rm, self.r1)
+                c0, c1 = (self.c0, cm) if left else (cm, self.c1)
+                # a side that was not halved gives one child, not two of which one is empty
+                real = (r1 > r0) | top & (self.r1 == self.r0)
+                real &= (c1 > c0) | left & (self.c1 == self.c0)
+                if not top:
+                    real &= rm < self.r1
+                if not left:
+                    real &= cm < self.c1
+                parts.append((r0[real], c0[real], r1[real], c1[real], np.nonzero(real)[0]))
+        children = Cells(*(np.concatenate([p[k] for p in parts]) for k in range(4)))
+        return (children, np.concatenate([p[4] for p in parts])) if with_parent else children
+
+
+def initial_cells(rows, cols, stride) -> Cells:
+    """Cells of `stride` pixels a side over a rows x cols image (the last row and column of
+    cells clipped to the image)."""
+    rb = np.unique(np.r_[np.arange(0, rows, stride), rows - 1])
+    cb = np.unique(np.r_[np.arange(0, cols, stride), cols - 1])
+    if len(rb) == 1:
+        rb = np.r_[rb, rb]
+    if len(cb) == 1:
+        cb = np.r_[cb, cb]
+    r0, c0 = np.meshgrid(rb[:-1], cb[:-1], indexing="ij")
+    r1, c1 = np.meshgrid(rb[1:], cb[1:], indexing="ij")
+    return Cells(r0.ravel(), c0.ravel(), r1.ravel(), c1.ravel())
+
+
+def _cell_pixels(cells: Cells, cols):
+    """Yield (cell indices, (m, k) flat pixel indices of every pixel of those cells, (m, k) row
+    and column offsets), one group per cell size."""
+    h, w = cells.r1 - cells.r0, cells.c1 - cells.c0
+    size = h * (1 << 20) + w
+    for key in np.unique(size):
+        sel = np.nonzero(size == key)[0]
+        dh, dw = int(key >> 20), int(key & ((1 << 20) - 1))
+        dr, dc = np.meshgrid(np.arange(dh + 1), np.arange(dw + 1), indexing="ij")
+        dr, dc = dr.ravel(), dc.ravel()
+        flat = (cells.r0[sel, None] + dr[None]) * cols + cells.c0[sel, None] + dc[None]
+        yield sel, flat, dr, dc
+
+
+@dataclass
+class PixelGeometry:
+    """Per pixel of the image (flat, rows top to bottom): point index into the visible surfaces
+    or -1 (background), scene object, world point (m) and unit normal."""
+
+    point: np.ndarray
+    obj: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+    cols: int
+    footprint: np.ndarray  # (n_pix,) metres on the surface per pixel step (0 for background)
+    depth: np.ndarray  # (n_pix,) distance from the camera, m (0 for background)
+
+    @classmethod
+    def of(cls, vis, camera, scene) -> "PixelGeometry":
+        n_pix = camera.height * camera.width
+        point = np.full(n_pix, -1, np.int64)
+        point[vis.pixels] = np.arange(len(vis.pixels))
+        obj = np.full(n_pix, -1, np.int64)
+        obj[vis.pixels] = scene.triangle_object[vis.primitive.ravel()[vis.pixels]]
+        position = np.zeros((n_pix, 3))
+        position[vis.pixels] = vis.points
+        normal = np.zeros((n_pix, 3))
+        normal[vis.pixels] = vis.normals
+        # a pixel's step on the surface: its distance times the pixel's angle, over the cosine
+        # between the view ray and the normal (bounded at grazing view)
+        footprint = np.zeros(n_pix)
+        pixel_angle = 2.0 * np.tan(np.radians(camera.fov_deg) / 2.0) / camera.height
+        distance = np.linalg.norm(vis.points - camera.position, axis=1)
+        footprint[vis.pixels] = distance * pixel_angle / np.maximum(np.abs(np.einsum("nk,nk->n", vis.normals, vis.rays)), 0.05)
+        depth = np.zeros(n_pix)
+        depth[vis.pixels] = distance
+        return cls(point, obj, position, normal, camera.width, footprint, depth)
+
+    def uniform(self, cells: Cells, angle_deg) -> np.ndarray:
+        """(n,) bool: cells whose every pixel is visible and lies on the first corner's object,
+        normal (within `angle_deg`) and tangent plane (module docstring, step 1)."""
+        ok = np.zeros(len(cells), bool)
+        cos_limit = np.cos(np.radians(angle_deg))
+        for sel, flat, _, _ in _cell_pixels(cells, self.cols):
+            first = flat[:, 0]
+            good = np.all(self.point[flat] >= 0, axis=1) & np.all(self.obj[flat] == self.obj[first][:, None], axis=1)
+            n0, p0 = self.normal[first], self.position[first]
+            good &= np.all(np.einsum("mkc,mc->mk", self.normal[flat], n0) >= cos_limit, axis=1)
+            span = np.linalg.norm(self.position[flat[:, -1]] - p0, axis=1)
+            offset = np.abs(np.einsum("mkc,mc->mk", self.position[flat] - p0[:, None], n0)).max(axis=1)
+            good &= offset <= self.step_limit(span, p0, angle_deg)
+            ok[sel] = good
+        return ok
+
+    @staticmethod
+    def step_limit(span, p0, angle_deg):
+        """Largest offset (m) from a tangent plane that is not a step, for points `span` metres
+        apart near `p0`: what a crease of `angle_deg` gives, PLANE_TOLERANCE of the span, and
+        float32's grain."""
+        return (np.sin(np.radians(angle_deg)) + PLANE_TOLERANCE) * span + 1e-6 * np.linalg.norm(p0, axis=-1)
+
+    def compatible(self, pixels, corners, angle_deg) -> np.ndarray:
+        """(m, 4) bool: which of the corners (m, 4) (flat indices) lie on the surface of each
+        pixel (m,) next to it: visible, same object, normal within `angle_deg`, no step between
+        them, and no farther on the surface than CONTINUOUS_STEPS of the pixel's footprint per
+        pixel between them (else another part of the surface shows there: the ground behind a
+        thin pole, or beyond a building)."""
+        ok = (self.point[corners] >= 0) & (self.obj[corners] == self.obj[pixels][:, None])
+        n, p = self.normal[pixels], self.position[pixels]
+        ok &= np.einsum("mkc,mc->mk", self.normal[corners], n) >= np.cos(np.radians(angle_deg))
+        d = self.position[corners] - p[:, None]
+        span = np.linalg.norm(d, axis=2)
+        offset = np.abs(np.einsum("mkc,mc->mk", d, n))
+        ok &= offset <= self.step_limit(span, p[:, None], angle_deg)
+        dr, dc = np.divmod(corners, self.cols)
+        pr, pc = np.divmod(pixels, self.cols)
+        steps = np.hypot(dr - pr[:, None], dc - pc[:, None])
+        return ok & (span <= CONTINUOUS_STEPS * steps * self.footprint[pixels][:, None])
+
+    def edges(self, angle_deg):
+        """(contact, guarded), (n_pix,) bool each, from each visible pixel's 4-neighbours on
+        another surface (other object, normal beyond `angle_deg`, or a step):
+
+        contact: the other surface touches the pixel in the scene (no farther than
+        CONTINUOUS_STEPS footprints) and rises in front of the pixel's tangent plane, so that it
+        hides part of the pixel's sky: wall feet, inner corners, valleys, where the skylight
+        changes fastest. (Convex edges, an eave or a roof's ridge, and flat joins, road and
+        grass, have none: the skylight runs on smoothly to them.)
+        guarded: contact, or a depth jump where the other surface rises above the pixel's plane
+        (a wall behind a roof, which may meet it unseen within a footprint) or lies nearer the
+        camera (the surface runs on behind it, maybe toward a wall that no pixel shows): values
+        are never extrapolated toward such a border.
+        """
+        n_pix, cols = len(self.point), self.cols
+        contact, guarded = np.zeros(n_pix, bool), np.zeros(n_pix, bool)
+        seen = self.point >= 0
+        for off in (1, cols):
+            a = np.arange(n_pix - off)
+            if off == 1:
+                a = a[(a + 1) % cols != 0]
+            b = a + off
+            a, b = a[seen[a] & seen[b]], b[seen[a] & seen[b]]
+            other = ~self.compatible(a, b[:, None], angle_deg)[:, 0]
+            d = self.position[b] - self.position[a]
+            touch = other & (np.linalg.norm(d, axis=1) <= CONTINUOUS_STEPS * np.maximum(self.footprint[a], self.footprint[b]))
+            for me, you, sign in ((a, b, 1.0), (b, a, -1.0)):
+                rises = sign * np.einsum("nk,nk->n", self.normal[me], d) > RISE_SHARE * self.footprint[me]
+                contact[me[touch & rises]] = True
+                # not touching: a surface that rises behind it (a wall beyond a roof, met within
+                # the pixel's footprint), or one in front of it that hides where it runs on
+                far = other & ~touch & (rises | (self.depth[me] > self.depth[you]))
+                guarded[me[far]] = True
+        return contact, guarded | contact
+
+
+def _concat(parts) -> Cells:
+    empty = np.zeros(0, np.int64)
+    return Cells(*(np.concatenate([getattr(c, a) for c in parts] or [empty]) for a in ("r0", "c0", "r1", "c1")))
+
+
+def geometric_leaves(geometry: PixelGeometry, cells: Cells, angle_deg, edge_side=EDGE_CELL_SIDE):
+    """(uniform cells, edge cells): every cell that spans an edge, crease, step or the
+    background is split until it is uniform or at most `edge_side` pixels across (module
+    docstring, step 1)."""
+    leaves, edges = [], []
+    while len(cells):
+        ok = geometry.uniform(cells, angle_deg)
+        leaves.append(cells.take(ok))
+        rest = cells.take(~ok)
+        small = np.maximum(rest.r1 - rest.r0, rest.c1 - rest.c0) <= edge_side
+        edges.append(rest.take(small))
+        cells = rest.take(~small).split()
+    return _concat(leaves), _concat(edges)
+
+
+def bilinear_weights(cells: Cells, dr, dc) -> np.ndarray:
+    """(m, k, 4) weights of the corners (`Cells.corners` order) at offsets (dr, dc) (k,) of
+    cells (m) of one size."""
+    h = (cells.r1 - cells.r0).astype(float)[:, None]
+    w = (cells.c1 - cells.c0).astype(float)[:, None]
+    ty = np.where(h > 0, dr[None] / np.maximum(h, 1), 0.0)
+    tx = np.where(w > 0, dc[None] / np.maximum(w, 1), 0.0)
+    return np.stack([(1 - ty) * (1 - tx), (1 - ty) * tx, ty * (1 - tx), ty * tx], axis=-1)
+
+
+def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_values, floor):
+    """Skylight at every visible pixel from adaptive calculation points (module docstring).
+
+    geometry: the image's `PixelGeometry`; stride: the coarsest cell side (pixels); rule: a
+    key of RULES. sky(point indices) -> (m, c) float: the skylight passes at those visible
+    points, c >= DECISIVE quantities (E_sky per channel first, then any others such as the sky's
+    specular term); open_values (n, c):
+    the same quantities at every visible point with nothing occluded (what is interpolated is
+    their ratio, so that a pixel keeps its own normal's cosines); floor: (c,) the scale below
+    which spreads are not refined (FLOOR_SHARE of the open horizontal sky irradiance).
+    Returns (values (n, c) of the n visible points, counts).
     """
-    need_same, angle, tolerance = RULES[rule]
-    shadow_uniform = np.all(fractions >= 1.0, axis=1) | np.all(fractions <= 0.0, axis=1)
-    spread = totals.max(axis=1) - totals.min(axis=1)
-    smooth = spread <= tolerance * np.maximum(totals.max(axis=1), 1e-30)
-    same = same_object if need_same else True
-    return anchor_ok & same & np.all(normal_cos >= np.cos(np.radians(angle)), axis=1) & shadow_uniform & smooth
+    cols = geometry.cols
+    n_pix = len(geometry.point)
+    angle, tolerance = RULES[rule]
+    known = np.zeros(n_pix, bool)
+    ratio = np.zeros((n_pix, open_values.shape[1]))  # computed / open, per quantity
+    counts = {"sky_points": 0, "sky_point_calls": 0, "interpolated_points": 0, "edge_cells": 0,
+              "sky_points_first": 0, "sky_points_refined": 0, "sky_points_at_edges": 0}
+
+    def compute(flat, phase):
+        flat = np.unique(flat)
+        flat = flat[(geometry.point[flat] >= 0) & ~known[flat]]
+        if not len(flat):
+            return
+        pts = geometry.point[flat]
+        value, free = sky(pts), open_values[pts]
+        ratio[flat] = _ratio(value, free)
+        known[flat] = True
+        counts["sky_points"] += int(len(flat))
+        counts[f"sky_points_{phase}"] += int(len(flat))
+        counts["sky_point_calls"] += 1
+
+    def spread_ok(corner_ratio, weight_mask, free_scale):
+        """Corners' spread of (ratio x open value) within tolerance, per cell (or pixel), judged
+        on the first DECISIVE quantities only."""
+        values = (corner_ratio * free_scale[:, None, :])[..., :DECISIVE]
+        big = np.where(weight_mask[..., None], values, -np.inf).max(axis=1)
+        small = np.where(weight_mask[..., None], values, np.inf).min(axis=1)
+        return np.all(big - small <= tolerance * np.maximum(big, floor[None, :DECISIVE]), axis=1)
+
+    cells, edges = geometric_leaves(geometry, initial_cells(rows, cols, stride), angle)
+    contact, guarded = geometry.edges(angle)
+    counts["edge_cells"], counts["contact_points"] = int(len(edges)), int(contact.sum())
+    compute(np.r_[cells.corners(cols).ravel(), edges.corners(cols).ravel(), np.nonzero(contact)[0]], "first")
+    filled = np.zeros(n_pix, bool)
+
+    def fill(done):
+        """Interpolate the pixels of `done` that are not computed, from their own corners."""
+        for sel, flat, dr, dc in _cell_pixels(done, cols):
+            todo = ~known[flat]
+            wt = bilinear_weights(done.take(sel), dr, dc)[todo]
+            cidx = np.broadcast_to(done.take(sel).corners(cols)[:, None, :], flat.shape + (4,))[todo]
+            target = flat[todo]
+            ratio[target] = np.einsum("nc,ncq->nq", wt, ratio[cidx])
+            filled[target] = True
+
+    # uniform cells (step 2): a cell whose corners agree is interpolated; one whose corners differ
+    # is split, and the children's new corners test the parent's bilinear surface: where they
+    # all lie on it within the tolerance the children are interpolated, else they go on
+    while len(cells):
+        corner = cells.corners(cols)
+        compute(corner.ravel(), "refined")
+        scale = open_values[geometry.point[corner[:, 0]]]
+        flat_cells = spread_ok(ratio[corner], np.ones(corner.shape, bool), scale)
+        fill(cells.take(flat_cells))
+        rest = cells.take(~flat_cells)
+        rest = rest.take(rest.splittable())
+        children, parent = rest.split(with_parent=True)
+        child_corner = children.corners(cols)
+        compute(child_corner.ravel(), "refined")
+        dr = child_corner // cols - rest.r0[parent][:, None]
+        dc = child_corner % cols - rest.c0[parent][:, None]
+        h = (rest.r1 - rest.r0)[parent][:, None].astype(float)
+        w = (rest.c1 - rest.c0)[parent][:, None].astype(float)
+        ty, tx = dr / np.maximum(h, 1), dc / np.maximum(w, 1)
+        weights = np.stack([(1 - ty) * (1 - tx), (1 - ty) * tx, ty * (1 - tx), ty * tx], axis=-1)  # (m, 4, 4)
+        predicted = np.einsum("mkc,mcq->mkq", weights, ratio[rest.corners(cols)][parent])
+        actual = ratio[child_corner]
+        child_scale = open_values[geometry.point[rest.corners(cols)[:, 0]]][parent][:, None, :]
+        deviation = (np.abs(predicted - actual) * child_scale)[..., :DECISIVE]
+        on_surface = np.all(deviation <= tolerance * np.maximum((np.abs(actual) * child_scale)[..., :DECISIVE],
+                                                                floor[:DECISIVE]), axis=(1, 2))
+        linear = np.bincount(parent, weights=~on_surface, minlength=len(rest)) == 0
+        # (a cell on a guarded border must be flat: the skylight may bend there, toward a wall
+        # or an edge that no pixel shows, between the probes)
+        linear &= ~_touches(rest, cols, guarded)
+        fill(children.take(linear[parent]))
+        cells = children.take(~linear[parent])
+    # edge cells: a pixel takes the corners on its own surface (at least two, agreeing), or is computed
+    pending = []
+    for sel, flat, dr, dc in _cell_pixels(edges, cols):
+        corner = np.broadcast_to(edges.take(sel).corners(cols)[:, None, :], flat.shape + (4,))
+        wt = bilinear_weights(edges.take(sel), dr, dc)
+        todo = (geometry.point[flat] >= 0) & ~known[flat] & ~filled[flat]
+        pix, cidx, wt = flat[todo], corner[todo], wt[todo]
+        if not len(pix):
+            continue
+        same = geometry.compatible(pix, cidx, angle)
+        # a guarded pixel lies between its corners, never beyond them: strictly inside the cell
+        # along an axis it needs a corner of its surface on each side (a surface's edge may
+        # darken toward a wall that no pixel shows, and one side cannot tell)
+        h = (edges.r1 - edges.r0)[sel][:, None] + np.zeros(flat.shape, np.int64)
+        w_ = (edges.c1 - edges.c0)[sel][:, None] + np.zeros(flat.shape, np.int64)
+        inner_r = ((dr[None] > 0) & (dr[None] < h))[todo]
+        inner_c = ((dc[None] > 0) & (dc[None] < w_))[todo]
+        spans = (~inner_r | ((same[:, 0] | same[:, 1]) & (same[:, 2] | same[:, 3])))
+        spans &= (~inner_c | ((same[:, 0] | same[:, 2]) & (same[:, 1] | same[:, 3])))
+        spans |= ~guarded[pix]
+        usable = spans & (same.sum(axis=1) >= 2) & spread_ok(ratio[cidx], same, open_values[geometry.point[pix]])
+        w = np.where(same, wt, 0.0)
+        usable &= w.sum(axis=1) > 0
+        w = w[usable] / w[usable].sum(axis=1, keepdims=True)
+        ratio[pix[usable]] = np.einsum("nc,ncq->nq", w, ratio[cidx[usable]])
+        filled[pix[usable]] = True
+        pending.append(pix[~usable])
+    compute(np.concatenate(pending) if pending else np.zeros(0, np.int64), "at_edges")
+    visible = np.nonzero(geometry.point >= 0)[0]
+    visible = visible[np.argsort(geometry.point[visible])]
+    missing = ~(known[visible] | filled[visible])
+    if missing.any():  # visible pixels of edge cells whose corners are all background
+        compute(visible[missing], "at_edges")
+    counts["interpolated_points"] = int(filled[visible].sum() - (known & filled)[visible].sum())
+    return ratio[visible] * open_values, counts
 
 
-def sparse_lighting(vis, camera, stride, lighting, scene, sun_term=None, rule="strict"):
-    """PointLighting for every visible point of `vis` from anchors every `stride` pixels.
+def _touches(cells: Cells, cols, mask) -> np.ndarray:
+    """(n,) bool: cells with a pixel where `mask` (n_pix,) is set."""
+    out = np.zeros(len(cells), bool)
+    for sel, flat, _, _ in _cell_pixels(cells, cols):
+        out[sel] = mask[flat].any(axis=1)
+    return out
 
-    lighting(indices) -> (PointLighting, candidates) lights the given visible points.
-    sun_term(indices, fraction (m,)) -> (E_sun (m, 3), fraction (m,)): the direct irradiance
-    of those points with their own normals, and the fraction with 0 where a face is turned
-    from the sun (None: the sun's term is interpolated too).
-    """
-    from lumiscape.render.points import PointLighting
 
-    height, width = camera.height, camera.width
-    point_of_pixel = np.full(height * width, -1, np.int64)
-    point_of_pixel[vis.pixels] = np.arange(len(vis.pixels))
-    rows, cols = np.divmod(vis.pixels, width)
-    is_anchor = (rows % stride == 0) & (cols % stride == 0)
-    # anchor grid includes the last row/column so that every pixel lies inside a cell
-    anchor_rows = np.unique(np.r_[np.arange(0, height, stride), height - 1])
-    anchor_cols = np.unique(np.r_[np.arange(0, width, stride), width - 1])
-    is_anchor |= np.isin(rows, anchor_rows[-1:]) & np.isin(cols, anchor_cols) | \
-        np.isin(cols, anchor_cols[-1:]) & np.isin(rows, anchor_rows)
-    anchors = np.nonzero(is_anchor)[0]
-    lit_a, candidates = lighting(anchors)
-    n = len(vis.pixels)
-    E_sky = np.zeros((n, 3))
-    E_sun = np.zeros((n, 3))
-    frac = np.zeros(n)
-    spec = None if lit_a.sky_spec is None else np.zeros((n, 3))
-    E_sky[anchors], E_sun[anchors], frac[anchors] = lit_a.E_sky, lit_a.E_sun, lit_a.sun_fraction
-    if spec is not None:
-        spec[anchors] = lit_a.sky_spec
-    rest = np.nonzero(~is_anchor)[0]
-    r, c = rows[rest], cols[rest]
-    i0 = np.searchsorted(anchor_rows, r, side="right") - 1
-    j0 = np.searchsorted(anchor_cols, c, side="right") - 1
-    r0, r1 = anchor_rows[i0], anchor_rows[np.minimum(i0 + 1, len(anchor_rows) - 1)]
-    c0, c1 = anchor_cols[j0], anchor_cols[np.minimum(j0 + 1, len(anchor_cols) - 1)]
-    corner_pix = np.stack([r0 * width + c0, r0 * width + c1, r1 * width + c0, r1 * width + c1], axis=1)
-    corner_pt = point_of_pixel[corner_pix]
-    ok = np.all(corner_pt >= 0, axis=1)
-    safe = np.where(corner_pt >= 0, corner_pt, 0)
-    obj = scene.triangle_object[vis.primitive.ravel()[vis.pixels]]
-    same = np.all(obj[safe] == obj[rest][:, None], axis=1)
-    ncos = np.einsum("nk,nck->nc", vis.normals[rest], vis.normals[safe])
-    totals = (E_sky[safe] + E_sun[safe]).sum(axis=2)
-    interp = refinement_mask(ok, same, ncos, frac[safe], totals, rule)
-    # bilinear weights inside the cell
-    ty = np.where(r1 > r0, (r - r0) / np.maximum(r1 - r0, 1), 0.0)
-    tx = np.where(c1 > c0, (c - c0) / np.maximum(c1 - c0, 1), 0.0)
-    w = np.stack([(1 - ty) * (1 - tx), (1 - ty) * tx, ty * (1 - tx), ty * tx], axis=1)
-    idx, wi, ci = rest[interp], w[interp], safe[interp]
-    E_sky[idx] = np.einsum("nc,nck->nk", wi, E_sky[ci])
-    E_sun[idx] = np.einsum("nc,nck->nk", wi, E_sun[ci])
-    frac[idx] = np.einsum("nc,nc->n", wi, frac[ci])
-    if sun_term is not None and len(idx):
-        E_sun[idx], frac[idx] = sun_term(idx, frac[idx])
-    if spec is not None:
-        spec[idx] = np.einsum("nc,nck->nk", wi, spec[ci])
-    refine = rest[~interp]
-    counts = dict(lit_a.counts)
-    if len(refine):
-        lit_r, _ = lighting(refine)
-        E_sky[refine], E_sun[refine], frac[refine] = lit_r.E_sky, lit_r.E_sun, lit_r.sun_fraction
-        if spec is not None:
-            spec[refine] = lit_r.sky_spec
-        for key, value in lit_r.counts.items():
-            if isinstance(value, (int, float)) and key in counts and key != "polygons":
-                counts[key] += value
-    counts.update({"anchor_points": int(len(anchors)), "interpolated_points": int(len(idx)),
-                   "refined_points": int(len(refine))})
-    return PointLighting(E_sky, E_sun, frac, spec, counts), candidates
+def _ratio(value, free):
+    """value / free, 0 where nothing is open (no sky reaches that quantity)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(free > 0, value / np.where(free > 0, free, 1.0), 0.0)

@@ -21,7 +21,9 @@ class RenderOptions:
     behind_surface, small_node, cplanes: the three reductions of §4, each switchable.
     small_node_factor: eq. 2 fires when ``l_R^2 / l_OR^2 < factor * dS`` (1 = the paper; the
     draft preset's 32 draws many more nodes as their boxes: faster, darker skylight).
-    point_stride, interpolation: sparse calculation points and their rule (`interpolation`).
+    point_stride, interpolation: adaptive calculation points (`render.interpolation`): the
+    coarsest cell side in pixels (1 = every visible pixel is a calculation point, as in the
+    paper and Table 1) and the refinement rule, `strict` or `loose`.
     cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
     near_first: near-first coverage culling in the skylight passes (ours, not the paper's; exact:
     `occlusion.DrawRanges`); near_distance: metres from a point beyond which candidates wait for
@@ -52,12 +54,17 @@ class RenderOptions:
     overlap: bool = True
 
 
+#: The coarsest cell of adaptive calculation points when a scene does not say (`interpolation`):
+#: measured by benchmarks/adaptive.py against every pixel computed.
+DEFAULT_POINT_STRIDE = 8
 #: Named settings taken from the accuracy benchmark's Pareto front (benchmarks/accuracy.py);
 #: `--quality NAME` applies one, and scene values and `--set` override it.
 QUALITY_PRESETS = {
-    "draft": {"N1": 5, "Nc": 1, "N2": 3, "N3": 5, "supersample": 1, "small_node_factor": 32.0},
-    "default": {"N1": 11, "Nc": 3, "N2": 9, "N3": 9, "supersample": 2},
-    "accurate": {"N1": 15, "Nc": 5, "N2": 11, "N3": 15, "supersample": 4},
+    "draft": {"N1": 5, "Nc": 1, "N2": 3, "N3": 5, "supersample": 1, "small_node_factor": 32.0,
+              "point_stride": DEFAULT_POINT_STRIDE, "interpolation": "loose"},
+    "default": {"N1": 11, "Nc": 3, "N2": 9, "N3": 9, "supersample": 2,
+                "point_stride": DEFAULT_POINT_STRIDE, "interpolation": "strict"},
+    "accurate": {"N1": 15, "Nc": 5, "N2": 11, "N3": 15, "supersample": 4, "point_stride": 1},
 }
 
 
@@ -95,7 +102,7 @@ def options_from_config(cfg: dict, method=None):
         cplanes=_flag(cfg, "cplanes", True),
         cplane_spacing=require_range("render.cplane_spacing", cfg.get("cplane_spacing", 0.0), 0.0, 1e6),
         forced_effects=parse_forced(cfg),
-        point_stride=require_range("render.point_stride", cfg.get("point_stride", 1), 1, 16, integer=True),
+        point_stride=require_range("render.point_stride", cfg.get("point_stride", DEFAULT_POINT_STRIDE), 1, 32, integer=True),
         interpolation=_choice(cfg, "interpolation", "strict", INTERPOLATION_RULES),
         small_node_factor=require_range("render.small_node_factor", cfg.get("small_node_factor", 1.0), 1.0, 1e4),
         near_first=_flag(cfg, "near_first", True),

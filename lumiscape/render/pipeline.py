@@ -9,14 +9,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lumiscape.box.illuminance import SEEN_COSINE, sun_irradiance
+from lumiscape.box.illuminance import open_sky_irradiance
 from lumiscape.box.lighting import Illumination, build_illumination
 from lumiscape.box.parallelepiped import BoxSettings
 from lumiscape.errors import InputError
 from lumiscape.render.effects import plan_effects
 from lumiscape.render.options import RenderOptions
-from lumiscape.render.points import light_points
-from lumiscape.render.shading import background_radiance, reflect, surface_radiance
+from lumiscape.render.points import PointLighting, light_points
+from lumiscape.render.shading import background_radiance, open_sky_specular, reflect, surface_radiance
 from lumiscape.render.timings import TIMING_ROWS, Timings
 from lumiscape.render.visible import extract_visible_surfaces
 from lumiscape.scene.camera import Camera
@@ -130,9 +130,10 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
     plan = plan_effects(scene, illum, options.forced_effects, bool((ks > 0).any()))
     specular = ks > 0 if not options.forced_effects.get("specular") else np.ones(len(ks), bool)
 
-    def lighting(sel):
-        """Light the visible points `sel` (indices into vis.points); sparse points call it twice,
-        and both calls share one culling index (it depends on the sun, not on the points)."""
+    def lighting(sel, passes=("skylight", "direct_light")):
+        """Light the visible points `sel` (indices into vis.points) with the pass families
+        `passes`; adaptive points call it several times, and all calls share one culling index
+        (it depends on the sun, not on the points)."""
         nonlocal culling_index
         candidates = None
         if options.method == "proposed" and scene.n_polygons:
@@ -148,22 +149,11 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
         return light_points(gl, scene, illum, vis.points[sel], vis.normals[sel], options, timings,
                             mirror=mirror[sel] if plan.runs("specular") else None,
                             shininess=np.where(specular, shin, np.nan)[sel], quiet=quiet,
-                            candidates=candidates, plan=plan), candidates
+                            candidates=candidates, plan=plan, passes=passes), candidates
 
-    if options.point_stride > 1 and len(vis.pixels):
-        from lumiscape.render.interpolation import sparse_lighting
-
-        def sun_term(sel, fraction):
-            """E_sun with each pixel's own normal; a face turned from the sun gets no sun (and
-            its fraction becomes 0, as a computed point's would)."""
-            n = vis.normals[sel]
-            fraction = fraction * (n @ illum.sun.direction > SEEN_COSINE)
-            if not plan.runs("direct_light"):
-                return np.zeros((len(sel), 3)), fraction
-            return sun_irradiance(illum.direct_normal, illum.sun.direction, n, fraction[:, None]), fraction
-
-        lit, candidates = sparse_lighting(vis, camera, options.point_stride, lighting, scene, sun_term,
-                                          options.interpolation)
+    if options.point_stride > 1 and len(vis.pixels) and plan.runs("skylight"):
+        lit, candidates = _adaptive_lighting(vis, camera, scene, illum, options, plan, lighting, mirror,
+                                             np.where(specular, shin, np.nan), timings)
     else:
         lit, candidates = lighting(np.arange(len(vis.points)))
     with timings("other"):
@@ -257,3 +247,42 @@ def render_path(gl, scene, cameras, box_settings, options, quiet=True):
         # the scene's own geometry again, whether the frames ran to the end, failed or were
         # abandoned (a generator closed early)
         scene.vertices[:] = base
+
+
+def _adaptive_lighting(vis, camera, scene, illum, options, plan, lighting, mirror, shininess, timings):
+    """PointLighting of every visible point with adaptive skylight points
+    (`interpolation.adaptive_skylight`) and the sun at every point. Returns (PointLighting,
+    the candidate selector of the sun's call)."""
+    from lumiscape.render.interpolation import FLOOR_SHARE, PixelGeometry, adaptive_skylight
+
+    everywhere = np.arange(len(vis.points))
+    sun, candidates = lighting(everywhere, passes=("direct_light",))
+    box, normals = illum.box, vis.normals
+    spec_pixels = np.isfinite(shininess) if plan.runs("specular") else np.zeros(len(normals), bool)
+    with timings("illuminance_sky"):
+        open_values = open_sky_irradiance(box, normals)
+        if spec_pixels.any():
+            spec_open = np.zeros((len(normals), 3))
+            sel = np.nonzero(spec_pixels)[0]
+            spec_open[sel] = open_sky_specular(box, normals[sel], mirror[sel], shininess[sel])
+            open_values = np.hstack([open_values, spec_open])
+        geometry = PixelGeometry.of(vis, camera, scene)
+    calls = []
+
+    def sky(points):
+        lit, _ = lighting(points, passes=("skylight",))
+        calls.append(lit.counts)
+        return lit.E_sky if open_values.shape[1] == 3 else np.hstack([lit.E_sky, lit.sky_spec])
+
+    # (the refinement's own bookkeeping falls in "other"; its passes book their rows)
+    floor = FLOOR_SHARE * np.tile(box.horizontal_sky_irradiance(), open_values.shape[1] // 3)
+    values, adaptive_counts = adaptive_skylight(geometry, camera.height, options.point_stride,
+                                                options.interpolation, sky, open_values, floor)
+    counts = dict(sun.counts)
+    for part in calls:
+        for key, value in part.items():
+            if isinstance(value, (int, float)) and key not in ("polygons", "points"):
+                counts[key] = counts.get(key, 0) + value
+    counts.update(adaptive_counts)
+    spec = values[:, 3:6] if values.shape[1] == 6 else None
+    return PointLighting(values[:, :3], sun.E_sun, sun.sun_fraction, spec, counts), candidates

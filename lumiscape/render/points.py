@@ -42,7 +42,8 @@ class PointLighting:
 
 
 def light_points(gl, scene, illum: Illumination, points, normals, options, timings: Timings,
-                 mirror=None, shininess=None, quiet=True, candidates=None, plan=None, progress=None) -> PointLighting:
+                 mirror=None, shininess=None, quiet=True, candidates=None, plan=None, progress=None,
+                 passes=("skylight", "direct_light")) -> PointLighting:
     """Sky and sun irradiance at world points with unit normals (eq. 1, §3 (1)); options: the
     `render.options.RenderOptions`.
 
@@ -51,24 +52,25 @@ def light_points(gl, scene, illum: Illumination, points, normals, options, timin
     (the proposed method) or None (every polygon is a candidate: the conventional method).
     plan: an `effects.EffectPlan` (default: decided here, without specular light).
     progress: a callable given the number of points each skylight batch finished (instead of
-    the passes' own progress bars).
+    the passes' own progress bars). passes: which of the two families to run (adaptive points
+    run the skylight at some points and the direct light at all; the other's results stay 0).
     """
     plan = plan or plan_effects(scene, illum, options.forced_effects, None)
-    passes = _PointPasses(gl, scene, illum, points, normals, options, timings, candidates, quiet, progress,
-                          mirror, shininess)
-    box, P = illum.box, passes.n_points
-    if box.sky_volumes and plan.runs("skylight"):
+    work = _PointPasses(gl, scene, illum, points, normals, options, timings, candidates, quiet, progress,
+                        mirror, shininess)
+    box, P = illum.box, work.n_points
+    if box.sky_volumes and plan.runs("skylight") and "skylight" in passes:
         if scene.n_polygons == 0 or not plan.runs("sky_occlusion"):
             with timings("illuminance_sky"):
-                passes.sky_irradiance(slice(0, P), np.ones((P, len(box.C)), np.float32))
+                work.sky_irradiance(slice(0, P), np.ones((P, len(box.C)), np.float32))
         else:
-            passes.run("skylight", box.sky_volumes, np.arange(P), box.volumes_in_front(passes.normals, box.sky_volumes),
-                       candidates.sky_lists if candidates is not None else None,
-                       lambda rows, H, S: passes.sky_irradiance(rows, H), horizon=True)
-    if plan.runs("direct_light"):
-        passes.direct_light(plan)
-    passes.counts["effects"] = plan.as_stats()
-    return PointLighting(passes.E_sky, passes.E_sun, passes.fraction, passes.spec, passes.counts)
+            work.run("skylight", box.sky_volumes, np.arange(P), box.volumes_in_front(work.normals, box.sky_volumes),
+                     candidates.sky_lists if candidates is not None else None,
+                     lambda rows, H, S: work.sky_irradiance(rows, H), horizon=True)
+    if plan.runs("direct_light") and "direct_light" in passes:
+        work.direct_light(plan)
+    work.counts["effects"] = plan.as_stats()
+    return PointLighting(work.E_sky, work.E_sun, work.fraction, work.spec, work.counts)
 
 
 class _Seconds:

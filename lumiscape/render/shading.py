@@ -38,6 +38,17 @@ def sky_specular(box, visible, normals, mirror, shininess, chunk=1024):
     return out
 
 
+def open_sky_specular(box, normals, mirror, shininess, chunk=4096):
+    """`sky_specular` with nothing occluded (every H_i = 1), (p, 3) W m^-2 sr^-1 before ks."""
+    out = np.empty((len(normals), 3))
+    for s in range(0, len(normals), chunk):
+        sl = slice(s, s + chunk)
+        cosw = np.maximum(np.einsum("pk,eck->pec", normals[sl], box.G), 0.0)
+        lobe = phong_lobe(mirror[sl] @ box.direction.T, shininess[sl, None])
+        out[sl] = np.einsum("pe,pec->pc", lobe, cosw)
+    return out
+
+
 def surface_radiance(diffuse, ks, shininess, normals, mirror, E_sky, E_sun, sun_direction, sky_spec=None):
     """Radiance toward the camera (p, 3) of lit surface points."""
     radiance = diffuse / np.pi * (E_sky + E_sun)

@@ -1,72 +1,228 @@
-"""Sparse calculation points: anchors exact, interpolation only inside uniform cells, refinement
-elsewhere (issue: accuracy)."""
+"""Adaptive calculation points (issue: cost that follows detail). The refinement is tested
+without GL on made-up images whose skylight is known at every pixel (an analytic field stands
+in for the passes, so that what is interpolated can be compared with the truth everywhere), and
+then on a real render against every pixel computed."""
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from lumiscape.scene.camera import Camera
-from lumiscape.render.interpolation import refinement_mask
 from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.render.interpolation import RULES, Cells, PixelGeometry, adaptive_skylight, initial_cells
 from lumiscape.render.options import RenderOptions
 from lumiscape.render.pipeline import render
+from lumiscape.scene.camera import Camera
 from lumiscape.scene.loader import build_scene
 
 
-def test_refinement_rule():
-    ok = np.array([True, True, True, True, False, True])
-    same = np.array([True, True, True, False, True, True])
-    ncos = np.ones((6, 4))
-    ncos[5, 2] = np.cos(np.radians(5))
-    frac = np.array([[1, 1, 1, 1], [1, 1, 0.5, 1], [0, 0, 0, 0], [1, 1, 1, 1], [1, 1, 1, 1], [1, 1, 1, 1]], float)
-    tot = np.array([[100, 101, 102, 100], [100] * 4, [10, 10, 12, 10], [100] * 4, [100] * 4, [100] * 4], float)
-    assert refinement_mask(ok, same, ncos, frac, tot).tolist() == [True, False, False, False, False, False]
+def _pixels(cells: Cells, cols):
+    out = set()
+    for r0, c0, r1, c1 in zip(cells.r0, cells.c0, cells.r1, cells.c1):
+        out |= {r * cols + c for r in range(r0, r1 + 1) for c in range(c0, c1 + 1)}
+    return out
+
+
+@pytest.mark.parametrize("rows, cols, stride", [(17, 33, 8), (24, 24, 8), (5, 40, 16), (1, 9, 4), (9, 1, 4)])
+def test_cells_cover_the_image_and_children_their_parent(rows, cols, stride):
+    cells = initial_cells(rows, cols, stride)
+    assert _pixels(cells, cols) == set(range(rows * cols))
+    for _ in range(5):
+        children, parent = cells.split(with_parent=True)
+        for k in range(len(cells)):
+            assert _pixels(children.take(parent == k), cols) == _pixels(cells.take([k]), cols)
+        # each side halved, or kept where it is one pixel across already
+        for lo, hi in (("r0", "r1"), ("c0", "c1")):
+            side = (getattr(cells, hi) - getattr(cells, lo))[parent]
+            child = getattr(children, hi) - getattr(children, lo)
+            assert np.all(np.where(side > 1, child <= -(-side // 2), child == side))
+        cells = children.take(children.splittable())
+
+
+def _plane_image(rows, cols, objects=None, normals=None):
+    """A flat ground seen from 100 m above: pixel (r, c) at world (c, -r, 0) m, normal up, one
+    metre a pixel; `objects` (rows, cols) ids and `normals` (rows, cols, 3) override."""
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    position = np.column_stack([c, -r, np.zeros(rows * cols)]).astype(float)
+    normal = np.tile([0.0, 0.0, 1.0], (rows * cols, 1)) if normals is None else normals.reshape(-1, 3)
+    obj = np.zeros(rows * cols, np.int64) if objects is None else objects.ravel().astype(np.int64)
+    point = np.arange(rows * cols)
+    return PixelGeometry(point, obj, position, normal, cols, np.ones(rows * cols), np.full(rows * cols, 100.0))
+
+
+def _run(geometry, rows, field, stride=8, rule="strict"):
+    """adaptive_skylight with the exact `field` (n,) as the 'passes'; returns (values, the point
+    indices that were computed, counts)."""
+    computed = []
+
+    def sky(points):
+        computed.append(np.asarray(points))
+        return np.repeat(field[points][:, None], 3, axis=1) * open_values[points] / 100.0
+
+    # an open sky that differs per point (as eq. 1 does with the normal): what is interpolated
+    # is the ratio to it
+    open_values = np.repeat((90.0 + 20.0 * np.sin(np.arange(len(field))))[:, None], 3, axis=1)
+    values, counts = adaptive_skylight(geometry, rows, stride, rule, sky, open_values, np.full(3, 1.0))
+    done = np.concatenate(computed) if computed else np.zeros(0, int)
+    assert len(np.unique(done)) == len(done), "a point computed twice"
+    return values[:, 0] * 100.0 / open_values[:, 0], done, counts
+
+
+def test_a_linear_field_is_interpolated_exactly_from_few_points():
+    rows, cols = 65, 97
+    g = _plane_image(rows, cols)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    field = 20.0 + 0.3 * r + 0.2 * c  # varies by far more than the tolerance across a cell
+    values, done, counts = _run(g, rows, field)
+    assert np.allclose(values, field, rtol=1e-12)
+    assert len(done) < 0.1 * rows * cols
+    assert counts["sky_points"] == len(done) and counts["interpolated_points"] == rows * cols - len(done)
+
+
+def test_a_narrow_dip_is_refined_and_every_pixel_stays_within_the_tolerance_of_smooth_corners():
+    rows, cols = 64, 64
+    g = _plane_image(rows, cols)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    # a dip along column 20 that bends sharply (a kink), on a gentle slope; wider than a cell's
+    # corners can miss (a narrower one, with no edge in the image to show it, is the method's
+    # documented blind spot)
+    field = 50.0 + 0.05 * r - 30.0 * np.exp(-np.abs(c - 20.3) / 4.0)
+    values, done, _ = _run(g, rows, field)
+    rel = np.abs(values - field) / field
+    assert rel.max() < 0.15 and np.sqrt(np.mean(rel ** 2)) < 0.01
+    computed = np.zeros(rows * cols, bool)
+    computed[done] = True
+    assert computed.reshape(rows, cols)[:, 19:23].mean() > 0.4  # dense where the field bends
+    assert computed.reshape(rows, cols)[:, 40:].mean() < 0.1  # sparse where it does not
+
+
+def test_object_edges_split_cells_and_a_touching_edge_is_computed():
+    """Two surfaces meeting on a cell's side (a wall's foot seen from above as a change of
+    object): no pixel is interpolated across the edge, and the pixels along it are computed,
+    not interpolated along the cell's side."""
+    rows, cols = 40, 40
+    objects = np.zeros((rows, cols), int)
+    objects[:, 9:] = 1  # the edge runs between columns 8 and 9, on the 8-pixel grid
+    slope = np.radians(30.0)  # the second surface a ramp rising away from the first
+    normals = np.zeros((rows, cols, 3))
+    normals[..., 2] = 1.0
+    normals[:, 9:] = [-np.sin(slope), 0.0, np.cos(slope)]
+    g = _plane_image(rows, cols, objects, normals)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    g.position[:, 2] = np.where(c >= 9, np.tan(slope) * (c - 8.5), 0.0)
+    field = np.where(c <= 8, 30.0, 60.0 - 0.1 * r)  # flat on the first: its cells pass at once
+    values, done, counts = _run(g, rows, field)
+    assert np.allclose(values, field, rtol=1e-12)  # both sides are linear: exact
+    computed = np.zeros(rows * cols, bool)
+    computed[done] = True
+    assert computed.reshape(rows, cols)[:, 8:10].all()  # contact pixels on both sides
+    assert counts["contact_points"] == 2 * rows
+
+
+def test_a_convex_edge_is_no_contact():
+    """A flat roof meeting a slope that falls away from it (an eave): neither surface hides the
+    other's sky, so the edge costs no contact points."""
+    rows, cols = 24, 24
+    objects = np.zeros((rows, cols), int)
+    objects[:, 9:] = 1
+    slope = np.radians(30.0)
+    normals = np.zeros((rows, cols, 3))
+    normals[..., 2] = 1.0
+    normals[:, 9:] = [np.sin(slope), 0.0, np.cos(slope)]
+    g = _plane_image(rows, cols, objects, normals)
+    c = np.arange(rows * cols) % cols
+    g.position[:, 2] = np.where(c >= 9, -np.tan(slope) * (c - 8.5), 0.0)
+    contact, guarded = g.edges(RULES["strict"][0])
+    assert not contact.any() and not guarded.any()
+
+
+def test_a_surface_border_is_never_extrapolated():
+    """Ground that darkens toward a wall no pixel shows (the border is a depth jump, not a
+    contact): the pixels next to the border are computed, not copied from one side."""
+    rows, cols = 24, 24
+    objects = np.zeros((rows, cols), int)
+    objects[:, 12:] = 1  # the border falls between lattice columns (11 odd)
+    g = _plane_image(rows, cols, objects)
+    g.position[objects.ravel() == 1, 2] = 50.0  # far above: a roof in front, no contact
+    g.depth[objects.ravel() == 1] = 50.0
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    field = np.where(c <= 11, 60.0 - 40.0 * np.exp(-(11.5 - c) / 0.8), 80.0)
+    values, done, counts = _run(g, rows, field)
+    assert counts["contact_points"] == 0
+    assert np.allclose(values.reshape(rows, cols)[:, 11], field.reshape(rows, cols)[:, 11])
+    rel = np.abs(values - field) / field
+    assert rel.max() < 0.2
+
+
+def test_a_cell_on_a_border_must_be_flat_not_just_linear_at_its_probes():
+    """Skylight that bends between the probes of a cell next to a border (values 40, 26, 12
+    at the probes, 14 between the last two): the cell is split until the bend is computed."""
+    rows, cols = 17, 24
+    objects = np.zeros((rows, cols), int)
+    objects[:, 13:] = 1
+    g = _plane_image(rows, cols, objects)
+    g.position[objects.ravel() == 1, 2] = 50.0
+    g.depth[objects.ravel() == 1] = 50.0
+    c = np.arange(rows * cols) % cols
+    field = np.where(c <= 10, 40.0 - 7.0 * (c - 8), np.where(c == 11, 14.0, 12.0)).astype(float)
+    field = np.where(c < 8, 40.0, field)
+    field[objects.ravel() == 1] = 80.0
+    values, _, _ = _run(g, rows, field)
+    assert np.allclose(values, field, rtol=1e-12)
+
+
+def test_creases_use_each_pixels_own_normal():
+    """Faceted terrain (normals 8 deg apart, within the strict rule): the ratio to the open sky
+    is what is interpolated, so a constant ratio gives each pixel its own normal's value."""
+    rows, cols = 33, 33
+    tilt = np.radians(np.where(np.arange(cols) % 4 < 2, 2.0, -6.0))
+    normals = np.zeros((rows, cols, 3))
+    normals[..., 0] = np.sin(tilt)[None]
+    normals[..., 2] = np.cos(tilt)[None]
+    g = _plane_image(rows, cols, normals=normals)
+    open_values = 100.0 * (1.0 + normals.reshape(-1, 3)[:, 0:1].repeat(3, axis=1))  # a stand-in for eq. 1 unoccluded
+
+    def sky(points):
+        return 0.7 * open_values[points]
+
+    values, counts = adaptive_skylight(g, rows, 8, "strict", sky, open_values, np.full(3, 1.0))
+    assert np.allclose(values, 0.7 * open_values, rtol=1e-12)
+    assert counts["sky_points"] < rows * cols / 4
+
+
+def test_background_pixels_get_nothing_and_results_follow_point_order():
+    rows, cols = 20, 30
+    g = _plane_image(rows, cols)
+    hole = (np.arange(rows * cols) % cols > 10) & (np.arange(rows * cols) // cols < 6)
+    g.point[:] = -1
+    g.point[~hole] = np.random.default_rng(3).permutation((~hole).sum())  # points in another order
+    field_by_point = np.zeros((~hole).sum())
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    field_by_point[g.point[~hole]] = (30.0 + r + c)[~hole]
+    values, done, _ = _run(g, rows, field_by_point)
+    assert len(values) == (~hole).sum()
+    assert np.allclose(values, field_by_point, rtol=1e-12)
+
+
+def test_rules_are_ordered_by_accuracy():
+    assert RULES["strict"][1] < RULES["loose"][1]
 
 
 @pytest.mark.gl
-def test_sparse_points_match_dense_where_interpolated(gl):
-    cfg = {"site": {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T10:00:00+09:00"},
-           "atmosphere": {"P": 0.75},
-           "object": [{"primitive": "plane", "size": [80, 80]}, {"primitive": "box", "size": [6, 6, 8], "translate": [0, 0, 4]}]}
-    scene = build_scene(cfg, Path("/tmp/sparse.toml"))
-    cam = Camera.from_config({"position": [-30.0, -40.0, 20.0], "look_at": [0, 0, 2.0], "width": 40, "height": 30})
-    dense = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False))
-    sparse = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False, point_stride=3))
-    c = sparse.stats["counts"]
-    assert c["interpolated_points"] > 0 and c["refined_points"] > 0
-    assert np.array_equal(dense.sun_fraction[::3, ::3], sparse.sun_fraction[::3, ::3])  # anchors exact
-    lit = dense.E_sky + dense.E_sun
-    rel = np.abs(sparse.E_sky + sparse.E_sun - lit) / np.maximum(lit, 1e-9)
-    assert rel.max() < 0.05  # refined pixels are exact; interpolated ones lie within the 5% rule
-    penumbra = (dense.sun_fraction > 0) & (dense.sun_fraction < 1)
-    assert np.array_equal(sparse.sun_fraction[penumbra], dense.sun_fraction[penumbra])  # shadow edges refined
-
-
-def test_loose_rule_allows_other_objects_and_creases_but_not_shadow_edges():
-    ok = np.ones(4, bool)
-    same = np.array([False, True, True, True])
-    ncos = np.ones((4, 4))
-    ncos[1, 0] = np.cos(np.radians(20))
-    ncos[2, 0] = np.cos(np.radians(40))
-    frac = np.array([[1, 1, 1, 1], [0, 0, 0, 0], [1, 1, 1, 1], [1, 1, 0.3, 1]], float)
-    tot = np.array([[100, 110, 115, 100], [10, 10, 11, 10], [100] * 4, [100] * 4], float)
-    assert refinement_mask(ok, same, ncos, frac, tot, "loose").tolist() == [True, True, False, False]
-    assert refinement_mask(ok, same, ncos, frac, tot, "strict").tolist() == [False, False, False, False]
-
-
-@pytest.mark.gl
-def test_interpolated_pixels_take_the_sun_with_their_own_normal(gl):
-    """A pitched roof's crease inside a cell: the loose rule interpolates across it, and the
-    sun's term of every interpolated pixel is the exact beam on that pixel's own face."""
+def test_adaptive_render_against_every_pixel(gl):
+    """A building on the ground: the sun is computed at every pixel (bit for bit the dense
+    render's), and the skylight is within the rule's tolerance, with fewer skylight points."""
     cfg = {"site": {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T10:00:00+09:00"},
            "atmosphere": {"P": 0.75},
            "object": [{"primitive": "plane", "size": [80, 80]}, {"primitive": "box", "size": [6, 6, 8], "translate": [0, 0, 4]},
                       {"primitive": "box", "size": [6, 6, 8], "translate": [0, 0, 10], "rotate_deg": [20, 0, 0]}]}
-    scene = build_scene(cfg, Path("/tmp/sparse_loose.toml"))
-    cam = Camera.from_config({"position": [-30.0, -40.0, 20.0], "look_at": [0, 0, 2.0], "width": 40, "height": 30})
+    scene = build_scene(cfg, Path("/tmp/adaptive.toml"))
+    cam = Camera.from_config({"position": [-30.0, -40.0, 20.0], "look_at": [0, 0, 2.0], "width": 64, "height": 48})
     dense = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False))
-    loose = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False, point_stride=2, interpolation="loose"))
-    assert loose.stats["counts"]["interpolated_points"] > dense.E_sky.size // 8
-    same_fraction = loose.sun_fraction == dense.sun_fraction
-    assert same_fraction.mean() > 0.95
-    assert np.allclose(loose.E_sun[same_fraction], dense.E_sun[same_fraction], rtol=1e-9, atol=1e-9)
+    adaptive = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False, point_stride=8))
+    c = adaptive.stats["counts"]
+    assert 0 < c["sky_points"] < 0.6 * c["points"]
+    assert np.array_equal(adaptive.sun_fraction, dense.sun_fraction)
+    assert np.array_equal(adaptive.E_sun, dense.E_sun)
+    seen = dense.E_sky > 0
+    rel = np.abs(adaptive.E_sky - dense.E_sky)[seen] / dense.E_sky[seen]
+    assert np.sqrt(np.mean(rel ** 2)) < 0.01 and rel.max() < 0.2
