@@ -23,7 +23,9 @@ class RenderOptions:
     draft preset's 32 draws many more nodes as their boxes: faster, darker skylight).
     point_stride, interpolation: adaptive calculation points (`render.interpolation`): the
     coarsest cell side in pixels (1 = every visible pixel is a calculation point, as in the
-    paper and Table 1) and the refinement rule, `strict` or `loose`.
+    paper and Table 1) and the refinement rule, `strict` or `loose`. This dataclass's default
+    is one point per pixel; scene files, `options_from_config` and the command line default to
+    DEFAULT_POINT_STRIDE.
     cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
     near_first: near-first coverage culling in the skylight passes (ours, not the paper's; exact:
     `occlusion.DrawRanges`); near_distance: metres from a point beyond which candidates wait for
