@@ -39,13 +39,21 @@ def sky_specular(box, visible, normals, mirror, shininess, chunk=1024):
 
 
 def open_sky_specular(box, normals, mirror, shininess, chunk=4096):
-    """`sky_specular` with nothing occluded (every H_i = 1), (p, 3) W m^-2 sr^-1 before ks."""
+    """`sky_specular` with nothing occluded (every H_i = 1), (p, 3) W m^-2 sr^-1 before ks.
+    The cosine weights depend on the normal alone: points that share one (a flat face) take
+    them once, as a matrix product with their lobes."""
+    normals = np.asarray(normals, float)
     out = np.empty((len(normals), 3))
-    for s in range(0, len(normals), chunk):
-        sl = slice(s, s + chunk)
-        cosw = np.maximum(np.einsum("pk,eck->pec", normals[sl], box.G), 0.0)
-        lobe = phong_lobe(mirror[sl] @ box.direction.T, shininess[sl, None])
-        out[sl] = np.einsum("pe,pec->pc", lobe, cosw)
+    distinct, which = np.unique(normals, axis=0, return_inverse=True)
+    which = which.ravel()
+    order = np.argsort(which, kind="stable")
+    bounds = np.searchsorted(which[order], np.arange(len(distinct) + 1))
+    for u in range(len(distinct)):
+        members = order[bounds[u]:bounds[u + 1]]
+        cosw = np.maximum(np.einsum("k,eck->ec", distinct[u], box.G), 0.0)  # (e, 3)
+        for s in range(0, len(members), chunk):
+            part = members[s:s + chunk]
+            out[part] = phong_lobe(mirror[part] @ box.direction.T, shininess[part, None]) @ cosw
     return out
 
 

@@ -162,3 +162,30 @@ def test_pure_rayleigh_sky_is_finite_and_in_earth_shadow_dark():
         assert np.all(np.isfinite(rad)) and np.all(np.isfinite(sky.direct_normal()))
         if alt <= -40:
             assert rad.max() == 0.0 and sky.direct_normal().max() == 0.0
+
+
+def test_open_sky_irradiance_of_a_uniform_sky():
+    """Eq. 1 with nothing occluded (`open_sky_irradiance`, the denominators of the adaptive
+    points): a uniform sky of radiance L gives pi L on a horizontal surface and pi L / 2 on a
+    vertical one (half the dome, the ground below the horizon excluded), and the same numbers as
+    eq. 1 with every H_i = 1."""
+    from lumiscape.box.illuminance import open_sky_irradiance, sky_irradiance
+    from lumiscape.render.shading import open_sky_specular, sky_specular
+
+    sun = SunPosition(40.0, 180.0)
+    box = build_box(BoxSettings(), sun, make_sky_model({"model": "uniform", "zenith_radiance": 2.0}, sun).radiance)
+    normals = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.6, 0.0, 0.8]])
+    got = open_sky_irradiance(box, normals).sum(axis=1)
+    assert got[0] == pytest.approx(2.0 * np.pi, rel=1e-9)
+    assert got[1:3] == pytest.approx([np.pi, np.pi], rel=0.01)  # (elements cut by the plane: 0.5% low)
+    rng = np.random.default_rng(5)
+    many = rng.normal(size=(500, 3))
+    many /= np.linalg.norm(many, axis=1, keepdims=True)
+    many[:200] = normals[rng.integers(0, 4, 200)]  # shared normals take the grouped path
+    ones = np.ones((len(many), len(box.C)))
+    assert np.allclose(open_sky_irradiance(box, many), sky_irradiance(box, ones, many), rtol=1e-12, atol=1e-12)
+    mirror = rng.normal(size=(500, 3))
+    mirror /= np.linalg.norm(mirror, axis=1, keepdims=True)
+    shininess = rng.choice([10.0, 80.0, 400.0], 500)
+    assert np.allclose(open_sky_specular(box, many, mirror, shininess), sky_specular(box, ones, many, mirror, shininess),
+                       rtol=1e-10, atol=1e-12)
