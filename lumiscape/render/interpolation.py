@@ -1,26 +1,33 @@
 """Adaptive calculation points: skylight computed where the image needs it, interpolated
 elsewhere, the sun at every pixel (issue: cost that follows the image's detail).
 
-With ``render.point_stride = s`` (a power of two; 1 = every visible pixel is a calculation
-point, as in the paper) the image is covered by cells of s x s pixels whose corners are
-calculation points, and each cell is refined, as a quadtree, until its skylight can be
-interpolated:
+With ``render.point_stride = s`` (any side from 1 to 32 pixels; 1 = every visible pixel is a
+calculation point, as in the paper) the image is covered by cells of s x s pixels whose corners
+are calculation points, and each cell is refined, as a quadtree, until its skylight can be
+interpolated. What is compared and interpolated is each point's ratio to the sky irradiance its
+own normal would receive with nothing occluded (eq. 1 with every H_i = 1), per channel:
 
 1. Geometry first, from the G-buffer alone (no occlusion work): a cell is split while any of
-   its pixels (corners and edges included) is background, lies on another scene object than its
+   its pixels (corners and sides included) is background, lies on another scene object than its
    first corner, has a normal more than the rule's angle from that corner's, or lies off that
-   corner's tangent plane by more than PLANE_TOLERANCE of the cell's width in metres. So no cell
-   spans an object edge, a crease or a step.
-2. Then the light: the corners of the geometrically uniform cells are computed (skylight passes,
-   eq. 1), and a cell is split again while its corners' sky irradiance (the sum over channels)
-   spreads by more than the rule's tolerance of the largest of them (and of FLOOR_SHARE of the
-   unoccluded horizontal sky irradiance, so that deep shade is not refined for noise-sized
-   differences), until it passes or is one pixel across. Each level's new corners are computed in
-   one call.
+   corner's tangent plane by more than (sin(angle) + PLANE_TOLERANCE) of the distance between the
+   cell's first and last corners. Cells still mixed at EDGE_CELL_SIDE pixel steps across are edge
+   cells. Contact pixels (`PixelGeometry.edges`) are computed.
+2. Then the light: the corners of the uniform cells are computed (skylight passes, eq. 1). A
+   cell whose corners agree, channel by channel, within the rule's tolerance of the largest (or
+   of FLOOR_SHARE of the unoccluded horizontal sky irradiance, so that deep shade is not refined
+   for noise-sized differences) is interpolated. Otherwise it is split, and its children's new
+   corners (the probes) are computed: where they all lie on the parent's bilinear surface within
+   the tolerance, the children are interpolated (a steady gradient passes at any size), else each
+   child goes on, down to one pixel step. A cell next to a guarded border must agree at its
+   corners, not only at its probes. Each level's new points are computed in one call.
+3. Edge cells: a pixel takes the corners on its own surface, at least two that agree; on a
+   guarded border only corners on both sides of it along each axis it is strictly inside
+   (interpolation, never extrapolation); any other pixel is computed.
 
-Interior pixels of a passing cell get the corners' sky irradiance (and sky specular term)
-bilinearly; its value lies within the corners' range, which the tolerance bounds. Cells of one
-pixel across have no interior: every pixel along object edges is computed.
+An interpolated ratio lies on a bilinear surface through computed points that agree with each
+other, or with the probes between them, within the tolerance: where the skylight is as smooth as
+those samples show, its error is at most the tolerance of the local value.
 
 The sun is never interpolated: every visible pixel gets its own sun term, from a layer-3 pass
 or from the candidate culling's proof that nothing can touch its sun disc or that the disc is
@@ -96,8 +103,8 @@ class Cells:
                 r0, r1 = (self.r0, rm) if top else (rm, self.r1)
                 c0, c1 = (self.c0, cm) if left else (cm, self.c1)
                 # a side that was not halved gives one child, not two of which one is empty
-                real = (r1 > r0) | top & (self.r1 == self.r0)
-                real &= (c1 > c0) | left & (self.c1 == self.c0)
+                real = (r1 > r0) | (top & (self.r1 == self.r0))
+                real &= (c1 > c0) | (left & (self.c1 == self.c0))
                 if not top:
                     real &= rm < self.r1
                 if not left:
@@ -227,9 +234,9 @@ class PixelGeometry:
         n_pix, cols = len(self.point), self.cols
         contact, guarded = np.zeros(n_pix, bool), np.zeros(n_pix, bool)
         seen = self.point >= 0
-        for off in (1, cols):
-            a = np.arange(n_pix - off)
-            if off == 1:
+        for off, along_row in ((1, True), (cols, False)):
+            a = np.arange(max(n_pix - off, 0))
+            if along_row:
                 a = a[(a + 1) % cols != 0]
             b = a + off
             a, b = a[seen[a] & seen[b]], b[seen[a] & seen[b]]
@@ -392,7 +399,8 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         ratio[pix[usable]] = np.einsum("nc,ncq->nq", w, ratio[cidx[usable]])
         filled[pix[usable]] = True
         pending.append(pix[~usable])
-    compute(np.concatenate(pending) if pending else np.zeros(0, np.int64), "at_edges")
+    pending = np.concatenate(pending) if pending else np.zeros(0, np.int64)
+    compute(pending[~filled[pending]], "at_edges")  # (a pixel on two cells' side may pass in one)
     visible = np.nonzero(geometry.point >= 0)[0]
     visible = visible[np.argsort(geometry.point[visible])]
     missing = ~(known[visible] | filled[visible])

@@ -55,6 +55,7 @@ def _run(geometry, rows, field, stride=8, rule="strict"):
     computed = []
 
     def sky(points):
+        assert np.min(points, initial=0) >= 0, "a background pixel reached the passes"
         computed.append(np.asarray(points))
         return np.repeat(field[points][:, None], 3, axis=1) * open_values[points] / 100.0
 
@@ -78,7 +79,7 @@ def test_a_linear_field_is_interpolated_exactly_from_few_points():
     assert counts["sky_points"] == len(done) and counts["interpolated_points"] == rows * cols - len(done)
 
 
-def test_a_narrow_dip_is_refined_and_every_pixel_stays_within_the_tolerance_of_smooth_corners():
+def test_a_kinked_dip_is_refined_densely_and_sparse_elsewhere():
     rows, cols = 64, 64
     g = _plane_image(rows, cols)
     r, c = np.divmod(np.arange(rows * cols), cols)
@@ -204,13 +205,26 @@ def test_background_pixels_get_nothing_and_results_follow_point_order():
 
 
 def test_rules_are_ordered_by_accuracy():
-    assert RULES["strict"][1] < RULES["loose"][1]
+    assert RULES["strict"][0] < RULES["loose"][0] and RULES["strict"][1] < RULES["loose"][1]
+
+
+def test_edges_of_a_one_column_image():
+    """A step that touches and rises (a wall's foot) in a 1-column image is a contact, as in
+    its 1-row transpose."""
+    for rows, cols in ((10, 1), (1, 10)):
+        g = _plane_image(rows, cols)
+        step = np.arange(rows * cols) >= 5
+        g.obj[step] = 1
+        g.position[step, 2] = 0.5
+        contact, _ = g.edges(RULES["strict"][0])
+        assert contact[4], (rows, cols)
 
 
 @pytest.mark.gl
 def test_adaptive_render_against_every_pixel(gl):
     """A building on the ground: the sun is computed at every pixel (bit for bit the dense
-    render's), and the skylight is within the rule's tolerance, with fewer skylight points."""
+    render's), and the skylight is within 1% RMS of every pixel computed (no pixel off by a
+    fifth), with fewer skylight points."""
     cfg = {"site": {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T10:00:00+09:00"},
            "atmosphere": {"P": 0.75},
            "object": [{"primitive": "plane", "size": [80, 80]}, {"primitive": "box", "size": [6, 6, 8], "translate": [0, 0, 4]},
