@@ -399,8 +399,10 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         ratio[pix[usable]] = np.einsum("nc,ncq->nq", w, ratio[cidx[usable]])
         filled[pix[usable]] = True
         pending.append(pix[~usable])
-    pending = np.concatenate(pending) if pending else np.zeros(0, np.int64)
-    compute(pending[~filled[pending]], "at_edges")  # (a pixel on two cells' side may pass in one)
+    # (a pixel on the side of two edge cells is computed if either cannot interpolate it: the
+    # cautious answer wins, whatever the order of the cells; measured, letting the other cell's
+    # interpolation stand saves 4% of the points and costs a quarter more error)
+    compute(np.concatenate(pending) if pending else np.zeros(0, np.int64), "at_edges")
     visible = np.nonzero(geometry.point >= 0)[0]
     visible = visible[np.argsort(geometry.point[visible])]
     missing = ~(known[visible] | filled[visible])
