@@ -274,12 +274,13 @@ def geometric_leaves(geometry: PixelGeometry, cells: Cells, angle_deg, edge_side
 
 
 def bilinear_weights(cells: Cells, dr, dc) -> np.ndarray:
-    """(m, k, 4) weights of the corners (`Cells.corners` order) at offsets (dr, dc) (k,) of
-    cells (m) of one size."""
+    """(m, k, 4) weights of the corners (`Cells.corners` order) of cells (m) at row and column
+    offsets dr, dc from their first corner ((k,) or (m, k)); a side of no width weighs its
+    corners' first."""
     h = (cells.r1 - cells.r0).astype(float)[:, None]
     w = (cells.c1 - cells.c0).astype(float)[:, None]
-    ty = np.where(h > 0, dr[None] / np.maximum(h, 1), 0.0)
-    tx = np.where(w > 0, dc[None] / np.maximum(w, 1), 0.0)
+    ty = np.where(h > 0, dr / np.maximum(h, 1), 0.0)
+    tx = np.where(w > 0, dc / np.maximum(w, 1), 0.0)
     return np.stack([(1 - ty) * (1 - tx), (1 - ty) * tx, ty * (1 - tx), ty * tx], axis=-1)
 
 
@@ -354,15 +355,13 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         children, parent = rest.split(with_parent=True)
         child_corner = children.corners(cols)
         compute(child_corner.ravel(), "refined")
-        dr = child_corner // cols - rest.r0[parent][:, None]
-        dc = child_corner % cols - rest.c0[parent][:, None]
-        h = (rest.r1 - rest.r0)[parent][:, None].astype(float)
-        w = (rest.c1 - rest.c0)[parent][:, None].astype(float)
-        ty, tx = dr / np.maximum(h, 1), dc / np.maximum(w, 1)
-        weights = np.stack([(1 - ty) * (1 - tx), (1 - ty) * tx, ty * (1 - tx), ty * tx], axis=-1)  # (m, 4, 4)
-        predicted = np.einsum("mkc,mcq->mkq", weights, ratio[rest.corners(cols)][parent])
+        # each child's corners on its parent's bilinear surface (m children, 4 corners each)
+        weights = bilinear_weights(rest.take(parent), child_corner // cols - rest.r0[parent][:, None],
+                                   child_corner % cols - rest.c0[parent][:, None])
+        parent_corner = rest.corners(cols)[parent]
+        predicted = np.einsum("mkc,mcq->mkq", weights, ratio[parent_corner])
         actual = ratio[child_corner]
-        child_scale = open_values[geometry.point[rest.corners(cols)[:, 0]]][parent][:, None, :]
+        child_scale = open_values[geometry.point[parent_corner[:, 0]]][:, None, :]
         deviation = (np.abs(predicted - actual) * child_scale)[..., :DECISIVE]
         on_surface = np.all(deviation <= tolerance * np.maximum((np.abs(actual) * child_scale)[..., :DECISIVE],
                                                                 floor[:DECISIVE]), axis=(1, 2))
@@ -385,10 +384,8 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         # a guarded pixel lies between its corners, never beyond them: strictly inside the cell
         # along an axis it needs a corner of its surface on each side (a surface's edge may
         # darken toward a wall that no pixel shows, and one side cannot tell)
-        h = (edges.r1 - edges.r0)[sel][:, None] + np.zeros(flat.shape, np.int64)
-        w_ = (edges.c1 - edges.c0)[sel][:, None] + np.zeros(flat.shape, np.int64)
-        inner_r = ((dr[None] > 0) & (dr[None] < h))[todo]
-        inner_c = ((dc[None] > 0) & (dc[None] < w_))[todo]
+        inner_r = ((dr[None] > 0) & (dr[None] < (edges.r1 - edges.r0)[sel][:, None]))[todo]
+        inner_c = ((dc[None] > 0) & (dc[None] < (edges.c1 - edges.c0)[sel][:, None]))[todo]
         spans = (~inner_r | ((same[:, 0] | same[:, 1]) & (same[:, 2] | same[:, 3])))
         spans &= (~inner_c | ((same[:, 0] | same[:, 2]) & (same[:, 1] | same[:, 3])))
         spans |= ~guarded[pix]
@@ -403,12 +400,10 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     # cautious answer wins, whatever the order of the cells; measured, letting the other cell's
     # interpolation stand saves 4% of the points and costs a quarter more error)
     compute(np.concatenate(pending) if pending else np.zeros(0, np.int64), "at_edges")
+    # (every visible pixel lies in a cell: a corner, interpolated, or computed above)
     visible = np.nonzero(geometry.point >= 0)[0]
     visible = visible[np.argsort(geometry.point[visible])]
-    missing = ~(known[visible] | filled[visible])
-    if missing.any():  # visible pixels of edge cells whose corners are all background
-        compute(visible[missing], "at_edges")
-    counts["interpolated_points"] = int(filled[visible].sum() - (known & filled)[visible].sum())
+    counts["interpolated_points"] = int((filled & ~known)[visible].sum())
     return ratio[visible] * open_values, counts
 
 

@@ -168,14 +168,19 @@ class OcclusionRenderer:
         if self.triangle_cull:
             self._init_triangle_cull(proj)
 
-    def _make_vao(self, target):
-        """`target`'s vertex array over the static index pool (its own instance records)."""
-        if target.vao is not None:
-            target.vao.release()
-        target.vao = self.ctx.vertex_array(
+    def _vertex_array(self, target, index_buffer):
+        """A vertex array of the scene's vertices and `target`'s instance records over
+        `index_buffer`."""
+        return self.ctx.vertex_array(
             self.prog, [(self.vbo, "4f", "in_position"),
                         (target.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
-            index_buffer=self.ibo, index_element_size=4)
+            index_buffer=index_buffer, index_element_size=4)
+
+    def _make_vao(self, target):
+        """`target`'s vertex array over the static index pool."""
+        if target.vao is not None:
+            target.vao.release()
+        target.vao = self._vertex_array(target, self.ibo)
 
     def _init_triangle_cull(self, projections):
         """Shaders, uniforms and buffers of triangle culling; the index pool's block boxes."""
@@ -245,10 +250,7 @@ class OcclusionRenderer:
         """`target`'s vertex array over the culling pass's output index list."""
         if target.cull_vao is not None:
             target.cull_vao.release()
-        target.cull_vao = self.ctx.vertex_array(
-            self.prog, [(self.vbo, "4f", "in_position"),
-                        (target.instance, "4f 4f 4f/i", "in_eye", "in_tile", "in_normal")],
-            index_buffer=self.cull_kept, index_element_size=4)
+        target.cull_vao = self._vertex_array(target, self.cull_kept)
 
     def _make_cull_vaos(self):
         for target in self._targets:
