@@ -474,9 +474,8 @@ def cmd_study(args):
     if cache.exists() and not cache.is_dir():
         raise InputError(f"--cache {cache}: exists and is not a folder")
     study = Study(scene, box, options, points, normals, window, gl_backend=args.gl, cache_dir=cache)
-    if args.no_resume and cache.is_dir():
-        for f in cache.glob(f"{study.fingerprint}_*.npz"):
-            f.unlink()
+    if args.no_resume:
+        study.clear_cache()
     try:
         result = study.run(workers=args.workers, scheduler=args.scheduler, retries=args.retries, quiet=args.quiet)
     except StudyFailed as exc:

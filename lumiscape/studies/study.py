@@ -254,57 +254,31 @@ class StudyResult:
                  self.H_total, self.sky_factor])
 
 
-class Study:
-    """A study of one scene over receivers and a time window.
+class TaskRunner:
+    """Runs a study's independent tasks, each ``fn(scene, setup, *args) -> dict of arrays``,
+    in this process or on Dask (the scene and setup sent to the workers once), with retries,
+    and saves each finished task at once in the cache folder under the study's fingerprint,
+    so that an interrupted study resumes. Subclasses give `tasks`, `task_call(task) ->
+    (fn, args)`, `_step_key(task)` (a file-name part), `_label(task)`, `_fingerprint()` and
+    `_combine(results, stats)`; they set `scene`, `setup`, `cache_dir` and `n_points`."""
 
-    scene: a loaded `scene.Scene`; box_settings, options: from `render.options.options_from_config`;
-    points, normals: (n, 3) world metres and unit vectors; window: a `StudyWindow`.
-    cache_dir: folder for finished steps (None: no cache, no resume).
-    """
-
-    def __init__(self, scene, box_settings, options, points, normals, window: StudyWindow, gl_backend=None,
-                 cache_dir=None, sky_factor=True):
-        self.scene = scene
-        self.setup = StepSetup(box_settings, options, np.asarray(points, float), np.asarray(normals, float),
-                               gl_backend)
-        self.window = window
-        self.cache_dir = None if cache_dir is None else Path(cache_dir)
-        self.want_sky_factor = sky_factor
-        self.fingerprint = self._fingerprint()
-
-    def _fingerprint(self) -> str:
-        """A hash of everything but the time that decides a step's numbers."""
-        h = hashlib.sha256()
-        s = self.scene
-        for arr in (s.vertices, s.triangles, s.triangle_object, self.setup.points, self.setup.normals):
-            h.update(np.ascontiguousarray(arr).tobytes())
-        config = {k: v for k, v in s.config.items() if k != "camera"}
-        site = {k: v for k, v in config.get("site", {}).items() if k != "time"}  # the step gives the time
-        config = {**config, "site": site}
-        h.update(json.dumps(config, sort_keys=True, default=str).encode())
-        h.update(repr((self.setup.box_settings, self.setup.options)).encode())
-        return h.hexdigest()[:16]
+    scene = setup = cache_dir = None
+    fingerprint = ""
 
     # ------------------------------------------------------------------ cache
-    def _step_key(self, index):
-        if index == SKY_FACTOR_STEP:
-            return SKY_FACTOR_STEP
-        return self.window.times[index].astimezone(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S.%fZ")
+    def _cache_file(self, task):
+        return self.cache_dir / f"{self.fingerprint}_{self._step_key(task)}.npz"
 
-    def _cache_file(self, index):
-        return self.cache_dir / f"{self.fingerprint}_{self._step_key(index)}.npz"
-
-    def _load_cached(self, index):
+    def _load_cached(self, task):
         if self.cache_dir is None:
             return None
-        path = self._cache_file(index)
+        path = self._cache_file(task)
         if not path.exists():
             return None
         try:
             with np.load(path) as data:
                 out = {k: data[k] for k in data.files}
-            n = len(self.setup.points)
-            damaged = any(v.ndim == 1 and len(v) != n for v in out.values())
+            damaged = not self._valid_cached(task, out)
         except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
             damaged = True  # truncated, garbage or not an archive of ours
         if damaged:
@@ -312,33 +286,36 @@ class Study:
             return None
         return out
 
-    def _save(self, index, values):
+    def _valid_cached(self, task, values) -> bool:
+        """A cached task's arrays have the shapes this study expects (per-point arrays (n,))."""
+        return not any(v.ndim == 1 and len(v) != self.n_points for v in values.values())
+
+    def _save(self, task, values):
         if self.cache_dir is None:
             return
         self.cache_dir.mkdir(parents=True, exist_ok=True)
-        path = self._cache_file(index)
+        path = self._cache_file(task)
         tmp = path.with_name(path.name + ".tmp.npz")
         np.savez(tmp, **values)
         os.replace(tmp, path)
 
-    # ------------------------------------------------------------------ run
-    def tasks(self):
-        """Task ids: step indices, then the sky factor."""
-        ids = list(range(len(self.window.times)))
-        return ids + ([SKY_FACTOR_STEP] if self.want_sky_factor else [])
+    def clear_cache(self):
+        """Remove this study's cached tasks (``--no-resume``)."""
+        if self.cache_dir is not None and self.cache_dir.is_dir():
+            for f in self.cache_dir.glob(f"{self.fingerprint}_*.npz"):
+                f.unlink()
 
-    def run(self, client=None, workers=None, scheduler=None, retries=2, quiet=True, step_function=None) -> StudyResult:
-        """Run the missing steps and combine all of them.
+    # ------------------------------------------------------------------ run
+    def run(self, client=None, workers=None, scheduler=None, retries=2, quiet=True):
+        """Run the missing tasks and combine all of them.
 
         client: a `distributed.Client` to use; else `scheduler` (an address) to connect to;
         else a `LocalCluster` of `workers` processes (default: one per core); ``workers=0``
-        runs every step in this process without Dask. step_function: replaces
-        `compute_step` (tests inject failures with it).
+        runs every task in this process without Dask.
         """
         from lumiscape.render.timings import Progress
 
         t0 = _time.perf_counter()
-        step_function = step_function or compute_step
         results, missing = {}, []
         for task in self.tasks():
             cached = self._load_cached(task)
@@ -346,15 +323,15 @@ class Study:
                 missing.append(task)
             else:
                 results[task] = cached
-        bar = Progress(len(missing), "study steps", quiet)
-        stats = {"steps": len(self.window.times), "reused": len(results), "computed": 0, "retried": [],
+        bar = Progress(len(missing), self.progress_label, quiet)
+        stats = {"tasks": len(self.tasks()), "reused": len(results), "computed": 0, "retried": [],
                  "failed": [], "fingerprint": self.fingerprint}
         if missing:
             if workers == 0 and client is None and scheduler is None:
                 stats["executor"] = "in-process"
-                self._run_serial(missing, results, stats, bar, retries, step_function)
+                self._run_serial(missing, results, stats, bar, retries)
             else:
-                self._run_dask(missing, results, stats, bar, retries, step_function, client, workers, scheduler)
+                self._run_dask(missing, results, stats, bar, retries, client, workers, scheduler)
         if stats["failed"]:
             first = stats["failed"][0]
             raise StudyFailed(f"{len(stats['failed'])} of {len(self.tasks())} study steps failed after {retries} "
@@ -364,8 +341,7 @@ class Study:
         stats["seconds"] = _time.perf_counter() - t0
         return self._combine(results, stats)
 
-    def _label(self, task):
-        return SKY_FACTOR_STEP if task == SKY_FACTOR_STEP else self.window.times[task].isoformat()
+    progress_label = "study steps"
 
     def _finish(self, task, values, results, stats, bar):
         values = {k: np.asarray(v) for k, v in values.items()}
@@ -374,12 +350,12 @@ class Study:
         stats["computed"] += 1
         bar(1)
 
-    def _run_serial(self, missing, results, stats, bar, retries, step_function):
+    def _run_serial(self, missing, results, stats, bar, retries):
         for task in missing:
+            fn, args = self.task_call(task)
             for attempt in range(retries + 1):
                 try:
-                    values = (compute_sky_factor(self.scene, self.setup) if task == SKY_FACTOR_STEP
-                              else step_function(self.scene, self.setup, self.window.times[task]))
+                    values = fn(self.scene, self.setup, *args)
                 except InputError:
                     raise
                 except Exception as exc:  # noqa: BLE001 - reported, then retried or named
@@ -396,7 +372,7 @@ class Study:
         else:
             stats["failed"].append(record)
 
-    def _run_dask(self, missing, results, stats, bar, retries, step_function, client, workers, scheduler):
+    def _run_dask(self, missing, results, stats, bar, retries, client, workers, scheduler):
         from distributed import as_completed
 
         own = client is None
@@ -409,10 +385,8 @@ class Study:
             pending = {}  # future key -> (task, attempt)
 
             def submit(task, attempt):
-                if task == SKY_FACTOR_STEP:
-                    fut = client.submit(compute_sky_factor, scene_f, setup_f, pure=False)
-                else:
-                    fut = client.submit(step_function, scene_f, setup_f, self.window.times[task], pure=False)
+                fn, args = self.task_call(task)
+                fut = client.submit(fn, scene_f, setup_f, *args, pure=False)
                 pending[fut.key] = (task, attempt)
                 return fut
 
@@ -435,6 +409,66 @@ class Study:
                 if cluster is not None:
                     cluster.close()
 
+
+class Study(TaskRunner):
+    """A study of one scene over receivers and a time window.
+
+    scene: a loaded `scene.Scene`; box_settings, options: from `render.options.options_from_config`;
+    points, normals: (n, 3) world metres and unit vectors; window: a `StudyWindow`.
+    cache_dir: folder for finished steps (None: no cache, no resume).
+    """
+
+    def __init__(self, scene, box_settings, options, points, normals, window: StudyWindow, gl_backend=None,
+                 cache_dir=None, sky_factor=True):
+        self.scene = scene
+        self.setup = StepSetup(box_settings, options, np.asarray(points, float), np.asarray(normals, float),
+                               gl_backend)
+        self.window = window
+        self.cache_dir = None if cache_dir is None else Path(cache_dir)
+        self.want_sky_factor = sky_factor
+        self.fingerprint = self._fingerprint()
+
+    @property
+    def n_points(self) -> int:
+        return len(self.setup.points)
+
+    def _fingerprint(self) -> str:
+        """A hash of everything but the time that decides a step's numbers."""
+        h = hashlib.sha256()
+        s = self.scene
+        for arr in (s.vertices, s.triangles, s.triangle_object, self.setup.points, self.setup.normals):
+            h.update(np.ascontiguousarray(arr).tobytes())
+        config = {k: v for k, v in s.config.items() if k != "camera"}
+        site = {k: v for k, v in config.get("site", {}).items() if k != "time"}  # the step gives the time
+        config = {**config, "site": site}
+        h.update(json.dumps(config, sort_keys=True, default=str).encode())
+        h.update(repr((self.setup.box_settings, self.setup.options)).encode())
+        return h.hexdigest()[:16]
+
+    def _step_key(self, index):
+        if index == SKY_FACTOR_STEP:
+            return SKY_FACTOR_STEP
+        return self.window.times[index].astimezone(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S.%fZ")
+
+    # ------------------------------------------------------------------ run
+    def tasks(self):
+        """Task ids: step indices, then the sky factor."""
+        ids = list(range(len(self.window.times)))
+        return ids + ([SKY_FACTOR_STEP] if self.want_sky_factor else [])
+
+    def run(self, client=None, workers=None, scheduler=None, retries=2, quiet=True, step_function=None) -> StudyResult:
+        """`TaskRunner.run`; step_function replaces `compute_step` (tests inject failures with it)."""
+        self.step_function = step_function or compute_step
+        return super().run(client, workers, scheduler, retries, quiet)
+
+    def task_call(self, task):
+        if task == SKY_FACTOR_STEP:
+            return compute_sky_factor, ()
+        return getattr(self, "step_function", compute_step), (self.window.times[task],)
+
+    def _label(self, task):
+        return SKY_FACTOR_STEP if task == SKY_FACTOR_STEP else self.window.times[task].isoformat()
+
     def _combine(self, results, stats) -> StudyResult:
         steps = range(len(self.window.times))
         w = self.window.weights_h
@@ -445,6 +479,7 @@ class Study:
         wu = (w * up)[:, None]
         sky_factor = results[SKY_FACTOR_STEP]["sky_factor"] if self.want_sky_factor else np.full(len(self.setup.points), np.nan)
         stats["step_seconds"] = float(sum(float(results[k]["seconds"]) for k in results))
+        stats["steps"] = len(self.window.times)
         return StudyResult(self.setup.points, self.setup.normals, self.window.times, w,
                            sun_hours=(wu * fraction).sum(0), shade_hours=(wu * (1.0 - fraction)).sum(0),
                            H_direct=(w[:, None] * E_sun).sum(0), H_sky=(w[:, None] * E_sky).sum(0),
