@@ -58,15 +58,28 @@ def open_sky_irradiance(box, normals, chunk=65536) -> np.ndarray:
     return out
 
 
-def sun_visible_fraction(box, sun_visible) -> np.ndarray:
+def sun_samples_ahead(box, normals) -> np.ndarray:
+    """(p, k) bool: the layer-3 samples of the disc that can light a surface of each unit
+    normal: in front of its plane and above the horizon (the passes discard what lies behind
+    the plane, and the ground hides the rest), so that a disc that the surface's plane or
+    the horizon cuts counts only its part that shines on it."""
+    d = box.sun_sample_direction
+    return (np.asarray(normals, float) @ d.T > 0.0) & (d[:, 2] > 0.0)[None, :]
+
+
+def sun_visible_fraction(box, sun_visible, normals=None) -> np.ndarray:
     """Visible fraction of the sun disc per channel (p, 3) from layer 3 (paper §3 (1)).
 
     sun_visible: (p, k) unoccluded share of each layer-3 element inside the disc; the
-    elements' weights (uniform, or limb-darkened per channel) sum to 1.
+    elements' weights (uniform, or limb-darkened per channel) sum to 1. normals (p, 3): the
+    surfaces' unit normals; samples behind a surface's plane or below the horizon count as
+    hidden (`sun_samples_ahead`).
     """
     # an explicit sum, not a matrix product: BLAS may round a row differently depending on
     # how many rows share the call, and a point must not depend on its batch
     s = np.asarray(sun_visible, dtype=np.float64)
+    if normals is not None:
+        s = s * sun_samples_ahead(box, normals)
     share = np.clip((s[:, :, None] * box.sun_weight[None]).sum(axis=1), 0.0, 1.0)
     if s.shape[1]:  # a wholly visible (hidden) disc is exactly 1 (0), whatever the weights' rounding
         share[s.min(axis=1) >= 1.0] = 1.0

@@ -148,7 +148,7 @@ class ReceivingBox:
       volume_index, cell_i, cell_j (int); direction (n, 3) unit centre direction;
       solid_angle (n,) sr, unclipped; C (n, 3) W/m^2; G (n, 3 channels, 3 xyz) W/m^2.
     Sun arrays (layer 3 elements inside the disc): sun_cell_i, sun_cell_j, sun_weight (k, 3),
-    each channel summing to 1.
+    each channel summing to 1; sun_sample_direction (k, 3) their centres' unit directions.
     """
 
     settings: BoxSettings
@@ -168,6 +168,7 @@ class ReceivingBox:
     sun_radius_rad: float
     info: dict = field(default_factory=dict)
     sample_direction: np.ndarray | None = None
+    sun_sample_direction: np.ndarray | None = None
 
     @property
     def sky_mask(self) -> np.ndarray:
@@ -308,6 +309,8 @@ def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
         sun_volume=len(volumes) - 1, sun_cell_i=si.astype(np.int32), sun_cell_j=sj.astype(np.int32),
         sun_weight=weight, sun_radius_rad=r_sun,
     )
+    centres = layer3.point(cx[si], cy[sj])
+    box.sun_sample_direction = centres / np.linalg.norm(centres, axis=1, keepdims=True)
     # The direction that stands for each element where a receiver plane cuts it (eq. 1): its
     # centre, or, for an element whose centre lies below the horizon (a sliver of sky), the
     # centre of the nearest element whose centre is above it.
