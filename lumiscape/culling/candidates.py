@@ -82,11 +82,13 @@ class CullingIndex:
     only the objects marked as moving (and their ancestors) after they move.
     """
 
-    def __init__(self, scene, box, options):
+    def __init__(self, scene, box, options, tree=None):
+        """tree: the scene's `SceneTree` when the caller already has one (it depends on the
+        geometry alone, so that many sun positions can share it; not with moving objects)."""
         t0 = time.perf_counter()
         self.box = box
         self.origin = scene.origin
-        self.tree = SceneTree(scene, self.origin)
+        self.tree = tree if tree is not None else SceneTree(scene, self.origin)
         spacing = options.cplane_spacing or default_cplane_spacing(scene.radius)
         self.cplanes = CPlanes(box, self.tree, spacing) if options.cplanes else None
         self.subtree_triangles = self.tree.subtree_triangles()

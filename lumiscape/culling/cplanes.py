@@ -28,9 +28,11 @@ class CPlanes:
                 n /= np.linalg.norm(n)
                 if n @ centre < 0:
                     n = -n
-                match = [i for i, m in enumerate(normals) if np.allclose(m, n, atol=1e-9)]
-                if match:
-                    planes.append(match[0])
+                # np.allclose(m, n, atol=1e-9) against every plane so far, at once
+                match = (np.nonzero(np.all(np.abs(np.asarray(normals) - n) <= 1e-9 + 1e-5 * np.abs(n), axis=1))[0]
+                         if normals else [])
+                if len(match):
+                    planes.append(int(match[0]))
                 else:
                     normals.append(n)
                     planes.append(len(normals) - 1)
