@@ -11,6 +11,9 @@ directions (0 below the horizon), and ``direct_normal() -> (3,)`` in W m^-2 per 
   L(Z) = L_z (1 + 2 cos Z) / 3; horizontal irradiance 7 pi L_z / 9.
 - ``cie-general``: CIE Standard General Sky, ISO 15469:2004 / CIE S 011/E:2003, types 1-15,
   L/L_z = phi(Z) f(chi) / (phi(0) f(Z_s)).
+- ``perez``: the Perez all-weather sky (Perez, Seals and Michalsky 1993; `perez.py`) of one
+  hour's measured irradiance: ``horizontal_irradiance`` is the diffuse horizontal irradiance
+  (DHI), ``direct_normal_Wm2`` the direct normal irradiance (DNI), which also shapes the sky.
 
 The standard skies are luminance distributions without colour: lumiscape gives them a
 neutral colour, each channel carrying one third of the broadband radiance, so that the three
@@ -136,6 +139,26 @@ class CIEGeneralSky(_StandardSky):
         return cie_general_relative_luminance(zen, chi, sun_zen, self.sky_type)
 
 
+class PerezSky(_StandardSky):
+    """The Perez all-weather sky of one hour (`perez.py`), scaled to its DHI."""
+
+    name = "perez"
+
+    def __init__(self, sun, scale_key, scale_value, direct_normal_Wm2=0.0):
+        from lumiscape.sky import perez
+
+        self._sun_model = perez.model_sun_direction(sun.altitude_deg, sun.azimuth_deg)
+        dhi = float(scale_value) if scale_key == "horizontal_irradiance" else 1.0
+        self._params = perez.perez_parameters(direct_normal_Wm2, dhi, sun.altitude_deg, sun.distance_au)
+        super().__init__(sun.direction, scale_key, scale_value, direct_normal_Wm2)
+
+    def relative(self, d):
+        from lumiscape.sky import perez
+
+        zenith = perez.relative_luminance(np.array([[0.0, 0.0, 1.0]]), self._sun_model, self._params)[0, 0]
+        return perez.relative_luminance(d, self._sun_model, self._params)[0] / zenith
+
+
 class PhysicalSky:
     """Adapter giving the single-scattering sky the common model interface."""
 
@@ -157,7 +180,7 @@ class PhysicalSky:
         return self.model.extraterrestrial
 
 
-SKY_MODELS = ("single-scattering", "uniform", "cie-overcast", "cie-general")
+SKY_MODELS = ("single-scattering", "uniform", "cie-overcast", "cie-general", "perez")
 
 
 PHYSICAL_KEYS = ("wavelengths_nm", "band_irradiance_Wm2", "aerosol_scattering", "aerosol_single_scattering_albedo",
@@ -210,4 +233,6 @@ def make_sky_model(config: dict, sun, elevation_m=0.0):
         return UniformSky(sun.direction, s["key"], s["value"], s["direct"])
     if name == "cie-overcast":
         return CIEOvercastSky(sun.direction, s["key"], s["value"], s["direct"])
+    if name == "perez":
+        return PerezSky(sun, s["key"], s["value"], s["direct"])
     return CIEGeneralSky(sun.direction, s["type"], s["key"], s["value"], s["direct"])
