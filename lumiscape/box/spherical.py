@@ -96,3 +96,30 @@ def clip_quads_above(quads, up):
     pad = np.arange(8) >= count[..., None]
     polys = np.where(pad[..., None], last, compact)
     return polys, count >= 3
+
+
+def clip_polygons_above(polygons, up):
+    """Clip convex planar polygons (..., k, 3) (padding by repeated vertices allowed) to the
+    half-space ``x . up >= 0``; `up` (3,) or one normal per polygon (..., 3).
+
+    Returns (polygons (..., 2k, 3) padded by repeating the last kept vertex, kept (...,) bool:
+    False where nothing of area is above). The same rule as `clip_quads_above`, for any k.
+    """
+    q = np.asarray(polygons, dtype=float)
+    k = q.shape[-2]
+    up = np.asarray(up, dtype=float)
+    h = np.einsum("...ki,...i->...k", q, up) if up.ndim > 1 else q @ up
+    nxt_q = np.roll(q, -1, axis=-2)
+    nxt_h = np.roll(h, -1, axis=-1)
+    inside = h >= 0
+    crosses = (h >= 0) != (nxt_h >= 0)
+    t = np.where(crosses, h / np.where(crosses, h - nxt_h, 1.0), 0.0)
+    hit = q + t[..., None] * (nxt_q - q)
+    slots = np.stack([q, hit], axis=-2).reshape(q.shape[:-2] + (2 * k, 3))
+    valid = np.stack([inside, crosses], axis=-1).reshape(q.shape[:-2] + (2 * k,))
+    order = np.argsort(~valid, axis=-1, kind="stable")
+    compact = np.take_along_axis(slots, order[..., None], axis=-2)
+    count = valid.sum(axis=-1)
+    last = np.take_along_axis(compact, np.maximum(count - 1, 0)[..., None, None].repeat(3, -1), axis=-2)
+    pad = np.arange(2 * k) >= count[..., None]
+    return np.where(pad[..., None], last, compact), count >= 3
