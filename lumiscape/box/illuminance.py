@@ -67,23 +67,41 @@ def sun_samples_ahead(box, normals) -> np.ndarray:
     return (np.asarray(normals, float) @ d.T > 0.0) & (d[:, 2] > 0.0)[None, :]
 
 
+def disc_wholly_ahead(box, normals) -> np.ndarray:
+    """(p,) bool: every sample of the disc is ahead (`sun_samples_ahead`): its cone, of the
+    disc's radius r about the sun's direction s, clears the plane (n . s > sin r) and the
+    horizon (s_z > sin r). Samples lie within r of s, so this decides without them."""
+    s = box.frame[2]
+    margin = np.sin(box.sun_radius_rad) + 1e-12
+    return (np.asarray(normals, float) @ s > margin) & (s[2] > margin)
+
+
 def sun_visible_fraction(box, sun_visible, normals=None) -> np.ndarray:
     """Visible fraction of the sun disc per channel (p, 3) from layer 3 (paper §3 (1)).
 
     sun_visible: (p, k) unoccluded share of each layer-3 element inside the disc; the
     elements' weights (uniform, or limb-darkened per channel) sum to 1. normals (p, 3): the
     surfaces' unit normals; samples behind a surface's plane or below the horizon count as
-    hidden (`sun_samples_ahead`).
+    hidden (`sun_samples_ahead`). A wholly visible (hidden) disc is exactly 1 (0).
     """
+    s = np.asarray(sun_visible, dtype=np.float64)
+    share = np.zeros((len(s), 3))
+    if not s.shape[1]:
+        return share
+    if normals is not None:
+        normals = np.asarray(normals, float)
+        cut = ~disc_wholly_ahead(box, normals)
+        if cut.any():
+            s = s.copy()
+            s[cut] *= sun_samples_ahead(box, normals[cut])
+    full, empty = s.min(axis=1) >= 1.0, s.max(axis=1) <= 0.0
+    share[full] = 1.0
+    mixed = np.nonzero(~(full | empty))[0]
     # an explicit sum, not a matrix product: BLAS may round a row differently depending on
     # how many rows share the call, and a point must not depend on its batch
-    s = np.asarray(sun_visible, dtype=np.float64)
-    if normals is not None:
-        s = s * sun_samples_ahead(box, normals)
-    share = np.clip((s[:, :, None] * box.sun_weight[None]).sum(axis=1), 0.0, 1.0)
-    if s.shape[1]:  # a wholly visible (hidden) disc is exactly 1 (0), whatever the weights' rounding
-        share[s.min(axis=1) >= 1.0] = 1.0
-        share[s.max(axis=1) <= 0.0] = 0.0
+    for a in range(0, len(mixed), 1024):
+        rows = mixed[a:a + 1024]
+        share[rows] = np.clip((s[rows][:, :, None] * box.sun_weight[None]).sum(axis=1), 0.0, 1.0)
     return share
 
 

@@ -8,7 +8,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lumiscape.box.illuminance import SEEN_COSINE, illuminance_lux, sky_irradiance, sun_irradiance, sun_visible_fraction
+from lumiscape.box.illuminance import (SEEN_COSINE, disc_wholly_ahead, illuminance_lux, sky_irradiance, sun_irradiance,
+                                      sun_visible_fraction)
 from lumiscape.box.lighting import Illumination
 from lumiscape.box.parallelepiped import lift_offset
 from lumiscape.gpu.occlusion import OcclusionRenderer
@@ -131,21 +132,32 @@ class _PointPasses:
             with timings("candidate_limitation"):
                 clear, hidden = candidates.classify_sun(idx)
             candidates.mark_booked()
-            self.fraction[idx[clear]] = 1.0
+            self.fraction[idx[clear]] = self._unoccluded_share(idx[clear])
             self.fraction[idx[hidden & ~clear]] = 0.0
             self.counts["sun_passes_skipped"] = int(clear.sum())
             self.counts["sun_passes_skipped_hidden"] = int((hidden & ~clear).sum())
             idx = idx[~(clear | hidden)]
         if len(idx) and scene.n_polygons == 0:
-            self.fraction[idx] = 1.0
+            self.fraction[idx] = self._unoccluded_share(idx)
         elif len(idx):
             def visible_share(rows, H, S):  # rows index `idx`
-                self.fraction[idx[rows]] = sun_visible_fraction(box, S).mean(axis=1)
+                self.fraction[idx[rows]] = sun_visible_fraction(box, S, self.normals[idx[rows]]).mean(axis=1)
 
             self.run("direct light", [box.sun_volume], idx, np.ones((len(idx), 1), bool),
                      candidates.sun_lists(idx) if candidates is not None else None, visible_share, horizon=False)
         with timings("illuminance_direct"):
             self.E_sun = sun_irradiance(self.illum.direct_normal, s, self.normals, self.fraction[:, None]) * facing[:, None]
+
+    def _unoccluded_share(self, ids):
+        """The disc's share in front of the points' planes and above the horizon (1 unless the
+        plane or the horizon cuts the disc): the fraction of a disc that nothing occludes."""
+        box = self.box
+        share = np.ones(len(ids))
+        cut = ~disc_wholly_ahead(box, self.normals[ids])
+        if cut.any():
+            share[cut] = sun_visible_fraction(box, np.ones((int(cut.sum()), len(box.sun_weight))),
+                                              self.normals[ids][cut]).mean(axis=1)
+        return share
 
     def run(self, name, volumes, point_ids, mask, draw, consume, horizon):
         """One family of occlusion passes (skylight or direct light) over the points
@@ -214,3 +226,33 @@ def _move_candidate_time(timings, candidates, row, hidden=0.0):
     spent = max(candidates.unbooked_seconds() - hidden, 0.0)
     timings[row] -= spent
     timings["candidate_limitation"] += spent
+
+
+def sky_element_visibility(gl, scene, illum: Illumination, points, normals, options, timings: Timings,
+                           candidates=None, progress=None, quiet=True) -> np.ndarray:
+    """(p, n) float32 H_i of eq. 1 (paper §2.1): the unoccluded share of each of the box's sky
+    elements (1 - coverage; 1 for elements the passes do not draw: below the horizon or behind
+    the receiver's plane) at world points with unit normals, from the skylight passes alone.
+    The daylight coefficients (`box.daylight_coefficients`) weigh it by each hour's sky."""
+    work = _PointPasses(gl, scene, illum, points, normals, options, timings, candidates, quiet, progress, None, None)
+    box, P = illum.box, work.n_points
+    H = np.ones((P, len(box.C)), np.float32)
+    if scene.n_polygons and box.sky_volumes and P:
+        def keep(rows, H_batch, S):
+            H[rows] = H_batch
+
+        work.run("skylight", box.sky_volumes, np.arange(P), box.volumes_in_front(work.normals, box.sky_volumes),
+                 candidates.sky_lists if candidates is not None else None, keep, horizon=True)
+    return H
+
+
+def sun_visible_fractions(gl, scene, illum: Illumination, points, normals, options, timings: Timings,
+                          candidates=None) -> np.ndarray:
+    """(p,) the sun disc's visible share at world points with unit normals (layer-3 passes of
+    paper §3 (1) alone; 0 where the surface faces away from the sun or the sun is down)."""
+    if not illum.sun.above_horizon or len(points) == 0:
+        return np.zeros(len(points))
+    work = _PointPasses(gl, scene, illum, points, normals, options, timings, candidates, True, None, None, None)
+    plan = plan_effects(scene, illum, options.forced_effects, None)
+    work.direct_light(plan)
+    return work.fraction
