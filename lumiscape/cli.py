@@ -59,6 +59,14 @@ def build_parser():
     r.add_argument("--width", type=int, help="image width in pixels (default: the scene's camera.width, else 640)")
     r.add_argument("--height", type=int, help="image height in pixels (default: the scene's camera.height, else 480)")
     r.add_argument("--stats", help="write Table 1 timings and counts to this JSON file")
+    r.add_argument("--date", help="a shadow study: render one frame per step of a time window on this date (YYYY-MM-DD)")
+    r.add_argument("--from", dest="start", help="with --date: first time of day HH:MM (default 09:00)")
+    r.add_argument("--to", dest="end", help="with --date: last time of day HH:MM (default 15:00)")
+    r.add_argument("--step", help="with --date: time step (default 1h)")
+    r.add_argument("--solar-time", action="store_true", help="with --date: --from and --to are true solar time")
+    r.add_argument("--animation", help="with --date: also an animated OUT.gif (or .mp4, with imageio-ffmpeg) of the frames")
+    r.add_argument("--shadow-plan", help="with --date: also a PNG plan of every step's shadow in its own colour")
+    r.add_argument("--plan-grid", help="with --shadow-plan: ground:X0,Y0,X1,Y1,NX,NY (default: the scene's extent, 200 x 200)")
     i = sub.add_parser("irradiance", help="sky and sun irradiance at points from a CSV")
     _common(i)
     _receiver_args(i)
@@ -101,6 +109,12 @@ def build_parser():
     st.add_argument("--cache", help="folder for finished steps, to resume from (default: OUTPUT.steps beside the CSV)")
     st.add_argument("--no-resume", action="store_true", help="compute every step again, ignoring the cache")
     st.add_argument("--stats", help="write timings and counts to this JSON file")
+    st.add_argument("--weather", help="EPW or TMY3 file: an annual study of its hours (all-weather skies, BRE 209 "
+                                      "metrics) instead of one day; default: the scene's site.weather")
+    st.add_argument("--hourly", help="with a weather file: also write each hour's E_sky, E_sun and sun fraction "
+                                     "per receiver to this .npz (columns of float32)")
+    st.add_argument("--key-days", type=int, default=None,
+                    help="with a weather file: days between the sun path's key days (default 8)")
     info = sub.add_parser("info", help="GL backend, renderer and limits")
     info.add_argument("--gl", choices=BACKENDS, help="GL backend to start (default: $LUMISCAPE_GL, else egl)")
     return parser
@@ -144,10 +158,25 @@ def cmd_render(args):
 
     out = _check_writable(args.output, (".png", ".exr"))
     _check_writable(args.stats, (".json",))
+    window_flags = {"--from": args.start, "--to": args.end, "--step": args.step, "--animation": args.animation,
+                    "--shadow-plan": args.shadow_plan, "--plan-grid": args.plan_grid,
+                    "--solar-time": args.solar_time or None}
+    if args.date is None:
+        for flag, value in window_flags.items():
+            if value is not None:
+                raise InputError(f"{flag}: only with --date (a shadow study over a time window)")
+    _check_writable(args.animation, (".gif", ".mp4"))
+    _check_writable(args.shadow_plan, (".png",))
+    if args.plan_grid is not None and args.shadow_plan is None:
+        raise InputError("--plan-grid: only with --shadow-plan")
     scene, box, options = _load(args)
     with blame_source(scene.path, args.overrides):
         cameras = path_cameras(scene, args.width, args.height)
         camera = None if cameras else Camera.from_config(scene.section("camera"), args.width, args.height)
+    if args.date is not None:
+        if cameras:
+            raise InputError("--date: a shadow study keeps the camera fixed; the scene has a camera path")
+        return _render_window(args, out, scene, box, options, camera)
     if cameras:
         return _render_frames(args, out, scene, box, options, cameras)
     gl = create_context(args.gl)
@@ -165,6 +194,84 @@ def cmd_render(args):
               f"{options.method}, {timings['total']:.1f} s)", file=sys.stderr)
     gl.release()
     return 0
+
+
+def _render_window(args, out, scene, box, options, camera):
+    """A shadow study: one frame per step of a time window with the camera fixed (OUT_0000.png
+    ...), the frames on one exposure, and with --animation and --shadow-plan the GIF/MP4 and
+    the plan."""
+    import datetime as dt
+
+    from lumiscape.gpu import create_context
+    from lumiscape.output import display_image, image_attributes, write_render
+    from lumiscape.render.pipeline import moment_illumination, render
+    from lumiscape.studies.study import StudyWindow, parse_clock, parse_step
+
+    try:
+        date = dt.date.fromisoformat(args.date)
+    except ValueError:
+        raise InputError(f"--date {args.date!r}: expected YYYY-MM-DD") from None
+    step = parse_step(args.step or "1h")
+    start, end = parse_clock(args.start or "09:00", "--from"), parse_clock(args.end or "15:00", "--to")
+    window = StudyWindow.build(date, start, end, step, scene.time.tzinfo, scene.latitude, scene.longitude,
+                               args.solar_time, max_steps=97)
+    plan_grid = None
+    if args.shadow_plan:
+        from lumiscape.studies.maps import parse_grid
+
+        if args.plan_grid:
+            plan_grid = parse_grid(args.plan_grid)
+        else:
+            lo, hi = scene.vertices.min(0), scene.vertices.max(0)
+            plan_grid = parse_grid(f"ground:{lo[0]},{lo[1]},{hi[0]},{hi[1]},200,200")
+        if plan_grid.kind != "ground":
+            raise InputError(f"--plan-grid {args.plan_grid}: expected ground:X0,Y0,X1,Y1,NX,NY")
+    gl = create_context(args.gl)
+    results = []
+    for when in window.times:
+        results.append(render(gl, scene, camera, box, options, quiet=args.quiet,
+                              illumination=moment_illumination(scene, box, when)))
+        if not args.quiet:
+            print(f"rendered {when.isoformat()} ({results[-1].stats['timings']['total']:.1f} s)", file=sys.stderr)
+    white = max(r.white_radiance for r in results)  # one exposure for every frame: the light changes, not the camera
+    frames = []
+    for k, (when, result) in enumerate(zip(window.times, results)):
+        path = out.with_name(f"{out.stem}_{k:04d}{out.suffix}")
+        write_render(path, result.radiance, result.layers(), white, options.exposure,
+                     image_attributes(result.provenance, camera, when))
+        frames.append(display_image(result.radiance, white, options.exposure))
+    labels = [t.strftime("%H:%M") for t in window.times]  # one date: the time of day tells the frames apart
+    if args.animation:
+        from lumiscape.studies.shadows import write_animation
+
+        write_animation(args.animation, frames, labels)
+    if plan_grid is not None:
+        from lumiscape.output import write_image
+        from lumiscape.studies.maps import building_footprints
+        from lumiscape.studies.shadows import plan_points, shadow_fractions, shadow_plan_image
+        import OpenImageIO as oiio
+
+        points, normals = plan_points(scene, plan_grid)
+        fractions = shadow_fractions(gl, scene, box, options, window.times, points, normals)
+        image = shadow_plan_image(fractions, plan_grid, window.times, building_footprints(scene, plan_grid.extent),
+                                  title=f"shadows on {date.isoformat()} ({clock_name_of(scene)})")
+        write_image(args.shadow_plan, image, ["R", "G", "B"], oiio.UINT8)
+    if args.stats:
+        _write_json(args.stats, {"frames": [{"time": t.isoformat(), "timings": r.stats["timings"]}
+                                            for t, r in zip(window.times, results)], "method": options.method})
+    if not args.quiet:
+        print(f"wrote {len(results)} frames {out.stem}_0000{out.suffix} ..."
+              + (f", {args.animation}" if args.animation else "") + (f", {args.shadow_plan}" if args.shadow_plan else ""),
+              file=sys.stderr)
+    gl.release()
+    return 0
+
+
+def clock_name_of(scene):
+    """The scene's clock in a few words (its zone, or its fixed UTC offset)."""
+    from lumiscape.scene.site import clock_name
+
+    return clock_name(scene.time.tzinfo).split(" (")[0]
 
 
 def _render_frames(args, out, scene, box, options, cameras):
@@ -240,7 +347,12 @@ def unit_vector(v):
 
 
 def _receivers(args):
-    """(points, normals, grid or None) from ``--grid`` or ``--points``."""
+    """(points, normals, grid or None) from ``--grid``, ``--mesh`` (its vertices) or ``--points``."""
+    if getattr(args, "mesh", None) is not None:
+        from lumiscape.studies.maps import read_receiver_mesh
+
+        args.receiver_mesh = read_receiver_mesh(args.mesh)
+        return args.receiver_mesh.vertices, args.receiver_mesh.normals, None
     if args.grid is not None:
         from lumiscape.studies.maps import parse_grid
 
@@ -253,6 +365,11 @@ def _receiver_args(p):
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--points", help="CSV with header x,y,z,nx,ny,nz (world metres)")
     where.add_argument("--grid", help="ground:X0,Y0,X1,Y1,NX,NY[,Z] or facade:X0,Y0,X1,Y1,Z0,Z1,NU,NV")
+    if p.prog.endswith("study"):
+        where.add_argument("--mesh", help="receivers at the vertices of a mesh (PLY, OBJ, STL, OFF, glTF), with its normals")
+        p.add_argument("--mesh-out", help="with --mesh: the same mesh with the results as vertex attributes and "
+                                          "colours (.ply or .glb)")
+        p.add_argument("--colour-by", help="with --mesh-out: the column that colours the mesh (default sun_hours)")
 
 
 def cmd_irradiance(args):
@@ -426,6 +543,23 @@ def cmd_season(args):
     return 0
 
 
+def _check_mesh_out(args):
+    if args.mesh_out is None:
+        if args.colour_by is not None:
+            raise InputError("--colour-by: only with --mesh-out")
+        return
+    if args.mesh is None:
+        raise InputError("--mesh-out needs --mesh (the results go back onto the receivers' mesh)")
+    _check_writable(args.mesh_out, (".ply", ".glb"))
+
+
+def _write_mesh_out(args, header, columns):
+    if args.mesh_out is not None:
+        from lumiscape.studies.maps import write_result_mesh
+
+        write_result_mesh(args.mesh_out, args.receiver_mesh, header, columns, args.colour_by or "sun_hours")
+
+
 def cmd_study(args):
     import datetime as dt
 
@@ -436,6 +570,7 @@ def cmd_study(args):
 
     out = _check_writable(args.output, (".csv",))
     _check_writable(args.stats, (".json",))
+    _check_mesh_out(args)
     if args.maps and not args.grid:
         raise InputError("--maps needs --grid (a map is drawn on a grid of receivers)")
     if args.maps and Path(args.maps).exists() and not Path(args.maps).is_dir():
@@ -456,10 +591,18 @@ def cmd_study(args):
         raise InputError(f"--contours {args.contours!r}: expected hour values like 2,3,4,5") from None
     if not all(np.isfinite(contours)) or any(c <= 0 for c in contours):
         raise InputError(f"--contours {args.contours!r}: hour values must be positive")
+    scene, box, options = _load(args)
+    weather = args.weather or scene.section("site").get("weather")
+    if weather is not None:
+        if args.weather is None:  # a scene's path is relative to the scene file
+            weather = str(Path(args.scene).parent / weather)
+        return _annual_study(args, out, scene, box, options, weather, contours)
+    for flag, given in (("--hourly", args.hourly), ("--key-days", args.key_days)):
+        if given is not None:
+            raise InputError(f"{flag}: only for an annual study (give --weather FILE)")
     step = parse_step(args.step)
     start, end = parse_clock(args.start, "--from"), parse_clock(args.end, "--to")
     points, normals, grid = _receivers(args)
-    scene, box, options = _load(args)
     try:
         date = dt.date.fromisoformat(args.date) if args.date is not None else scene.time.date()
     except ValueError:
@@ -484,23 +627,26 @@ def cmd_study(args):
     inside = inside_solids(scene, points, (result.sky_factor == 0) & (result.sun_hours == 0))
     header, columns = result.columns()
     write_csv(out, header + ["inside"], columns + [inside])
+    _write_mesh_out(args, header + ["inside"], columns + [inside])
     if args.maps:
-        from lumiscape.studies.maps import write_map
+        from lumiscape.studies.maps import building_footprints, write_map
 
         folder = Path(args.maps)
         folder.mkdir(parents=True, exist_ok=True)
         day = date.isoformat()
         span = float(window.weights_h.sum())
+        plan = {"extent": grid.extent,
+                "footprints": building_footprints(scene, grid.extent) if grid.extent is not None else ()}
         for name, values, unit, vmax, lines in (
                 ("sun_hours", result.sun_hours, "h", span, contours),
                 ("shade_hours", result.shade_hours, "h", span, contours),
-                ("irradiation_total", result.H_total, "Wh/m2", None, ()),
-                ("irradiation_direct", result.H_direct, "Wh/m2", None, ()),
-                ("irradiation_sky", result.H_sky, "Wh/m2", None, ()),
+                ("irradiation_total", result.H_total, "Wh/m²", None, ()),
+                ("irradiation_direct", result.H_direct, "Wh/m²", None, ()),
+                ("irradiation_sky", result.H_sky, "Wh/m²", None, ()),
                 ("sky_factor", 100.0 * result.sky_factor, "%", 100.0, ())):
             title = f"{name.replace('_', ' ')} {day}"
             write_map(folder / f"{name}.png", values, grid.shape, unit=unit, vmax=vmax, contours=lines, title=title,
-                      inside=inside)
+                      inside=inside, **plan)
     st = result.stats
     print(f"study: {len(window.times)} time steps and the sky factor: {st['computed']} tasks computed, "
           f"{st['reused']} reused from {cache}, {len(st['retried'])} retried, {st['seconds']:.1f} s; wrote {out}"
@@ -508,6 +654,90 @@ def cmd_study(args):
     if args.stats:
         _write_json(args.stats, {**st, "clock": clock, "inside_receivers": int(inside.sum()), "times": [t.isoformat() for t in window.times],
                                  "weights_h": window.weights_h.tolist(), "method": options.method})
+    return 0
+
+
+#: Distance (km) from the weather file's station beyond which an annual study says that its
+#: sun follows the scene's site and its weather the station's.
+STATION_NOTICE_KM = 50.0
+
+
+def _annual_study(args, out, scene, box, options, weather_path, contours):
+    """`study` with a weather file: `studies.annual.AnnualStudy` over the file's year."""
+    from lumiscape.errors import notice
+    from lumiscape.output import atomic_path, write_csv
+    from lumiscape.render.receivers import inside_solids
+    from lumiscape.sky.weather import read_weather
+    from lumiscape.studies.annual import KEY_DAYS, AnnualStudy
+    from lumiscape.studies.study import StudyFailed
+
+    for flag, default, value in (("--date", None, args.date), ("--from", "00:00", args.start), ("--to", "24:00", args.end),
+                                 ("--step", "10min", args.step), ("--solar-time", False, args.solar_time),
+                                 ("--max-steps", None, args.max_steps)):
+        if value != default:
+            raise InputError(f"{flag}: not used by an annual study (it runs every hour of the weather file)")
+    hourly = _check_writable(args.hourly, (".npz",)) if args.hourly else None
+    key_days = KEY_DAYS if args.key_days is None else args.key_days
+    if not 1 <= key_days <= 64:
+        raise InputError(f"--key-days {key_days}: expected 1 to 64")
+    station = read_weather(weather_path)
+    # the sun follows the scene's site (where its buildings stand), the sky the file's hours
+    weather = station.with_site(scene.latitude, scene.longitude, scene.elevation)
+    km = 6371.0 * np.radians(np.hypot(scene.latitude - station.latitude,
+                                      (scene.longitude - station.longitude) * np.cos(np.radians(scene.latitude))))
+    if km > STATION_NOTICE_KM:
+        notice(f"weather file {weather_path}: its station ({station.name}, {station.latitude:.3f}, "
+               f"{station.longitude:.3f}) is {km:.0f} km from the scene's site; the sun follows the scene's site")
+    points, normals, grid = _receivers(args)
+    cache = Path(args.cache) if args.cache else out.with_name(out.name + ".steps")
+    if cache.exists() and not cache.is_dir():
+        raise InputError(f"--cache {cache}: exists and is not a folder")
+    study = AnnualStudy(scene, box, options, points, normals, weather, gl_backend=args.gl, cache_dir=cache,
+                        key_days=key_days, keep_hourly=hourly is not None)
+    if args.no_resume:
+        study.clear_cache()
+    try:
+        result = study.run(workers=args.workers, scheduler=args.scheduler, retries=args.retries, quiet=args.quiet)
+    except StudyFailed as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    m = result.metrics
+    # no sky at all is the GL side of the rule (a year's sun may graze a receiver's own plane at
+    # sunrise by a coverage sample); the ray cast decides
+    inside = inside_solids(scene, points, m["sky_factor"] == 0)
+    header, columns = result.columns()
+    write_csv(out, header + ["inside"], columns + [inside])
+    _write_mesh_out(args, header + ["inside"], columns + [inside])
+    if hourly is not None:
+        with atomic_path(hourly) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(fh, **result.hourly, points=points, normals=normals)
+    if args.maps:
+        from lumiscape.studies.maps import building_footprints, write_map
+
+        folder = Path(args.maps)
+        folder.mkdir(parents=True, exist_ok=True)
+        year = Path(weather_path).name
+        plan = {"extent": grid.extent, "vmin": "data",
+                "footprints": building_footprints(scene, grid.extent) if grid.extent is not None else ()}
+        for name, label, unit, vmax, lines in (
+                ("sun_hours", "direct sun hours a year", "h", None, ()),
+                ("APSH_pct", "annual probable sunlight hours (BRE 209)", "%", 100.0, (25.0,)),
+                ("WPSH_pct", "winter probable sunlight hours (BRE 209)", "%", 100.0, (5.0,)),
+                ("VSC_pct", "vertical sky component", "%", None, (27.0,)),
+                ("sky_factor", "sky factor", "", None, ()),
+                ("H_total_kWhm2", "annual irradiation", "kWh/m²", None, ())):
+            write_map(folder / f"{name}.png", m[name], grid.shape, unit=unit, vmax=vmax, contours=lines,
+                      title=f"{label}, {year}", inside=inside, **plan)
+    st = result.stats
+    print(f"study: {st['hours']:,} hours of {weather_path} ({st['sun_up_hours']:,} with the sun up) at {len(points):,} "
+          f"receivers: {st['computed']} tasks computed, {st['reused']} reused from {cache}, {st['seconds']:.1f} s "
+          f"(sky occlusion {st['sky_occlusion_s']:.1f} s, sun path {st['sun_path_s']:.1f} s, hourly products "
+          f"{st['hourly_products_s']:.1f} s); wrote {out}" + (f", {hourly}" if hourly else "")
+          + (f" and maps in {args.maps}" if args.maps else ""), file=sys.stderr)
+    if args.stats:
+        _write_json(args.stats, {**{k: v for k, v in st.items()}, "weather": str(weather_path), "station": station.name,
+                                 "inside_receivers": int(inside.sum()), "method": options.method})
     return 0
 
 

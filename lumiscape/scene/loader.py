@@ -28,7 +28,7 @@ from lumiscape.scene.models import NEUTRAL_REFLECTANCE, ModelPart, default_up_ax
 from lumiscape.scene.site import parse_time, validate_site
 
 KNOWN_KEYS = {
-    "site": {"latitude", "longitude", "elevation", "time", "timezone", "name"},
+    "site": {"latitude", "longitude", "elevation", "time", "timezone", "name", "weather"},
     "atmosphere": {"model", "P", "monthly_P", "type", "zenith_radiance", "horizontal_irradiance",
                    "direct_normal_Wm2", "wavelengths_nm", "band_irradiance_Wm2", "aerosol_scattering",
                    "aerosol_single_scattering_albedo", "aerosol_asymmetry", "rayleigh_scale_height_m",
@@ -369,6 +369,12 @@ def build_scene(config: dict, path: Path) -> Scene:
         raise InputError(f"site.{exc}") from None
     if not isinstance(site.get("name", ""), str):
         raise InputError(f"site.name = {site['name']!r}: expected a string")
+    if "weather" in site:
+        weather = site["weather"]
+        if not isinstance(weather, str) or "\x00" in weather:
+            raise InputError(f"site.weather = {weather!r}: expected the path of an EPW or TMY3 file")
+        if not (Path(path).parent / weather).is_file():
+            raise InputError(f"site.weather: file not found: {Path(path).parent / weather}")
     materials, mat_names = _materials(config, path)
 
     vertices, triangles, tri_obj, objects, uvs, colours, textures = [], [], [], [], [], [], []

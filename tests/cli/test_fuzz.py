@@ -9,9 +9,10 @@ from hypothesis import strategies as st
 
 from lumiscape.cli import main
 from lumiscape.scene.loader import KNOWN_KEYS
+from lumiscape.sky.weather import pvlib_data_file
 
 SITE = {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T12:00:00+09:00", "elevation": 10.0,
-        "timezone": "Asia/Tokyo", "name": "here"}
+        "timezone": "Asia/Tokyo", "name": "here", "weather": str(pvlib_data_file("723170TYA.CSV"))}
 #: A valid value of every key, by table: a wrong value is one of another kind.
 VALID = {
     "site": SITE,

@@ -52,3 +52,38 @@ def test_irradiance_grid_writes_csv_and_map(tmp_path, gl_backend, capsys):
     E = np.array([float(r.split(",")[6]) for r in rows[1:]])
     assert E.max() <= np.pi * (1 + 1e-12) and E.min() < E.max()  # the box shades part of the grid
     assert main(["irradiance", str(scene), "--points", str(out), "--map", str(png)]) == 2
+
+
+def test_footprints_are_the_buildings_plans_and_leave_trees_out(tmp_path):
+    from helpers import write_scene
+    from lumiscape.scene.loader import load_scene
+    from lumiscape.studies.maps import building_footprints
+    from scipy.spatial import ConvexHull
+
+    objects = ('[[object]]\nprimitive = "box"\nsize = [10, 6, 12]\ntranslate = [20, 0, 6]\n'
+               '[[object]]\nvertices = [[-21.5, 0, 6], [-18.5, 0, 6], [-20, -1.5, 6], [-20, 1.5, 6], [-20, 0, 4.5], [-20, 0, 7.5]]\n'
+               'triangles = [[0, 2, 5], [2, 1, 5], [1, 3, 5], [3, 0, 5], [2, 0, 4], [1, 2, 4], [3, 1, 4], [0, 3, 4]]\n'  # a crown
+               '[[object]]\nprimitive = "box"\nsize = [400, 400, 0.5]\ntranslate = [0, 0, -0.25]\n')  # a ground slab
+    scene = load_scene(write_scene(tmp_path, objects=objects))
+    outlines = building_footprints(scene, (-50.0, 50.0, -50.0, 50.0))
+    assert len(outlines) == 1
+    assert ConvexHull(outlines[0]).volume == pytest.approx(60.0)
+    assert np.allclose(outlines[0].mean(0), [20.0, 0.0], atol=1.0)
+
+
+def test_surfaces_from_above_are_the_highest_under_each_point():
+    from lumiscape.studies.maps import surfaces_from_above
+
+    # a sloped plane z = 0.1 x + 1 over [-10, 10]^2 and a roof square at z = 5 over [0, 2]^2
+    v = np.array([[-10, -10, 0], [10, -10, 2], [10, 10, 2], [-10, 10, 0], [0, 0, 5], [2, 0, 5], [2, 2, 5], [0, 2, 5.0]])
+    tri = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-12, 12, (2000, 2))
+    z, normal, hit = surfaces_from_above(v, tri, xy)
+    inside = (np.abs(xy) <= 10).all(1)
+    assert np.array_equal(hit, inside)
+    roof = (xy >= 0).all(1) & (xy <= 2).all(1)
+    assert np.allclose(z[roof], 5.0) and np.allclose(normal[roof], [0, 0, 1])
+    slope = inside & ~roof
+    assert np.allclose(z[slope], 0.1 * xy[slope, 0] + 1.0)
+    assert np.allclose(normal[slope], np.array([-0.1, 0, 1]) / np.sqrt(1.01))
