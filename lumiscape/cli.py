@@ -166,6 +166,12 @@ def cmd_render(args):
             if value is not None:
                 raise InputError(f"{flag}: only with --date (a shadow study over a time window)")
     _check_writable(args.animation, (".gif", ".mp4"))
+    if args.animation and args.animation.lower().endswith(".mp4"):
+        import importlib.util
+
+        if importlib.util.find_spec("imageio_ffmpeg") is None:  # said before any frame is rendered
+            raise InputError(f"--animation {args.animation}: MP4 needs imageio-ffmpeg "
+                             "(pip install 'lumiscape[video]'); or give a .gif")
     _check_writable(args.shadow_plan, (".png",))
     if args.plan_grid is not None and args.shadow_plan is None:
         raise InputError("--plan-grid: only with --shadow-plan")
@@ -543,6 +549,28 @@ def cmd_season(args):
     return 0
 
 
+def _study_cache(args, out):
+    """The study's cache folder: --cache, else OUT.csv.steps beside the CSV."""
+    cache = Path(args.cache) if args.cache else out.with_name(out.name + ".steps")
+    if cache.exists() and not cache.is_dir():
+        raise InputError(f"--cache {cache}: exists and is not a folder")
+    return cache
+
+
+def _run_study(args, study):
+    """Run a day or annual study as the options say (--no-resume, --workers, --scheduler,
+    --retries); None, with the error on stderr, when some of its tasks failed."""
+    from lumiscape.studies.study import StudyFailed
+
+    if args.no_resume:
+        study.clear_cache()
+    try:
+        return study.run(workers=args.workers, scheduler=args.scheduler, retries=args.retries, quiet=args.quiet)
+    except StudyFailed as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return None
+
+
 def _check_mesh_out(args):
     if args.mesh_out is None:
         if args.colour_by is not None:
@@ -565,7 +593,7 @@ def cmd_study(args):
 
     from lumiscape.output import write_csv
     from lumiscape.render.receivers import inside_solids
-    from lumiscape.studies.study import MAX_STEPS, Study, StudyFailed, StudyWindow, parse_clock, parse_step, scheduler_address
+    from lumiscape.studies.study import MAX_STEPS, Study, StudyWindow, parse_clock, parse_step, scheduler_address
     from lumiscape.scene.site import clock_name
 
     out = _check_writable(args.output, (".csv",))
@@ -613,16 +641,9 @@ def cmd_study(args):
     if not args.quiet:
         print(f"study: times are {'true solar time, converted to ' if args.solar_time else ''}clock time "
               f"on {clock}", file=sys.stderr)
-    cache = Path(args.cache) if args.cache else out.with_name(out.name + ".steps")
-    if cache.exists() and not cache.is_dir():
-        raise InputError(f"--cache {cache}: exists and is not a folder")
-    study = Study(scene, box, options, points, normals, window, gl_backend=args.gl, cache_dir=cache)
-    if args.no_resume:
-        study.clear_cache()
-    try:
-        result = study.run(workers=args.workers, scheduler=args.scheduler, retries=args.retries, quiet=args.quiet)
-    except StudyFailed as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
+    cache = _study_cache(args, out)
+    result = _run_study(args, Study(scene, box, options, points, normals, window, gl_backend=args.gl, cache_dir=cache))
+    if result is None:
         return 1
     inside = inside_solids(scene, points, (result.sky_factor == 0) & (result.sun_hours == 0))
     header, columns = result.columns()
@@ -669,7 +690,6 @@ def _annual_study(args, out, scene, box, options, weather_path, contours):
     from lumiscape.render.receivers import inside_solids
     from lumiscape.sky.weather import read_weather
     from lumiscape.studies.annual import KEY_DAYS, AnnualStudy
-    from lumiscape.studies.study import StudyFailed
 
     for flag, default, value in (("--date", None, args.date), ("--from", "00:00", args.start), ("--to", "24:00", args.end),
                                  ("--step", "10min", args.step), ("--solar-time", False, args.solar_time),
@@ -689,17 +709,10 @@ def _annual_study(args, out, scene, box, options, weather_path, contours):
         notice(f"weather file {weather_path}: its station ({station.name}, {station.latitude:.3f}, "
                f"{station.longitude:.3f}) is {km:.0f} km from the scene's site; the sun follows the scene's site")
     points, normals, grid = _receivers(args)
-    cache = Path(args.cache) if args.cache else out.with_name(out.name + ".steps")
-    if cache.exists() and not cache.is_dir():
-        raise InputError(f"--cache {cache}: exists and is not a folder")
-    study = AnnualStudy(scene, box, options, points, normals, weather, gl_backend=args.gl, cache_dir=cache,
-                        key_days=key_days, keep_hourly=hourly is not None)
-    if args.no_resume:
-        study.clear_cache()
-    try:
-        result = study.run(workers=args.workers, scheduler=args.scheduler, retries=args.retries, quiet=args.quiet)
-    except StudyFailed as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
+    cache = _study_cache(args, out)
+    result = _run_study(args, AnnualStudy(scene, box, options, points, normals, weather, gl_backend=args.gl,
+                                          cache_dir=cache, key_days=key_days, keep_hourly=hourly is not None))
+    if result is None:
         return 1
     m = result.metrics
     # no sky at all is the GL side of the rule (a year's sun may graze a receiver's own plane at

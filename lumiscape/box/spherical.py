@@ -76,26 +76,9 @@ def clip_quads_above(quads, up):
     """Clip quadrilaterals (..., 4, 3) to the half-space ``x . up >= 0``.
 
     Returns (polygons (..., 8, 3) padded by repeating the last kept vertex, kept (...,) bool:
-    False where nothing of the quad is above).
+    False where nothing of the quad is above); `clip_polygons_above` for k = 4.
     """
-    q = np.asarray(quads, dtype=float)
-    h = q @ np.asarray(up, dtype=float)
-    nxt_q = np.roll(q, -1, axis=-2)
-    nxt_h = np.roll(h, -1, axis=-1)
-    inside = h >= 0
-    crosses = (h >= 0) != (nxt_h >= 0)
-    t = np.where(crosses, h / np.where(crosses, h - nxt_h, 1.0), 0.0)
-    hit = q + t[..., None] * (nxt_q - q)
-    # Slots per edge: [vertex if inside, crossing point if the edge crosses].
-    slots = np.stack([q, hit], axis=-2).reshape(q.shape[:-2] + (8, 3))
-    valid = np.stack([inside, crosses], axis=-1).reshape(q.shape[:-2] + (8,))
-    order = np.argsort(~valid, axis=-1, kind="stable")
-    compact = np.take_along_axis(slots, order[..., None], axis=-2)
-    count = valid.sum(axis=-1)
-    last = np.take_along_axis(compact, np.maximum(count - 1, 0)[..., None, None].repeat(3, -1), axis=-2)
-    pad = np.arange(8) >= count[..., None]
-    polys = np.where(pad[..., None], last, compact)
-    return polys, count >= 3
+    return clip_polygons_above(quads, up)
 
 
 def clip_polygons_above(polygons, up):
@@ -103,7 +86,9 @@ def clip_polygons_above(polygons, up):
     half-space ``x . up >= 0``; `up` (3,) or one normal per polygon (..., 3).
 
     Returns (polygons (..., 2k, 3) padded by repeating the last kept vertex, kept (...,) bool:
-    False where nothing of area is above). The same rule as `clip_quads_above`, for any k.
+    False where fewer than three vertices are above). Each edge gives two slots, its start if
+    it is above and the crossing point if it crosses; the valid slots, in order, are the
+    clipped polygon.
     """
     q = np.asarray(polygons, dtype=float)
     k = q.shape[-2]

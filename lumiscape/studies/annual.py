@@ -336,10 +336,6 @@ class AnnualStudy(TaskRunner):
             self.slots[int(hour)] = idx[np.argsort(weather.times[idx], kind="stable")]
         self.fingerprint = self._fingerprint()
 
-    @property
-    def n_points(self) -> int:
-        return len(self.setup.points)
-
     def _fingerprint(self) -> str:
         h = hashlib.sha256()
         s, w = self.scene, self.weather

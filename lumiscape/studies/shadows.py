@@ -123,11 +123,11 @@ def write_animation(path, frames, labels, seconds_per_frame=0.8):
         marked.append(np.asarray(image))
     suffix = Path(path).suffix.lower()
     if suffix == ".mp4":
-        try:
-            import imageio_ffmpeg  # noqa: F401
-        except ImportError:
+        import importlib.util
+
+        if importlib.util.find_spec("imageio_ffmpeg") is None:
             raise InputError(f"--animation {path}: MP4 needs imageio-ffmpeg (pip install 'lumiscape[video]'); "
-                             "or give a .gif") from None
+                             "or give a .gif")
     with atomic_path(path) as tmp:
         if suffix == ".gif":
             iio.imwrite(tmp, np.stack(marked), extension=".gif", duration=int(1000 * seconds_per_frame), loop=0)

@@ -265,6 +265,11 @@ class TaskRunner:
     scene = setup = cache_dir = None
     fingerprint = ""
 
+    @property
+    def n_points(self) -> int:
+        """The receivers' count (`setup.points`)."""
+        return len(self.setup.points)
+
     # ------------------------------------------------------------------ cache
     def _cache_file(self, task):
         return self.cache_dir / f"{self.fingerprint}_{self._step_key(task)}.npz"
@@ -427,10 +432,6 @@ class Study(TaskRunner):
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
         self.want_sky_factor = sky_factor
         self.fingerprint = self._fingerprint()
-
-    @property
-    def n_points(self) -> int:
-        return len(self.setup.points)
 
     def _fingerprint(self) -> str:
         """A hash of everything but the time that decides a step's numbers."""
