@@ -122,13 +122,13 @@ def check(args):
     rel = (dc_sky - ref_sky)[open_] / ref_sky[open_]
     # sun hours: a layer-3 pass at every sun-up hour
     from lumiscape.render.points import sun_visible_fractions
-    from lumiscape.studies.annual import _sun_illumination
+    from lumiscape.box.lighting import sun_only_illumination
 
     t0 = time.perf_counter()
     up = np.nonzero(alt > 0)[0]
     ref_f = np.zeros((len(weather), len(pts)), np.float32)
     for h in up:
-        illum = _sun_illumination(box, alt[h], az[h], dist[h])
+        illum = sun_only_illumination(box, alt[h], az[h], dist[h])
         cand = CandidateSelector(scene, illum.box, options, pts, nrm, None)
         ref_f[h] = sun_visible_fractions(gl, scene, illum, pts, nrm, options, Timings(), candidates=cand)
     t_sun = time.perf_counter() - t0

@@ -624,7 +624,7 @@ def cmd_study(args):
     if weather is not None:
         if args.weather is None:  # a scene's path is relative to the scene file
             weather = str(Path(args.scene).parent / weather)
-        return _annual_study(args, out, scene, box, options, weather, contours)
+        return _annual_study(args, out, scene, box, options, weather)
     for flag, given in (("--hourly", args.hourly), ("--key-days", args.key_days)):
         if given is not None:
             raise InputError(f"{flag}: only for an annual study (give --weather FILE)")
@@ -683,7 +683,7 @@ def cmd_study(args):
 STATION_NOTICE_KM = 50.0
 
 
-def _annual_study(args, out, scene, box, options, weather_path, contours):
+def _annual_study(args, out, scene, box, options, weather_path):
     """`study` with a weather file: `studies.annual.AnnualStudy` over the file's year."""
     from lumiscape.errors import notice
     from lumiscape.output import atomic_path, write_csv

@@ -35,8 +35,6 @@ from lumiscape.sky.sun import SunPosition
 #: axes on east-west and north-south, so south, north, east and west facades are parallel to
 #: faces and cut no element of the side faces).
 FIXED_SUN = SunPosition(90.0, 180.0, 1.0)
-#: Distinct receiver normals clipped at once (bounds the sub-cell arrays of `cosine_weights`).
-NORMALS_PER_CHUNK = 64
 
 
 @dataclass
@@ -151,9 +149,3 @@ def cosine_weights(elements: SkyElements, normals, radiance=None) -> np.ndarray:
     if zero.any():
         out[zero] = (elements.omega * scale).sum(axis=1)
     return out[which]
-
-
-def horizontal_weights(elements: SkyElements) -> np.ndarray:
-    """(n,) W_i of an upward normal: each element's share of the horizontal cosine integral
-    (they sum to pi sr)."""
-    return cosine_weights(elements, UP[None])[0]

@@ -99,3 +99,20 @@ def build_illumination(sun: SunPosition, atmosphere: dict, box_settings: BoxSett
     return Illumination(sun, model, table, box, s_sun * np.asarray(direct, float), s_sky, s_sun,
                         correction, np.asarray(direct, float), np.asarray(sky_h, float))
 
+
+
+#: The sky grid of the boxes that only carry the sun: the layer-3 passes and their culling use
+#: layer 3 alone, whatever the faces' grid (the smallest keeps building them cheap).
+SUN_ONLY_GRID = {"N1": 3, "Nc": 1, "N2": 1, "subcells": 1, "side_rule": "uniform"}
+
+
+def sun_only_illumination(box_settings: BoxSettings, altitude_deg, azimuth_deg, distance_au) -> Illumination:
+    """An Illumination that carries only the geometry of one sun position (a unit sun, a
+    uniform sky of radiance 1, the smallest sky grid, `box_settings`' layer 3): the layer-3
+    passes and their culling need no more. Angles in degrees, distance in au."""
+    from dataclasses import replace
+
+    sun = SunPosition(float(altitude_deg), float(azimuth_deg), float(distance_au))
+    box = build_box(replace(box_settings, **SUN_ONLY_GRID), sun, lambda d: np.ones((len(d), 3)))
+    unit = np.full(3, 1.0 / 3.0)
+    return Illumination(sun, None, None, box, unit, 1.0, 1.0, None, unit, np.zeros(3))

@@ -475,3 +475,12 @@ def _rays_hit(triangles, directions):
     t = np.einsum("mki,mki->mk", e2 * np.ones_like(q), q) * inv
     margin = 1e-6
     return ok & (u > margin) & (v > margin) & (u + v < 1 - margin) & (t > 0)
+
+
+def point_candidates(scene, box, options, points, normals, tree=None):
+    """A `CandidateSelector` for world points with unit normals and their own `CullingIndex`
+    (sharing `tree`, the scene's `SceneTree`, when given), or None where there is nothing to
+    select: the conventional method, no polygons or no points."""
+    if options.method != "proposed" or not scene.n_polygons or not len(points):
+        return None
+    return CandidateSelector(scene, box, options, points, normals, None, index=CullingIndex(scene, box, options, tree))

@@ -144,19 +144,17 @@ class PerezSky(_StandardSky):
 
     name = "perez"
 
-    def __init__(self, sun, scale_key, scale_value, direct_normal_Wm2=0.0):
+    def __init__(self, sun, dhi, direct_normal_Wm2=0.0):
         from lumiscape.sky import perez
 
         self._sun_model = perez.model_sun_direction(sun.altitude_deg, sun.azimuth_deg)
-        dhi = float(scale_value) if scale_key == "horizontal_irradiance" else 1.0
         self._params = perez.perez_parameters(direct_normal_Wm2, dhi, sun.altitude_deg, sun.distance_au)
-        super().__init__(sun.direction, scale_key, scale_value, direct_normal_Wm2)
+        super().__init__(sun.direction, "horizontal_irradiance", dhi, direct_normal_Wm2)
 
     def relative(self, d):
         from lumiscape.sky import perez
 
-        zenith = perez.relative_luminance(np.array([[0.0, 0.0, 1.0]]), self._sun_model, self._params)[0, 0]
-        return perez.relative_luminance(d, self._sun_model, self._params)[0] / zenith
+        return perez.relative_luminance(d, self._sun_model, self._params)[0]  # the base class scales it
 
 
 class PhysicalSky:
@@ -218,6 +216,9 @@ def sky_model_settings(config: dict):
     if has_z == has_h:
         raise InputError(f"atmosphere: model {name!r} needs exactly one of zenith_radiance or horizontal_irradiance")
     key = "zenith_radiance" if has_z else "horizontal_irradiance"
+    if name == "perez" and key != "horizontal_irradiance":  # the hour's DHI shapes the sky, not only its scale
+        raise InputError("atmosphere: model 'perez' needs horizontal_irradiance (the hour's diffuse horizontal "
+                         "irradiance, W/m^2), not zenith_radiance")
     return name, {"key": key, "value": float(config[key]), "direct": direct, "type": sky_type}
 
 
@@ -234,5 +235,5 @@ def make_sky_model(config: dict, sun, elevation_m=0.0):
     if name == "cie-overcast":
         return CIEOvercastSky(sun.direction, s["key"], s["value"], s["direct"])
     if name == "perez":
-        return PerezSky(sun, s["key"], s["value"], s["direct"])
+        return PerezSky(sun, s["value"], s["direct"])
     return CIEGeneralSky(sun.direction, s["type"], s["key"], s["value"], s["direct"])

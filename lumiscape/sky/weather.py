@@ -12,7 +12,6 @@ degrees; elevation metres above sea level; dew point deg C.
 """
 from __future__ import annotations
 
-import datetime as _dt
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,16 +54,6 @@ class Weather:
 
     def __len__(self):
         return len(self.times)
-
-    @property
-    def tzinfo(self) -> _dt.timezone:
-        return _dt.timezone(_dt.timedelta(hours=self.utc_offset_h))
-
-    def local_times(self) -> list:
-        """Aware local-standard datetimes of each hour's middle."""
-        tz = self.tzinfo
-        epoch = self.times.astype("datetime64[s]").astype(np.int64)
-        return [_dt.datetime.fromtimestamp(int(s), _dt.timezone.utc).astimezone(tz) for s in epoch]
 
     def subset(self, mask) -> "Weather":
         """The hours where `mask` (h,) bool is true (a month, a season, sampled hours)."""

@@ -51,6 +51,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lumiscape.box.lighting import sun_only_illumination
+from lumiscape.culling.candidates import point_candidates
 from lumiscape.errors import require_range
 from lumiscape.studies.study import TaskRunner
 
@@ -101,38 +103,13 @@ class AnnualSetup:
 # ------------------------------------------------------------------ tasks (on the workers)
 
 def _sky_illumination(box_settings):
+    """The fixed box's elements and an Illumination that carries only its geometry."""
     from lumiscape.box.daylight_coefficients import FIXED_SUN, fixed_box
     from lumiscape.box.lighting import Illumination
 
     elements = fixed_box(box_settings)
     zero = np.zeros(3)
     return elements, Illumination(FIXED_SUN, None, None, elements.box, zero, 1.0, 0.0, None, zero, zero)
-
-
-#: The sky grid of the boxes that only carry the sun: the layer-3 passes and their culling use
-#: layer 3 alone, whatever the faces' grid (the smallest keeps building them cheap).
-SUN_ONLY_GRID = {"N1": 3, "Nc": 1, "N2": 1, "subcells": 1, "side_rule": "uniform"}
-
-
-def _sun_illumination(box_settings, altitude_deg, azimuth_deg, distance_au):
-    """An Illumination that carries only the geometry of one sun position (a unit sun, a
-    uniform sky of radiance 1, the smallest sky grid): the layer-3 passes need no more."""
-    from lumiscape.box.lighting import Illumination
-    from lumiscape.box.parallelepiped import build_box
-    from lumiscape.sky.sun import SunPosition
-
-    sun = SunPosition(float(altitude_deg), float(azimuth_deg), float(distance_au))
-    box = build_box(replace(box_settings, **SUN_ONLY_GRID), sun, lambda d: np.ones((len(d), 3)))
-    unit = np.full(3, 1.0 / 3.0)
-    return Illumination(sun, None, None, box, unit, 1.0, 1.0, None, unit, np.zeros(3))
-
-
-def _candidates(scene, box, options, points, normals, tree=None):
-    from lumiscape.culling.candidates import CandidateSelector, CullingIndex
-
-    if options.method != "proposed" or not scene.n_polygons or not len(points):
-        return None
-    return CandidateSelector(scene, box, options, points, normals, None, index=CullingIndex(scene, box, options, tree))
 
 
 def compute_sky_visibility(scene, setup: AnnualSetup, start: int, stop: int) -> dict:
@@ -147,7 +124,7 @@ def compute_sky_visibility(scene, setup: AnnualSetup, start: int, stop: int) -> 
     gl = _worker_context(setup.gl_backend)
     points, normals = setup.points[start:stop], setup.normals[start:stop]
     _, illum = _sky_illumination(setup.sky_box_settings)
-    cand = _candidates(scene, illum.box, setup.sky_options, points, normals)
+    cand = point_candidates(scene, illum.box, setup.sky_options, points, normals)
     H = sky_element_visibility(gl, scene, illum, points, normals, setup.sky_options, Timings(), candidates=cand)
     return {"H": H, "seconds": np.array(time.perf_counter() - t0)}
 
@@ -221,7 +198,7 @@ def _swept_illumination(box_settings, altitude_deg, azimuth_deg, distance_au):
         return None
     n3 = int(np.ceil(box_settings.N3 * ratio)) | 1
     swept = SunPosition.from_direction(mid, SUN_ANGULAR_RADIUS_1AU_DEG / radius)
-    return _sun_illumination(replace(box_settings, N3=min(n3, 101)), swept.altitude_deg, swept.azimuth_deg,
+    return sun_only_illumination(replace(box_settings, N3=min(n3, 101)), swept.altitude_deg, swept.azimuth_deg,
                              swept.distance_au)
 
 
@@ -231,13 +208,12 @@ def compute_sun_path(scene, setup: AnnualSetup, start: int, stop: int, days, alt
     (ordered by day) for the receivers start:stop, by `refine_along_days` with swept discs."""
     import time
 
-    from lumiscape.render.points import sun_visible_fractions
-    from lumiscape.render.timings import Timings
-    from lumiscape.studies.study import _worker_context
-
     from lumiscape.box.parallelepiped import SEEN_COSINE
     from lumiscape.culling.tree import SceneTree
+    from lumiscape.render.points import sun_visible_fractions
+    from lumiscape.render.timings import Timings
     from lumiscape.sky.sun import direction_from_angles
+    from lumiscape.studies.study import _worker_context
 
     t0 = time.perf_counter()
     gl = _worker_context(setup.gl_backend)
@@ -245,11 +221,11 @@ def compute_sun_path(scene, setup: AnnualSetup, start: int, stop: int, days, alt
     tree = SceneTree(scene, scene.origin) if scene.n_polygons else None  # shared by every sun position
 
     def fractions(illum, rows, options):
-        cand = _candidates(scene, illum.box, options, points[rows], normals[rows], tree)
+        cand = point_candidates(scene, illum.box, options, points[rows], normals[rows], tree)
         return sun_visible_fractions(gl, scene, illum, points[rows], normals[rows], options, Timings(), candidates=cand)
 
     def evaluate(j, rows):
-        return fractions(_sun_illumination(setup.box_settings, altitude_deg[j], azimuth_deg[j], distance_au[j]),
+        return fractions(sun_only_illumination(setup.box_settings, altitude_deg[j], azimuth_deg[j], distance_au[j]),
                          rows, setup.options)
 
     # the swept disc is wide: its culling proofs (no polygon near it, or one polygon over all
@@ -384,6 +360,7 @@ class AnnualStudy(TaskRunner):
         from lumiscape.box.daylight_coefficients import cosine_weights, fixed_box
         from lumiscape.box.parallelepiped import UP
         from lumiscape.sky import perez
+        from lumiscape.sky.sun import direction_from_angles
 
         t0 = time.perf_counter()
         w, n = self.weather, self.n_points
@@ -402,10 +379,7 @@ class AnnualStudy(TaskRunner):
         vsc_open = cosine_weights(elements, UP[None], overcast)[0].sum()
         horizontal = cosine_weights(elements, UP[None])[0]
 
-        sun_dir = np.stack([np.cos(np.radians(self.altitude)) * np.sin(np.radians(self.azimuth)),
-                            np.cos(np.radians(self.altitude)) * np.cos(np.radians(self.azimuth)),
-                            np.sin(np.radians(self.altitude))], -1)
-        cos_i = np.clip(normals @ sun_dir.T, 0.0, None).T  # (hours, n)
+        sun_dir = direction_from_angles(self.altitude, self.azimuth)
         sky_hours = np.nonzero(w.dhi > 0.0)[0]
         E_sky = np.zeros((len(w), n), np.float32)
         model_sun = perez.model_sun_direction(self.altitude, self.azimuth)
@@ -418,13 +392,15 @@ class AnnualStudy(TaskRunner):
             open_sky = L @ horizontal
             scale = np.where(open_sky > 0, w.dhi[hours] / np.where(open_sky > 0, open_sky, 1.0), 0.0)
             E_sky[hours] = ((L * scale[:, None]).astype(np.float32) @ D.T)
-        E_sun = (w.dni[:, None] * cos_i * self.up[:, None] * fraction).astype(np.float32)
+        # E = DNI max(0, n . s) f, in float32 like the hourly arrays (f is 0 with the sun down)
+        E_sun = np.clip(sun_dir @ normals.T, 0.0, None).astype(np.float32)
+        E_sun *= w.dni.astype(np.float32)[:, None]
+        E_sun *= fraction
 
-        up = self.up[:, None]
         sunny = (self.up & (w.dni >= PROBABLE_SUNSHINE_WM2))
         md = w.month * 100 + w.day
         winter = (md >= WINTER_FROM[0] * 100 + WINTER_FROM[1]) | (md <= WINTER_TO[0] * 100 + WINTER_TO[1])
-        seen = fraction * up
+        seen = fraction
         metrics = {"sun_hours": seen.sum(0, dtype=np.float64)}
         for name, months in SEASONS.items():
             metrics[f"sun_hours_{name}"] = seen[np.isin(w.month, months)].sum(0, dtype=np.float64)

@@ -115,13 +115,16 @@ def building_footprints(scene, extent, min_height_m=2.0, min_wall_share=0.25, ma
     area = 0.5 * np.linalg.norm(cross, axis=1)
     wall = np.abs(cross[:, 2]) < 0.05 * np.maximum(np.linalg.norm(cross, axis=1), 1e-300)
     out = []
-    for index in np.unique(scene.triangle_object):
-        mine = scene.triangle_object == index
+    if not len(scene.triangles):
+        return out
+    order = np.argsort(scene.triangle_object, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(scene.triangle_object[order]) != 0])
+    for mine in np.split(order, starts[1:]):  # each object's triangles
         v = scene.vertices[np.unique(scene.triangles[mine])]
         lo, hi = v.min(0), v.max(0)
         if (hi[2] - lo[2] < min_height_m or hi[0] < x0 or lo[0] > x1 or hi[1] < y0 or lo[1] > y1
                 or max(hi[0] - lo[0], hi[1] - lo[1]) > max_share * max(x1 - x0, y1 - y0)
-                or area[mine & wall].sum() < min_wall_share * area[mine].sum()):
+                or area[mine][wall[mine]].sum() < min_wall_share * area[mine].sum()):
             continue
         try:
             hull = ConvexHull(v[:, :2])

@@ -35,15 +35,16 @@ def shadow_fractions(gl, scene, box_settings, options, times, points, normals) -
     from lumiscape.render.points import sun_visible_fractions
     from lumiscape.render.timings import Timings
     from lumiscape.sky.sun import solar_positions
-    from lumiscape.studies.annual import _candidates, _sun_illumination
+    from lumiscape.box.lighting import sun_only_illumination
+    from lumiscape.culling.candidates import point_candidates
 
     out = np.zeros((len(times), len(points)))
     for k, sun in enumerate(solar_positions(scene.latitude, scene.longitude, times, scene.elevation)):
         if sun.altitude_deg <= 0:
             continue
-        illum = _sun_illumination(box_settings, sun.altitude_deg, sun.azimuth_deg, sun.distance_au)
+        illum = sun_only_illumination(box_settings, sun.altitude_deg, sun.azimuth_deg, sun.distance_au)
         out[k] = sun_visible_fractions(gl, scene, illum, points, normals, options, Timings(),
-                                       candidates=_candidates(scene, illum.box, options, points, normals))
+                                       candidates=point_candidates(scene, illum.box, options, points, normals))
     return out
 
 

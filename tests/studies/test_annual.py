@@ -127,7 +127,8 @@ def test_daylight_coefficients_and_sun_path_match_per_hour_passes(tmp_path, gl_b
     from lumiscape.render.points import light_points, sun_visible_fractions
     from lumiscape.render.timings import Timings
     from lumiscape.sky.sun import SunPosition
-    from lumiscape.studies.annual import _candidates, _sun_illumination
+    from lumiscape.box.lighting import sun_only_illumination
+    from lumiscape.culling.candidates import point_candidates
 
     town = '[generate]\nkind = "landscape"\npolygons = 600\nseed = 7\n'
     weather = read_weather(GREENSBORO)
@@ -152,7 +153,7 @@ def test_daylight_coefficients_and_sun_path_match_per_hour_passes(tmp_path, gl_b
         illum = build_illumination(SunPosition(float(alt[h]), float(az[h]), float(dist[h])), atmosphere, box,
                                    week.latitude, week.longitude, 3, correct=False)
         ref = light_points(gl, scene, illum, points, normals, options, Timings(),
-                           candidates=_candidates(scene, illum.box, options, points, normals),
+                           candidates=point_candidates(scene, illum.box, options, points, normals),
                            passes=("skylight",)).E_sky.sum(1)
         seen = ref > 0.05 * week.dhi[h]
         errors.append((result.hourly["E_sky"][h][seen] - ref[seen]) / ref[seen])
@@ -161,9 +162,9 @@ def test_daylight_coefficients_and_sun_path_match_per_hour_passes(tmp_path, gl_b
     # the sun at every sun-up hour of the week
     ref_f = np.zeros((len(week), len(points)))
     for h in np.nonzero(alt > 0)[0]:
-        illum = _sun_illumination(box, alt[h], az[h], dist[h])
+        illum = sun_only_illumination(box, alt[h], az[h], dist[h])
         ref_f[h] = sun_visible_fractions(gl, scene, illum, points, normals, options, Timings(),
-                                         candidates=_candidates(scene, illum.box, options, points, normals))
+                                         candidates=point_candidates(scene, illum.box, options, points, normals))
     assert np.abs(result.metrics["sun_hours"] - ref_f.sum(0)).max() <= 0.1
     assert 0.2 < (ref_f[alt > 0] == 0).mean() < 0.8  # the town shades a good share of the receivers
 
@@ -266,4 +267,4 @@ def test_receivers_on_a_mesh_come_back_as_the_same_mesh_with_the_results(tmp_pat
     assert np.allclose(records["sun_hours"], rows[:, header.index("sun_hours")], rtol=1e-6)
     # the colours follow sky_factor: the brightest vertex has the largest value
     shade = records["red"].astype(int) + records["green"] + records["blue"]
-    assert np.argmax(shade) == np.argmax(records["sky_factor"]) or records["sky_factor"].ptp() == 0
+    assert np.argmax(shade) == np.argmax(records["sky_factor"]) or np.ptp(records["sky_factor"]) == 0

@@ -41,7 +41,8 @@ def test_render_over_a_time_window_writes_frames_an_animation_and_a_plan(tmp_pat
     import OpenImageIO as oiio
 
     scene = tmp_path / "scene.toml"
-    scene.write_text(write_scene(tmp_path, objects=TOWER, **SITE).read_text() + CAMERA)
+    sunny = 'model = "uniform"\nzenith_radiance = 1.0\ndirect_normal_Wm2 = 500.0'  # a constant sky, a sun that moves
+    scene.write_text(write_scene(tmp_path, objects=TOWER, atmosphere=sunny, **SITE).read_text() + CAMERA)
     out, gif, plan = tmp_path / "f.png", tmp_path / "a.gif", tmp_path / "plan.png"
     assert main(["render", str(scene), "-o", str(out), "--date", "2026-12-21", "--from", "10:00", "--to", "14:00",
                  "--step", "2h", "--animation", str(gif), "--shadow-plan", str(plan), "--plan-grid",
@@ -53,10 +54,11 @@ def test_render_over_a_time_window_writes_frames_an_animation_and_a_plan(tmp_pat
     first = oiio.ImageBuf(str(frames[0]))
     assert first.spec().getattribute("DateTime") == "2026:12:21 10:00:00"
     assert oiio.ImageBuf(str(plan)).spec().width > 400
-    # the frames share one exposure: the same pixel values where the light is the same (the sky
-    # above the horizon is uniform and constant here, its pixels equal in every frame)
+    # the frames share one exposure: the sky is uniform and constant here, so its pixels are
+    # equal in every frame, though the sun's height (and each frame's own white level) changes
     pixels = [oiio.ImageBuf(str(f)).get_pixels(oiio.UINT8) for f in frames]
-    assert np.array_equal(pixels[0][0, 0], pixels[2][0, 0])
+    assert np.array_equal(pixels[0][0, 0], pixels[1][0, 0]) and pixels[0][0, 0].max() > 0
+    assert not np.array_equal(pixels[0], pixels[1])  # the shadow moved
 
 
 def test_window_flags_need_a_date(tmp_path, capsys):
