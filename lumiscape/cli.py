@@ -703,8 +703,9 @@ def _annual_study(args, out, scene, box, options, weather_path):
     station = read_weather(weather_path)
     # the sun follows the scene's site (where its buildings stand), the sky the file's hours
     weather = station.with_site(scene.latitude, scene.longitude, scene.elevation)
-    km = 6371.0 * np.radians(np.hypot(scene.latitude - station.latitude,
-                                      (scene.longitude - station.longitude) * np.cos(np.radians(scene.latitude))))
+    lat1, lat2 = np.radians(scene.latitude), np.radians(station.latitude)
+    km = 6371.0 * np.arccos(np.clip(np.sin(lat1) * np.sin(lat2) + np.cos(lat1) * np.cos(lat2)
+                                    * np.cos(np.radians(scene.longitude - station.longitude)), -1.0, 1.0))  # great circle
     if km > STATION_NOTICE_KM:
         notice(f"weather file {weather_path}: its station ({station.name}, {station.latitude:.3f}, "
                f"{station.longitude:.3f}) is {km:.0f} km from the scene's site; the sun follows the scene's site")
