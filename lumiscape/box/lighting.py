@@ -107,12 +107,12 @@ SUN_ONLY_GRID = {"N1": 3, "Nc": 1, "N2": 1, "subcells": 1, "side_rule": "uniform
 
 
 def sun_only_illumination(box_settings: BoxSettings, altitude_deg, azimuth_deg, distance_au) -> Illumination:
-    """An Illumination that carries only the geometry of one sun position (a unit sun, a
-    uniform sky of radiance 1, the smallest sky grid, `box_settings`' layer 3): the layer-3
-    passes and their culling need no more. Angles in degrees, distance in au."""
+    """An Illumination that carries only the geometry of one sun position (a unit sun, no sky:
+    the box's coefficients are zero, on the smallest sky grid, with `box_settings`' layer 3):
+    the layer-3 passes and their culling need no more. Angles in degrees, distance in au."""
     from dataclasses import replace
 
     sun = SunPosition(float(altitude_deg), float(azimuth_deg), float(distance_au))
-    box = build_box(replace(box_settings, **SUN_ONLY_GRID), sun, lambda d: np.ones((len(d), 3)))
+    box = build_box(replace(box_settings, **SUN_ONLY_GRID), sun, None)
     unit = np.full(3, 1.0 / 3.0)
     return Illumination(sun, None, None, box, unit, 1.0, 1.0, None, unit, np.zeros(3))

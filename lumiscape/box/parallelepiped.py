@@ -201,8 +201,11 @@ class ReceivingBox:
 
 
 def _element_coefficients(vol, xs, ys, radiance, m):
-    """C (n, 3), G (n, 3, 3) of the grid cells of `vol` spanned by edges xs, ys (subdivided m x m)."""
+    """C (n, 3), G (n, 3, 3) of the grid cells of `vol` spanned by edges xs, ys (subdivided m x
+    m); zeros where `radiance` is None (a box that only carries the sun's geometry)."""
     nx, ny = len(xs) - 1, len(ys) - 1
+    if radiance is None:
+        return np.zeros((nx * ny, 3)), np.zeros((nx * ny, 3, 3))
     fx = np.linspace(0, 1, m + 1)
     sx = xs[:-1, None] + (xs[1:] - xs[:-1])[:, None] * fx  # (nx, m+1)
     sy = ys[:-1, None] + (ys[1:] - ys[:-1])[:, None] * fx
@@ -227,8 +230,12 @@ def _element_coefficients(vol, xs, ys, radiance, m):
 def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
     """Build the receiving parallelepiped for `sun` (a `SunPosition`) and a sky radiance function.
 
-    radiance(directions (n, 3)) -> (n, 3) W m^-2 sr^-1; 0 below the horizon.
+    radiance(directions (n, 3)) -> (n, 3) W m^-2 sr^-1; 0 below the horizon; or None for a
+    box whose coefficients C and G are zero (only its geometry is wanted: the sun's passes and
+    their culling), which needs the "uniform" side rule.
     """
+    if radiance is None and settings.side_rule != "uniform":
+        raise ValueError("a box without a sky radiance needs side_rule 'uniform'")
     st = settings
     frame = box_frame(sun.altitude_deg, sun.azimuth_deg)
     u, v, w = frame

@@ -257,8 +257,10 @@ class CandidateSelector:
         if self.cplanes is None:
             return np.zeros(n, bool), np.zeros(n, bool)
         subset = np.asarray(subset)
+        # down to the leaves: every polygon listed is tested one by one below, so the tree's
+        # own tests should leave as few as they can
         lists = self._lists(subset, np.full(n, len(self.box.volumes) - 1),
-                            horizon=self.sun_clear_of_horizon, small_node=False)
+                            horizon=self.sun_clear_of_horizon, small_node=False, emit_triangles=0)
         tile, first, count = lists.tile, lists.first, lists.count
         busy = np.zeros(n, bool)
         hidden = np.zeros(n, bool)
@@ -268,24 +270,43 @@ class CandidateSelector:
         planes = self.cplanes.normals[self.cplanes.volume_planes[-1]]  # (4, 3)
         corners = self.box.volume_corners(len(self.box.volumes) - 1)  # (4, 3) window corner rays
         window_in_front = (self.normals[subset] @ corners.T > 0.0).all(axis=1)
+        eyes, normals = self.eyes[subset], self.normals[subset]
+        centres, radii = self.tree.leaf_spheres()
         for a in range(0, len(tile), 4096):
             t, f, c = tile[a:a + 4096], first[a:a + 4096], n_tri[a:a + 4096]
             owner = np.repeat(t, c)
             offs = np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
-            idx = self.index_pool[np.repeat(f, c)[:, None] + 3 * offs[:, None] + np.arange(3)]
-            verts = self.all_vertices[idx] - self.eyes[subset[owner]][:, None, :]  # (m, 3, 3)
-            ok = np.einsum("mvk,mk->mv", verts, self.normals[subset[owner]]).max(axis=1) > 0.0
+            leaf_tri = np.repeat(f // 3, c) + offs  # the polygon's place in `tree.tri_order`
+            # first each polygon's sphere against the receiver's plane and the four planes (a
+            # sphere wholly behind one, with a margin for rounding, holds a polygon behind it):
+            # most polygons of a wide list fail here, before their corners are gathered
+            rel = centres[leaf_tri] - eyes[owner]
+            reach = radii[leaf_tri] * (1.0 + 1e-9) + 1e-9 * np.abs(rel).sum(axis=1)
+            near = np.einsum("mk,mk->m", rel, normals[owner]) + reach > 0.0
             if self.sun_clear_of_horizon:
-                ok &= verts[:, :, 2].max(axis=1) > 0.0
-            ok &= (np.einsum("mvk,pk->mvp", verts, planes).max(axis=1) >= 0.0).all(axis=1)
-            busy[owner[ok]] = True
-            sel = ok & window_in_front[owner]
-            if sel.any():
+                near &= rel[:, 2] + reach > 0.0
+            near &= (rel @ planes.T + reach[:, None] >= 0.0).all(axis=1)
+            sphere = np.nonzero(near)[0]
+            owner, idx = owner[sphere], self.index_pool[3 * leaf_tri[sphere, None] + np.arange(3)]
+            # then the exact tests in turn, each on the survivors of the one before; a polygon
+            # passes a test if any corner does
+            verts = self.all_vertices[idx] - eyes[owner][:, None, :]  # (m, 3, 3)
+            d = np.einsum("mvk,mk->mv", verts, normals[owner])
+            keep = np.nonzero((d[:, 0] > 0.0) | (d[:, 1] > 0.0) | (d[:, 2] > 0.0))[0]
+            if self.sun_clear_of_horizon:
+                z = verts[keep, :, 2]
+                keep = keep[(z[:, 0] > 0.0) | (z[:, 1] > 0.0) | (z[:, 2] > 0.0)]
+            for plane in planes:
+                q = verts[keep] @ plane
+                keep = keep[(q[:, 0] >= 0.0) | (q[:, 1] >= 0.0) | (q[:, 2] >= 0.0)]
+            busy[owner[keep]] = True
+            sel = keep[window_in_front[owner[keep]]]
+            if len(sel):
                 covers = _rays_hit(verts[sel], corners).all(axis=1)
                 hidden[owner[sel][covers]] = True
         return ~busy, hidden
 
-    def _lists(self, pids, vols, horizon, small_node=None, band_edges=None):
+    def _lists(self, pids, vols, horizon, small_node=None, band_edges=None, emit_triangles=EMIT_TRIANGLES):
         t0 = time.perf_counter()
         key_cols = [vols[:, None], self.surface[pids][:, None]]
         if self.cplanes is not None:
@@ -317,7 +338,7 @@ class CandidateSelector:
             lg, ln, lf, pg, pn, pf = self._traverse(
                 sl.stop - sl.start, g_vol[sl], g_normal[:, sl], g_offset[sl], None if g_cells is None else g_cells[sl],
                 None if g_packed is None else g_packed[sl], g_lo[:, sl], g_hi[:, sl], g_horizon[sl],
-                self.options.small_node if small_node is None else small_node, band_edges)
+                self.options.small_node if small_node is None else small_node, band_edges, emit_triangles)
             parts.append((lg + a, ln, lf, pg + a, pn, pf))
         leaf_g, leaf_n, leaf_band, proxy_g, proxy_n, proxy_band = (np.concatenate([p[i] for p in parts]) for i in range(6))
         # Each group's list is a set of ranges of the static index pool: its passing leaves
@@ -393,9 +414,10 @@ class CandidateSelector:
         return ok
 
     def _traverse(self, G, g_vol, g_normal, g_offset, g_cells, g_packed, g_lo, g_hi, g_horizon, small_node,
-                  band_edges=None):
+                  band_edges=None, emit_triangles=EMIT_TRIANGLES):
         """Top-down walk for G groups: (leaf groups, leaf nodes, leaf passes, proxy groups,
-        proxy nodes, proxy passes). A node's pass (near-first culling) is the number of
+        proxy nodes, proxy passes); a subtree of at most `emit_triangles` polygons that passes
+        is taken whole (0: walk down to the leaves). A node's pass (near-first culling) is the number of
         `band_edges` (metres, increasing) that its box lies beyond for every point of its group:
         the distance from its centre to the group's box, less half its diagonal, bounds that."""
         tree = self.tree
@@ -427,7 +449,7 @@ class CandidateSelector:
                 out[5].append(band[replace])
                 g, nodes, band = g[~replace], nodes[~replace], band[~replace]
             # a leaf, or a subtree small enough to draw whole (one range, one command)
-            leaf = (tree.leaf_start[nodes] >= 0) | (tree.range_count[nodes] <= EMIT_TRIANGLES)
+            leaf = (tree.leaf_start[nodes] >= 0) | (tree.range_count[nodes] <= emit_triangles)
             out[0].append(g[leaf])
             out[1].append(nodes[leaf])
             out[2].append(band[leaf])

@@ -112,8 +112,19 @@ class SceneTree:
         self.n_nodes = N
         self.depth = int(self.level.max())
 
+    def leaf_spheres(self):
+        """(centres (T, 3), radii (T,)) scene-frame metres: a sphere about each polygon in
+        `tri_order` (the centre of its box, half its diagonal), for quick conservative tests
+        before exact ones. Made on first use; `refit` drops it."""
+        if getattr(self, "_leaf_spheres", None) is None:
+            tri = self.tri_vertices[self.tri_order]
+            lo, hi = tri.min(axis=1), tri.max(axis=1)
+            self._leaf_spheres = (0.5 * (lo + hi), 0.5 * np.linalg.norm(hi - lo, axis=1))
+        return self._leaf_spheres
+
     def refit(self, triangles) -> np.ndarray:
         """Recompute the boxes above `triangles` (moved polygons); returns the changed nodes."""
+        self._leaf_spheres = None
         owner = np.full(len(self.tri_vertices), -1, np.int64)
         leaves = np.nonzero(self.leaf_start >= 0)[0]
         counts = self.leaf_count[leaves]

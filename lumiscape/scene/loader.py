@@ -92,11 +92,21 @@ class Scene:
     vertex_colour: np.ndarray | None = None  # (V, 3) float32 linear factors of the diffuse reflectance (1: none)
     textures: list = field(default_factory=list)  # models.TextureImage, indexed by Material.texture
 
+    _bounds: tuple | None = field(default=None, init=False, repr=False, compare=False)
+
     @property
     def bounds(self):
-        if len(self.vertices) == 0:
-            return np.zeros(3), np.zeros(3)
-        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+        """(lo, hi) world metres of the vertices as first asked for (cached: the passes ask
+        for it, through `origin` and `radius`, several times per sun position). Moving
+        objects move in place (`render.pipeline.render_path`) and keep the frame of the
+        scene as loaded; assigning new `vertices` makes a new one."""
+        if self._bounds is None or self._bounds[0] is not self.vertices:
+            if len(self.vertices) == 0:
+                lo = hi = np.zeros(3)
+            else:
+                lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+            self._bounds = (self.vertices, lo, hi)
+        return self._bounds[1].copy(), self._bounds[2].copy()
 
     @property
     def origin(self) -> np.ndarray:

@@ -91,12 +91,31 @@ class ElementMap:
             drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
             proxy_only = int((only[base[:, None, None] + self.sky_offsets[None]].any(axis=2) & drawn_sky).sum())
         if self.sun_slot >= 0 and len(self.sun_offsets):
-            sun_cover = image[base[:, None, None] + self.sun_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
-            S = 1.0 - sun_cover
+            S = self.sun_visibility(image, base, n)
             S[~tile_mask[:, self.sun_slot]] = 1.0
         else:
             S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
         return H, S, proxy_only
+
+    def sun_visibility(self, image, base, n):
+        """S (n, n_sun) float32: the unoccluded share of each layer-3 element of the batch's
+        n points. A tile left wholly open (or wholly covered) gives exactly 1 (0) for every
+        element without gathering its samples: a wide disc has thousands, and most tiles are
+        one or the other (a swept disc's, `studies.annual`, nearly all)."""
+        lay, slot = self.layout, self.sun_slot
+        (bw, bh), (ox, oy), (w, h) = lay.block, lay.offsets[slot], lay.sizes[slot]
+        rows, per_row = -(-n // self.blocks_per_row), self.blocks_per_row
+        tiles = image[:rows * bh * self.fb_width].reshape(rows, bh, self.fb_width)[:, oy:oy + h, :per_row * bw]
+        tiles = tiles.reshape(rows, h, per_row, bw)[:, :, :, ox:ox + w]
+        open_ = (tiles.max(axis=(1, 3)).ravel()[:n] == 0)
+        shut = (tiles.min(axis=(1, 3)).ravel()[:n] == 255)
+        S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
+        S[shut] = 0.0
+        mixed = np.nonzero(~(open_ | shut))[0]
+        if len(mixed):
+            cover = image[base[mixed, None, None] + self.sun_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
+            S[mixed] = 1.0 - cover
+        return S
 
     def sky_coverage(self, image, base, normals, tile_mask):
         """H (b, n_sky) of one batch from its coverage image (see `render_batches`)."""

@@ -99,6 +99,85 @@ class FirstPass:
     plan: dict
 
 
+class DrawGeometry:
+    """What every renderer of one GL context draws from, built once per geometry: the vertex
+    records (x, y, z, proxy flag; float32 scene-frame metres), the static index pool and, for
+    triangle culling, each pool entry's vertex record and the bounding boxes of the pool's
+    aligned blocks of TRIANGLE_CULL_BLOCK triangles. A study evaluates thousands of sun
+    positions over the same scene; each makes a renderer, and `shared_geometry` hands them one
+    of these instead of an upload, a read-back and a block reduction each."""
+
+    def __init__(self, ctx, records, pool):
+        self.ctx = ctx
+        self.records, self.pool = records, pool
+        self.vbo = ctx.buffer(records.tobytes() or b"\0" * 16)
+        self.ibo = ctx.buffer(pool.tobytes() or b"\0" * 12)
+        self.cull_corners = self.cull_block_boxes = None
+        self.users = 0
+        self.evicted = False
+
+    def cull_buffers(self):
+        """(corner records, block boxes) of triangle culling, made on first use."""
+        if self.cull_corners is None:
+            records, pool = self.records, self.pool
+            # every pool entry's vertex record, gathered once: triangle_cull.comp reads its
+            # triangle's corners directly instead of through the index pool (about a tenth faster
+            # on llvmpipe); (a pool may hold entries no range draws, e.g. small-node boxes when
+            # they are off: any vertex stands in for them, and a larger block box is still a bound)
+            gathered = records[np.minimum(pool, len(records) - 1)] if len(pool) else np.zeros((1, 4), "f4")
+            self.cull_corners = self.ctx.buffer(np.ascontiguousarray(gathered, dtype="f4").tobytes())
+            # from the float32 positions the GL draws (exact)
+            B = 3 * TRIANGLE_CULL_BLOCK
+            n_blocks = -(-len(gathered) // B)
+            padded = np.concatenate([gathered, np.repeat(gathered[-1:], n_blocks * B - len(gathered), axis=0)])
+            corners = padded[:, :3].reshape(n_blocks, B, 3)
+            boxes = np.zeros((n_blocks, 2, 4), dtype="f4")
+            boxes[:, 0, :3] = corners.min(axis=1)
+            boxes[:, 1, :3] = corners.max(axis=1)
+            self.cull_block_boxes = self.ctx.buffer(boxes.tobytes())
+        return self.cull_corners, self.cull_block_boxes
+
+    def leave(self):
+        """A renderer is done with it: release it once it is out of the cache and unused."""
+        self.users -= 1
+        if self.evicted and self.users <= 0:
+            self._release()
+
+    def _release(self):
+        for obj in (self.vbo, self.ibo, self.cull_corners, self.cull_block_boxes):
+            if obj is not None:
+                obj.release()
+
+
+#: Geometries each GL context keeps (`shared_geometry`): a render's skylight and direct-light
+#: passes share one; a second covers a caller that alternates two scenes.
+GEOMETRIES_KEPT = 2
+
+
+def shared_geometry(gl, records, pool) -> DrawGeometry:
+    """The context's `DrawGeometry` of these vertex records (n, 4) float32 and index pool (m,)
+    uint32, made (and the least recently used one dropped) when it has none of them. Matched
+    by content (a BLAKE2 digest), so that an index rebuilt with the same boxes, or moving
+    objects that moved, are found or not found as they should be."""
+    import hashlib
+
+    key = hashlib.blake2b(records.tobytes(), digest_size=16)
+    key.update(pool.tobytes())
+    key = key.digest()
+    cache = gl.__dict__.setdefault("_draw_geometries", {})
+    geometry = cache.pop(key, None)
+    if geometry is None:
+        geometry = DrawGeometry(gl.ctx, records, pool)
+    cache[key] = geometry  # most recently used last
+    while len(cache) > GEOMETRIES_KEPT:
+        old = cache.pop(next(iter(cache)))
+        old.evicted = True
+        if old.users <= 0:
+            old._release()
+    geometry.users += 1
+    return geometry
+
+
 class OcclusionRenderer:
     """Draws candidate triangles into view-volume tiles and reads back the coverage.
 
@@ -148,12 +227,13 @@ class OcclusionRenderer:
         if proxy_vertices is not None and len(proxy_vertices):
             parts.append(np.column_stack([np.asarray(proxy_vertices, float), np.ones(len(proxy_vertices))]))
         self.channels = 2 if len(parts) > 1 else 1
-        self.vbo = self.ctx.buffer(np.ascontiguousarray(np.concatenate(parts), dtype="f4").tobytes() or b"\0" * 16)
+        records = np.ascontiguousarray(np.concatenate(parts), dtype="f4")
         # One static index buffer: every triangle (conventional), or the candidate selector's
         # leaf-ordered pool that the per-tile draw ranges point into (proposed).
         self.full_indices = np.ascontiguousarray(triangles, dtype="u4").ravel()
         pool = self.full_indices if index_pool is None else np.ascontiguousarray(index_pool, dtype="u4")
-        self.ibo = self.ctx.buffer(pool.tobytes() or b"\0" * 12)
+        self.geometry = shared_geometry(gl, records, pool)
+        self.vbo, self.ibo = self.geometry.vbo, self.geometry.ibo
         self.indirect = self.ctx.buffer(reserve=4 * COMMAND_WORDS, dynamic=True)
         # Two sets of what one batch draws into (target, instance records, vertex arrays): with
         # `render_batches(overlap=True)` a batch is drawn while the one before it waits for its
@@ -211,24 +291,7 @@ class OcclusionRenderer:
         self.cull_uniforms = common  # both culling passes read these
         self.write_uniforms = {"write_coverage": self.coverage_write, "write_margin": COVERAGE_WRITE_MARGIN,
                                "window_sure": (COVERAGE_WRITE_SLACK * longest).astype("f4").tobytes()}
-        # bounding boxes of the index pool's aligned blocks of TRIANGLE_CULL_BLOCK triangles, from
-        # the float32 positions the GL draws (exact)
-        records = np.frombuffer(self.vbo.read(), dtype="f4").reshape(-1, 4)
-        pool = np.frombuffer(self.ibo.read(), dtype="u4")
-        # every pool entry's vertex record, gathered once: triangle_cull.comp reads its triangle's
-        # corners directly instead of through the index pool (about a tenth faster on llvmpipe);
-        # (a pool may hold entries no range draws, e.g. small-node boxes when they are off: any
-        # vertex stands in for them, and a larger block box is still a bound)
-        gathered = records[np.minimum(pool, len(records) - 1)] if len(pool) else np.zeros((1, 4), "f4")
-        self.cull_corners = self.ctx.buffer(np.ascontiguousarray(gathered, dtype="f4").tobytes())
-        B = 3 * TRIANGLE_CULL_BLOCK
-        n_blocks = -(-len(gathered) // B)
-        padded = np.concatenate([gathered, np.repeat(gathered[-1:], n_blocks * B - len(gathered), axis=0)])
-        corners = padded[:, :3].reshape(n_blocks, B, 3)
-        boxes = np.zeros((n_blocks, 2, 4), dtype="f4")
-        boxes[:, 0, :3] = corners.min(axis=1)
-        boxes[:, 1, :3] = corners.max(axis=1)
-        self.cull_block_boxes = self.ctx.buffer(boxes.tobytes())
+        self.cull_corners, self.cull_block_boxes = self.geometry.cull_buffers()
         self.cull_units = self.ctx.buffer(reserve=16 * BLOCK_CULL_GROUP, dynamic=True)
         self.cull_survivors = self.ctx.buffer(reserve=16 * BLOCK_CULL_GROUP)
         self.cull_dispatch = self.ctx.buffer(reserve=20, dynamic=True)
@@ -520,12 +583,12 @@ class OcclusionRenderer:
     def release(self):
         for target in self._targets:
             target.release()
-        for obj in (self.vbo, self.ibo, self.indirect):
-            obj.release()
+        self.indirect.release()
         if self.triangle_cull:
-            for obj in (self.cull_units, self.cull_survivors, self.cull_dispatch, self.cull_block_boxes, self.cull_corners,
-                        self.cull_indirect, self.cull_kept, self.cull_written):
+            for obj in (self.cull_units, self.cull_survivors, self.cull_dispatch, self.cull_indirect, self.cull_kept,
+                        self.cull_written):
                 obj.release()
+        self.geometry.leave()
 
 
 def _grow(owner, name, nbytes, dynamic=True) -> bool:
