@@ -371,11 +371,16 @@ def _receiver_args(p):
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--points", help="CSV with header x,y,z,nx,ny,nz (world metres)")
     where.add_argument("--grid", help="ground:X0,Y0,X1,Y1,NX,NY[,Z] or facade:X0,Y0,X1,Y1,Z0,Z1,NU,NV")
-    if p.prog.endswith("study"):
-        where.add_argument("--mesh", help="receivers at the vertices of a mesh (PLY, OBJ, STL, OFF, glTF), with its normals")
-        p.add_argument("--mesh-out", help="with --mesh: the same mesh with the results as vertex attributes and "
-                                          "colours (.ply or .glb)")
-        p.add_argument("--colour-by", help="with --mesh-out: the column that colours the mesh (default sun_hours)")
+    where.add_argument("--mesh", help="receivers at the vertices of a mesh (PLY, OBJ, STL, OFF, glTF), with its normals")
+    p.add_argument("--mesh-out", help="with --mesh: the same mesh with the results as vertex attributes and "
+                                      "colours (.ply or .glb)")
+    p.add_argument("--colour-by", help="with --mesh-out: the column that colours the mesh (default "
+                                       f"{_default_colour(p.prog)})")
+
+
+def _default_colour(prog):
+    """The column a result mesh is coloured by unless --colour-by says otherwise."""
+    return "lux" if prog.endswith("irradiance") else "sun_hours"
 
 
 def cmd_irradiance(args):
@@ -388,6 +393,7 @@ def cmd_irradiance(args):
     _check_writable(args.output, (".csv",) if args.output else None)
     _check_writable(args.stats, (".json",))
     _check_writable(args.map, (".png",))
+    _check_mesh_out(args)
     if args.map and not args.grid:
         raise InputError("--map needs --grid (a map is drawn on a grid of receivers)")
     points, normals, grid = _receivers(args)  # before the scene: a bad --grid fails at once
@@ -400,6 +406,7 @@ def cmd_irradiance(args):
     header = ["x", "y", "z", "nx", "ny", "nz", "E_sky", "E_sun", "sun_fraction", "E_total", "lux", "inside"]
     lux = np.zeros(len(points)) if args.map else None
     inside = np.zeros(len(points), bool) if args.map else None
+    kept = [] if args.mesh_out else None  # the mesh needs every chunk's results
     counts = {}
 
     def rows():
@@ -408,9 +415,14 @@ def cmd_irradiance(args):
             add_counts(counts, {**c.counts, "inside_receivers": int(c.inside.sum())})
             if lux is not None:
                 lux[c.rows], inside[c.rows] = c.lux, c.inside
-            yield [points[c.rows], normals[c.rows], c.E_sky, c.E_sun, c.sun_fraction, c.E_sky + c.E_sun, c.lux, c.inside]
+            row = [points[c.rows], normals[c.rows], c.E_sky, c.E_sun, c.sun_fraction, c.E_sky + c.E_sun, c.lux, c.inside]
+            if kept is not None:
+                kept.append(row)
+            yield row
 
     write_csv_chunks(args.output, header, rows(), stream=sys.stdout)
+    if kept is not None:
+        _write_mesh_out(args, header, [np.concatenate(parts) for parts in zip(*kept)])
     if args.map:
         from lumiscape.studies.maps import write_map
 
@@ -585,7 +597,8 @@ def _write_mesh_out(args, header, columns):
     if args.mesh_out is not None:
         from lumiscape.studies.maps import write_result_mesh
 
-        write_result_mesh(args.mesh_out, args.receiver_mesh, header, columns, args.colour_by or "sun_hours")
+        write_result_mesh(args.mesh_out, args.receiver_mesh, header, columns,
+                          args.colour_by or _default_colour(args.command))
 
 
 def cmd_study(args):
@@ -655,18 +668,18 @@ def cmd_study(args):
         folder = Path(args.maps)
         folder.mkdir(parents=True, exist_ok=True)
         day = date.isoformat()
-        span = float(window.weights_h.sum())
-        plan = {"extent": grid.extent,
+        # every legend spans its map's own values (in round steps), as the annual maps' do
+        plan = {"extent": grid.extent, "vmin": "data",
                 "footprints": building_footprints(scene, grid.extent) if grid.extent is not None else ()}
-        for name, values, unit, vmax, lines in (
-                ("sun_hours", result.sun_hours, "h", span, contours),
-                ("shade_hours", result.shade_hours, "h", span, contours),
-                ("irradiation_total", result.H_total, "Wh/m²", None, ()),
-                ("irradiation_direct", result.H_direct, "Wh/m²", None, ()),
-                ("irradiation_sky", result.H_sky, "Wh/m²", None, ()),
-                ("sky_factor", 100.0 * result.sky_factor, "%", 100.0, ())):
+        for name, values, unit, lines in (
+                ("sun_hours", result.sun_hours, "h", contours),
+                ("shade_hours", result.shade_hours, "h", contours),
+                ("irradiation_total", result.H_total, "Wh/m²", ()),
+                ("irradiation_direct", result.H_direct, "Wh/m²", ()),
+                ("irradiation_sky", result.H_sky, "Wh/m²", ()),
+                ("sky_factor", 100.0 * result.sky_factor, "%", ())):
             title = f"{name.replace('_', ' ')} {day}"
-            write_map(folder / f"{name}.png", values, grid.shape, unit=unit, vmax=vmax, contours=lines, title=title,
+            write_map(folder / f"{name}.png", values, grid.shape, unit=unit, contours=lines, title=title,
                       inside=inside, **plan)
     st = result.stats
     print(f"study: {len(window.times)} time steps and the sky factor: {st['computed']} tasks computed, "

@@ -75,6 +75,42 @@ def test_irradiance_csv(tmp_path, gl_backend):
     assert open_e == pytest.approx(np.pi, rel=2e-9)  # the CSV keeps 10 digits
 
 
+
+@pytest.mark.gl
+def test_irradiance_on_a_mesh_comes_back_as_the_same_mesh(tmp_path, gl_backend):
+    import trimesh
+
+    # a roof (normals up) over a 4 x 4 x 10 m box and a strip on its east wall (normals +x),
+    # 5 cm off the surfaces; under the uniform sky of radiance 1 an open horizontal receiver
+    # sees pi, an open vertical one pi / 2 (the ground below the horizon gives nothing)
+    roof = trimesh.Trimesh([[-1, -1, 10.05], [1, -1, 10.05], [1, 1, 10.05], [-1, 1, 10.05]],
+                           [[0, 1, 2], [0, 2, 3]], process=False)
+    wall = trimesh.Trimesh([[2.05, -1, 4], [2.05, 1, 4], [2.05, 1, 6], [2.05, -1, 6]],
+                           [[0, 1, 2], [0, 2, 3]], process=False)
+    mesh = tmp_path / "parts.ply"
+    trimesh.util.concatenate([roof, wall]).export(str(mesh))
+    scene = write_scene(tmp_path, objects='[[object]]\nprimitive = "box"\nsize = [4, 4, 10]\ntranslate = [0, 0, 5]\n')
+    out, mesh_out = tmp_path / "e.csv", tmp_path / "e.ply"
+    r = run("irradiance", scene, "--mesh", mesh, "--mesh-out", mesh_out, "--colour-by", "E_sky", "-o", out,
+            "--gl", gl_backend, "--quiet")
+    assert r.returncode == 0, r.stderr
+    header = out.read_text().splitlines()[0].split(",")
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert np.allclose(rows[:4, header.index("nz")], 1.0) and np.allclose(rows[4:, header.index("nx")], 1.0)
+    e_sky = rows[:, header.index("E_sky")]
+    assert e_sky[:4] == pytest.approx(np.pi, rel=1e-6)
+    assert e_sky[4:] == pytest.approx(np.pi / 2, rel=2e-3)  # the box behind the wall's plane hides nothing
+    back = trimesh.load(str(mesh_out), process=False)
+    assert len(back.vertices) == 8 and np.allclose(back.vertices, rows[:, :3])
+    attrs = back.metadata["_ply_raw"]["vertex"]["data"]
+    for name in ("E_sky", "E_sun", "sun_fraction", "lux"):
+        assert np.allclose(attrs[name], rows[:, header.index(name)], rtol=1e-6)
+    # coloured by E_sky: the roof's vertices (the largest) are the brightest
+    shade = back.visual.vertex_colors[:, :3].astype(int).sum(axis=1)
+    assert shade[:4].min() > shade[4:].max()
+    bad = run("irradiance", scene, "--points", tmp_path / "none.csv", "--mesh-out", mesh_out)
+    assert bad.returncode == 2 and "--mesh-out needs --mesh" in bad.stderr
+
 BAD = [
     ("render", "{missing}", "-o", "{out}.png"),
     ("render", "{scene}", "-o", "{out}.tiff"),

@@ -40,6 +40,25 @@ def test_colour_scale_and_legend():
     assert (img == 0).all(axis=2).any()  # legend ticks and labels in black
 
 
+
+def test_legend_over_the_data_own_range():
+    # values from 612 to 931: with vmin="data" the scale runs over round steps about them, so
+    # the lowest cell is near the scale's bottom and the highest near its top (from 0, the
+    # lowest would sit at about 60%)
+    rows, cols, cell = 4, 5, 16
+    values = np.linspace(612.0, 931.0, rows * cols)
+    scale = np.array([colour(t, 1.0) for t in np.linspace(0, 1, 256)]) * 255
+
+    def position(img, index):  # the axes start 10 px from the top and the left (no title, no extent)
+        r, c = divmod(index, cols)
+        px = img[10 + cell * r + cell // 2, 10 + cell * c + cell // 2].astype(float)
+        return np.argmin(((scale - px) ** 2).sum(axis=1)) / 255.0
+
+    own = map_image(values, (rows, cols), cell_px=cell, vmin="data")
+    assert position(own, 0) < 0.2 and position(own, rows * cols - 1) > 0.8
+    from_zero = map_image(values, (rows, cols), cell_px=cell)
+    assert 0.5 < position(from_zero, 0) < 0.7
+
 @pytest.mark.gl
 def test_irradiance_grid_writes_csv_and_map(tmp_path, gl_backend, capsys):
     scene = write_scene(tmp_path, objects='[[object]]\nprimitive = "box"\nsize = [4, 4, 10]\ntranslate = [0, 0, 5]\n')
