@@ -96,6 +96,7 @@ def build_illumination(sun: SunPosition, atmosphere: dict, box_settings: BoxSett
         s_sun = 0.0  # no sun terms below the horizon (an effect the scene does not call for); the twilight sky stays uncorrected
     box.C = box.C * s_sky
     box.G = box.G * s_sky
+    box.subcell_G = box.subcell_G * s_sky
     return Illumination(sun, model, table, box, s_sun * np.asarray(direct, float), s_sky, s_sun,
                         correction, np.asarray(direct, float), np.asarray(sky_h, float))
 

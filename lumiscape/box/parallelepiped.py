@@ -146,7 +146,9 @@ class ReceivingBox:
     Element arrays (over sky elements of all layer-1 faces, the top's core excluded, and
     layer 2), in world frame:
       volume_index, cell_i, cell_j (int); direction (n, 3) unit centre direction;
-      solid_angle (n,) sr, unclipped; C (n, 3) W/m^2; G (n, 3 channels, 3 xyz) W/m^2.
+      solid_angle (n,) sr, unclipped; C (n, 3) W/m^2; G (n, 3 channels, 3 xyz) W/m^2;
+      subcell_G (n, m * m, 3) W/m^2 the cosine moment of each of an element's m x m sub-cells
+      (``settings.subcells``; the channels summed), which weighs its coverage samples (eq. 1).
     Sun arrays (layer 3 elements inside the disc): sun_cell_i, sun_cell_j, sun_weight (k, 3),
     each channel summing to 1; sun_sample_direction (k, 3) their centres' unit directions.
     """
@@ -166,6 +168,7 @@ class ReceivingBox:
     sun_cell_j: np.ndarray
     sun_weight: np.ndarray
     sun_radius_rad: float
+    subcell_G: np.ndarray | None = None
     info: dict = field(default_factory=dict)
     sample_direction: np.ndarray | None = None
     sun_sample_direction: np.ndarray | None = None
@@ -200,12 +203,15 @@ class ReceivingBox:
         return front | (np.abs(normals).sum(axis=1) == 0)[:, None]
 
 
-def _element_coefficients(vol, xs, ys, radiance, m):
+def _element_coefficients(vol, xs, ys, radiance, m, subcells=False):
     """C (n, 3), G (n, 3, 3) of the grid cells of `vol` spanned by edges xs, ys (subdivided m x
-    m); zeros where `radiance` is None (a box that only carries the sun's geometry)."""
+    m); zeros where `radiance` is None (a box that only carries the sun's geometry). With
+    `subcells`, also each sub-cell's moment summed over the channels, (n, m * m, 3) with sub-cell
+    a * m + b at the a-th step along the cell's i and the b-th along its j."""
     nx, ny = len(xs) - 1, len(ys) - 1
     if radiance is None:
-        return np.zeros((nx * ny, 3)), np.zeros((nx * ny, 3, 3))
+        zeros = (np.zeros((nx * ny, 3)), np.zeros((nx * ny, 3, 3)))
+        return (*zeros, np.zeros((nx * ny, m * m, 3))) if subcells else zeros
     fx = np.linspace(0, 1, m + 1)
     sx = xs[:-1, None] + (xs[1:] - xs[:-1])[:, None] * fx  # (nx, m+1)
     sy = ys[:-1, None] + (ys[1:] - ys[:-1])[:, None] * fx
@@ -223,7 +229,10 @@ def _element_coefficients(vol, xs, ys, radiance, m):
     omega = np.where(kept, omega, 0.0)
     rad = np.where(kept[:, None], radiance(mean_dir), 0.0)
     C = (rad * omega[:, None]).reshape(nx, ny, m * m, 3).sum(2)
-    G = (rad[:, :, None] * moment[:, None, :]).reshape(nx, ny, m * m, 3, 3).sum(2)
+    per_subcell = (rad[:, :, None] * moment[:, None, :]).reshape(nx, ny, m * m, 3, 3)
+    G = per_subcell.sum(2)
+    if subcells:
+        return C.reshape(-1, 3), G.reshape(-1, 3, 3), per_subcell.sum(3).reshape(nx * ny, m * m, 3)
     return C.reshape(-1, 3), G.reshape(-1, 3, 3)
 
 
@@ -243,7 +252,7 @@ def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
     n1 = st.N1
     top = Volume("top", w, u, v, a, a, 1.0, n1, n1, 1)
     xs_top, _ = top.cell_edges()
-    C_top, G_top = _element_coefficients(top, xs_top, xs_top, radiance, st.subcells)
+    C_top, G_top, g_top = _element_coefficients(top, xs_top, xs_top, radiance, st.subcells, subcells=True)
     ci = np.repeat(np.arange(n1), n1)
     cj = np.tile(np.arange(n1), n1)
     lo, hi = (n1 - st.Nc) // 2, (n1 + st.Nc) // 2
@@ -251,7 +260,7 @@ def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
     a2 = a * st.Nc / n1
     layer2 = Volume("layer2", w, u, v, a2, a2, 1.0, st.N2, st.N2, 2)
     e2x, e2y = layer2.cell_edges()
-    C_l2, G_l2 = _element_coefficients(layer2, e2x, e2y, radiance, st.subcells)
+    C_l2, G_l2, g_l2 = _element_coefficients(layer2, e2x, e2y, radiance, st.subcells, subcells=True)
 
     omega_top = float(rectangle_solid_angle(-a, a, -a, a, 1.0))
     mean_omega = omega_top / n1 ** 2
@@ -270,9 +279,9 @@ def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
     faces = _face_volumes(frame, a, counts)
     volumes = faces + [layer2]
 
-    parts = {k: [] for k in ("vol", "ci", "cj", "C", "G", "omega", "dir")}
+    parts = {k: [] for k in ("vol", "ci", "cj", "C", "G", "g", "omega", "dir")}
 
-    def add(index, vol, C, G, keep=None):
+    def add(index, vol, C, G, g, keep=None):
         ii = np.repeat(np.arange(vol.n_i), vol.n_j)
         jj = np.tile(np.arange(vol.n_j), vol.n_i)
         xs, ys = vol.cell_edges()
@@ -280,16 +289,16 @@ def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
         centre = vol.point(0.5 * (xs[ii] + xs[ii + 1]), 0.5 * (ys[jj] + ys[jj + 1]))
         keep = np.ones(len(ii), bool) if keep is None else keep
         for key, val in (("vol", np.full(keep.sum(), index)), ("ci", ii[keep]), ("cj", jj[keep]),
-                         ("C", C[keep]), ("G", G[keep]), ("omega", omega[keep]),
+                         ("C", C[keep]), ("G", G[keep]), ("g", g[keep]), ("omega", omega[keep]),
                          ("dir", centre[keep] / np.linalg.norm(centre[keep], axis=1, keepdims=True))):
             parts[key].append(val)
 
-    add(0, faces[0], C_top, G_top, ring)
+    add(0, faces[0], C_top, G_top, g_top, ring)
     for index, vol in enumerate(faces[1:], start=1):
         xs, ys = vol.cell_edges()
-        C, G = _element_coefficients(vol, xs, ys, radiance, st.subcells)
-        add(index, vol, C, G)
-    add(len(faces), layer2, C_l2, G_l2)
+        C, G, g = _element_coefficients(vol, xs, ys, radiance, st.subcells, subcells=True)
+        add(index, vol, C, G, g)
+    add(len(faces), layer2, C_l2, G_l2, g_l2)
 
     # Layer 3: the sun. Inscribed circle of angular radius r_sun on the plane at distance 1.
     r_sun = float(sun.angular_radius)
@@ -312,7 +321,7 @@ def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
         volume_index=np.concatenate(parts["vol"]).astype(np.int32),
         cell_i=np.concatenate(parts["ci"]).astype(np.int32), cell_j=np.concatenate(parts["cj"]).astype(np.int32),
         direction=np.concatenate(parts["dir"]), solid_angle=np.concatenate(parts["omega"]),
-        C=np.concatenate(parts["C"]), G=np.concatenate(parts["G"]),
+        C=np.concatenate(parts["C"]), G=np.concatenate(parts["G"]), subcell_G=np.concatenate(parts["g"]),
         sun_volume=len(volumes) - 1, sun_cell_i=si.astype(np.int32), sun_cell_j=sj.astype(np.int32),
         sun_weight=weight, sun_radius_rad=r_sun,
     )

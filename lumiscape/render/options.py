@@ -35,6 +35,10 @@ class RenderOptions:
     overlap: keep the GL device busy while the CPU works: candidate lists, the CPU steps
     between passes and each batch's illuminance on worker threads, two batches in flight
     (`occlusion.OcclusionRenderer.render_batches`); changes no number.
+    sample_weights: with supersample > 1, each coverage sample of an element counts by its own
+    share of the element's light on the receiver (sky radiance x cosine x solid angle, from the
+    box's sub-cell moments) rather than equally (eq. 1's H_i; `occlusion.coverage`). False: the
+    equal count, as before (benchmarks/sky_bias.py compares the two).
     """
 
     method: str = "proposed"
@@ -54,6 +58,7 @@ class RenderOptions:
     near_distance: float = 0.0
     triangle_cull: bool = True
     overlap: bool = True
+    sample_weights: bool = True
 
 
 #: The coarsest cell of adaptive calculation points when a scene does not say (`interpolation`):
@@ -109,5 +114,6 @@ def options_from_config(cfg: dict, method=None):
         small_node_factor=require_range("render.small_node_factor", cfg.get("small_node_factor", 1.0), 1.0, 1e4),
         near_first=_flag(cfg, "near_first", True),
         near_distance=require_range("render.near_distance", cfg.get("near_distance", 0.0), 0.0, 1e7),
-        triangle_cull=_flag(cfg, "triangle_cull", True), overlap=_flag(cfg, "overlap", True))
+        triangle_cull=_flag(cfg, "triangle_cull", True), overlap=_flag(cfg, "overlap", True),
+        sample_weights=_flag(cfg, "sample_weights", True))
     return box, opts

@@ -167,7 +167,8 @@ class _PointPasses:
                                      options.framebuffer_size, near=self.lift / 4, proxy_vertices=self.proxies,
                                      horizon=horizon, index_pool=None if candidates is None else candidates.index_pool,
                                      max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
-                                     triangle_cull=candidates is not None and options.triangle_cull)
+                                     triangle_cull=candidates is not None and options.triangle_cull,
+                                     sample_weights=options.sample_weights)
         row = "sky" if name == "skylight" else "direct"
         own_bar = self.progress is None or row != "sky"
         bar = Progress(len(point_ids), name, self.quiet or self.progress is not None) if own_bar else self.progress

@@ -37,7 +37,7 @@ KNOWN_KEYS = {
     "render": {"N1", "Nc", "N2", "N3", "box_half_width", "side_rule", "subcells", "supersample",
                "method", "limb_darkening", "exposure", "ground_albedo", "behind_surface", "small_node",
                "cplanes", "cplane_spacing", "framebuffer_size", "effects", "point_stride", "interpolation", "small_node_factor",
-               "near_first", "near_distance", "triangle_cull", "overlap"},
+               "near_first", "near_distance", "triangle_cull", "overlap", "sample_weights"},
     "generate": {"kind", "polygons", "seed", "extent"},
     "material": {"name", "diffuse", "specular", "shininess"},
     "object": {"name", "mesh", "primitive", "size", "vertices", "triangles", "group", "material", "materials",

@@ -14,12 +14,14 @@ class ElementMap:
 
     sky_offsets (n_sky, k^2) pixel offsets from a block's origin; sky_slot (n_sky,) the
     element's volume slot or -1 (not drawn by this pass); sample_dirs (n_sky, k^2, 3) unit
-    world directions of the samples; sample_above: which lie above the horizon; sun_offsets,
+    world directions of the samples; sample_above: which lie above the horizon; sample_moment
+    (n_sky, k^2, 3) or None: each sample's cosine moment (W/m^2, channels summed), which
+    weighs it in `sky_coverage`; sun_offsets,
     sun_slot likewise for the layer-3 elements; slot_pixel_dirs: per slot (h, w, 3) unit
     directions through each coverage pixel's centre.
     """
 
-    def __init__(self, box, layout, slot_of_volume, supersample, fb_width, blocks_per_row, horizon):
+    def __init__(self, box, layout, slot_of_volume, supersample, fb_width, blocks_per_row, horizon, sample_weights=True):
         """Pixel offsets (relative to a block's origin, as dy * fb_width + dx) of every element."""
         self.box, self.layout, self.slot_of_volume, self.supersample = box, layout, slot_of_volume, int(supersample)
         self.fb_width, self.blocks_per_row, self.horizon = int(fb_width), int(blocks_per_row), bool(horizon)
@@ -64,6 +66,17 @@ class ElementMap:
             self.sliver_donor = donors[np.argmax(box.direction[sliver] @ box.direction[donors].T, axis=1)]
         else:
             self.sliver = np.zeros(0, int)
+        # each coverage sample's own cosine moment (sky radiance times direction, integrated
+        # over the sample's part of its element): eq. 1 weighs the samples by it (`sky_coverage`)
+        self.sample_moment = None
+        if sample_weights and box.subcell_G is not None and ss > 1:
+            m = int(round(np.sqrt(box.subcell_G.shape[1])))
+            edges_s, edges_m = np.arange(ss + 1) / ss, np.arange(m + 1) / m
+            # share of sub-cell a inside sample row d, along one axis of the element
+            share = np.clip(np.minimum(edges_s[1:, None], edges_m[None, 1:])
+                            - np.maximum(edges_s[:-1, None], edges_m[None, :-1]), 0.0, None) * m
+            # sample k = dx * ss + dy, sub-cell a * m + b: the product of the two axes' shares
+            self.sample_moment = np.einsum("km,emc->ekc", np.kron(share, share), box.subcell_G).astype(np.float32)
         self.sun_offsets, sun_slot = offsets(np.full(len(box.sun_cell_i), box.sun_volume), box.sun_cell_i, box.sun_cell_j)
         self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
         self.draws_sky = bool((self.sky_slot >= 0).any())
@@ -119,17 +132,42 @@ class ElementMap:
 
     def sky_coverage(self, image, base, normals, tile_mask):
         """H (b, n_sky) of one batch from its coverage image (see `render_batches`)."""
-        covered = image[base[:, None, None] + self.sky_offsets[None]].sum(axis=2, dtype=np.float32) / 255.0
+        gathered = image[base[:, None, None] + self.sky_offsets[None]]  # (b, e, s) uint8
+        covered = gathered.sum(axis=2, dtype=np.float32) / 255.0
         if self.supersample > 1 and np.any(normals):
             # judge each element by its samples that the shader can draw: above the horizon (in
-            # the skylight passes) and in front of this receiver's plane
-            front = np.einsum("bk,esk->bes", normals.astype(np.float32), self.sample_dirs) > FRONT_COSINE
+            # the skylight passes) and in front of this receiver's plane; these depend on the
+            # normal alone, and the points of a flat surface share one: once per distinct normal
+            distinct, which = np.unique(normals.astype(np.float32), axis=0, return_inverse=True)
+            which = which.ravel()
+            front = np.einsum("dk,esk->des", distinct, self.sample_dirs) > FRONT_COSINE
             valid = front & self.sample_above[None] if self.horizon else front
-            no_plane = ~normals.any(axis=1)  # no receiver plane: every sample above the horizon
+            no_plane = ~distinct.any(axis=1)  # no receiver plane: every sample above the horizon
             valid[no_plane] = self.sample_above[None] if self.horizon else True
             samples = np.maximum(valid.sum(axis=2), 1).astype(np.float32)
             samples[:, ~self.sample_above.any(axis=1)] = 1.0
-            cover = np.minimum(covered / samples, 1.0)  # a sample on the shader's threshold may count
+            cover = np.minimum(covered / samples[which], 1.0)  # a sample on the shader's threshold may count
+            if self.sample_moment is not None:
+                # each drawable sample weighted by what it gives this receiver, L cos(theta) over
+                # its own solid angle, not 1 / (samples): the covered part of an element at a
+                # wall's foot lies low, where the cosine is small (issue: sky bias)
+                weight = np.einsum("dk,esk->des", distinct, self.sample_moment)
+                np.maximum(weight, 0.0, out=weight)
+                weight *= valid
+                weight[no_plane] = 0.0
+                total = weight.sum(axis=2)[which]
+                hidden = np.empty(total.shape, np.float32)
+                if len(distinct) <= 64:  # by normal: no (b, e, s) copy of the weights
+                    for d in range(len(distinct)):
+                        rows = np.nonzero(which == d)[0]
+                        hidden[rows] = np.einsum("bes,es->be", gathered[rows], weight[d], dtype=np.float32)
+                else:
+                    hidden[:] = np.einsum("bes,bes->be", gathered, weight[which], dtype=np.float32)
+                hidden /= 255.0
+                # only elements partly covered change: wholly open and wholly covered ones keep
+                # exactly 0 and 1 (a closed crack stays dark)
+                partial = (total > 0.0) & (cover > 0.0) & (cover < 1.0)
+                cover = np.where(partial, np.minimum(hidden / np.where(partial, total, 1.0), 1.0), cover)
         else:
             cover = covered / self.sky_samples
         H = 1.0 - cover

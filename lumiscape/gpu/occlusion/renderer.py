@@ -186,12 +186,13 @@ class OcclusionRenderer:
     volumes for the skylight pass, layer 3 for the direct-light pass). supersample: each
     element drawn as supersample x supersample pixels (H fractional). index_pool: the index list that draw ranges
     point into (default: `triangles`). triangle_cull: test every (tile, triangle) pair of the
-    draw ranges on the device before drawing (module docstring).
+    draw ranges on the device before drawing (module docstring). sample_weights: weigh each
+    coverage sample by its own moment (`coverage.ElementMap`).
     """
 
     def __init__(self, gl, box, vertices, triangles, volumes, supersample=1, framebuffer_size=None,
                  near=0.0, proxy_vertices=None, max_points=None, horizon=True, index_pool=None,
-                 triangle_cull=False, coverage_write=True):
+                 triangle_cull=False, coverage_write=True, sample_weights=True):
         self.gl, self.ctx, self.box = gl, gl.ctx, box
         gl.make_current()
         self.near = float(near)
@@ -242,7 +243,7 @@ class OcclusionRenderer:
         for target in self._targets:
             self._make_vao(target)
         self.elements = ElementMap(box, self.layout, self.slot_of_volume, self.supersample, self.fb_width, self.blocks_per_row,
-                                   self.horizon)
+                                   self.horizon, sample_weights)
         self.triangle_cull = bool(triangle_cull)
         self.coverage_write = bool(coverage_write) and self.triangle_cull
         if self.triangle_cull:

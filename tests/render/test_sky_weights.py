@@ -1,0 +1,66 @@
+"""Eq. 1's coverage samples weighted by their own light (issue: sky bias), against the closed
+form of a horizontal receiver in front of a long wall under a uniform sky."""
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.culling.candidates import CandidateSelector
+from lumiscape.render.options import RenderOptions
+from lumiscape.render.pipeline import moment_illumination
+from lumiscape.render.points import light_points
+from lumiscape.render.timings import Timings
+from lumiscape.scene.loader import build_scene
+
+pytestmark = pytest.mark.gl
+
+
+def test_horizontal_receivers_before_a_long_wall_match_the_closed_form(gl):
+    # A wall 10 m tall and 4 km long along x, its face on y = 0; horizontal receivers at y = -d.
+    # Under a uniform sky of radiance 1 the wall hides the wedge between the horizon and the
+    # plane through the receiver and the wall's top, which rises at theta = atan(h / d):
+    # E = pi (1 + cos theta) / 2 (the ends, 2 km away, change it by less than 1e-6).
+    h, half = 10.0, 2000.0
+    wall = {"primitive": "box", "size": [2 * half, 1.0, h], "translate": [0.0, 0.5, h / 2]}
+    scene = build_scene({"site": {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T12:00:00+09:00"},
+                         "atmosphere": {"model": "uniform", "zenith_radiance": 1.0}, "object": [wall]},
+                        Path("/tmp/wall.toml"))
+    # 60 receivers from 0.2 to 12 m off the wall, along it at irregular x: where an element's
+    # edge meets the wall's top differs from one to the next, so their mean is the bias
+    rng = np.random.default_rng(7)
+    d = np.geomspace(0.2, 12.0, 60)
+    points = np.column_stack([rng.uniform(-50.0, 50.0, len(d)), -d, np.zeros(len(d))])
+    normals = np.tile([0.0, 0.0, 1.0], (len(d), 1))
+    exact = np.pi * (1 + np.cos(np.arctan(h / d))) / 2
+    illum = moment_illumination(scene, BoxSettings())
+    bias = {}
+    for weighted in (False, True):
+        options = RenderOptions(supersample=2, sample_weights=weighted)
+        cand = CandidateSelector(scene, illum.box, options, points, normals)
+        lit = light_points(gl, scene, illum, points, normals, options, Timings(), candidates=cand, passes=("skylight",))
+        error = lit.E_sky.sum(axis=1) / exact - 1
+        bias[weighted] = error.mean()
+        assert np.abs(error).max() < 0.02  # one receiver's error: the element grid's own
+    # counted equally, the covered samples of an element on the wall's top edge weigh as much
+    # as its open ones, though they lie lower, at a smaller cosine: the receivers come out dark
+    assert bias[False] < -1e-3
+    assert abs(bias[True]) < 1e-3 and abs(bias[True]) < 0.5 * abs(bias[False])
+
+
+def test_weights_leave_open_and_closed_elements_as_they_were(gl):
+    # an open receiver and one in a closed crack: every element wholly open or wholly covered,
+    # where the weights cannot change H (exactly pi, and exactly 0)
+    cube = {"primitive": "box", "size": [4.0, 4.0, 4.0], "translate": [0.0, 0.0, 2.0]}
+    scene = build_scene({"site": {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T12:00:00+09:00"},
+                         "atmosphere": {"model": "uniform", "zenith_radiance": 1.0}, "object": [cube]},
+                        Path("/tmp/cube.toml"))
+    points = np.array([[500.0, 500.0, 0.0], [0.0, 0.0, 2.0]])  # far away; inside the cube
+    normals = np.tile([0.0, 0.0, 1.0], (2, 1))
+    illum = moment_illumination(scene, BoxSettings())
+    options = replace(RenderOptions(), supersample=4)
+    cand = CandidateSelector(scene, illum.box, options, points, normals)
+    lit = light_points(gl, scene, illum, points, normals, options, Timings(), candidates=cand, passes=("skylight",))
+    assert lit.E_sky[0].sum() == pytest.approx(np.pi, rel=1e-9)
+    assert np.all(lit.E_sky[1] == 0.0)
