@@ -10,7 +10,9 @@
    per-hour passes (a sun-oriented box and that hour's Perez sky, `render.points.light_points`)
    on a town of 2,000 polygons at 200 receivers on its surfaces (terrain, roofs): E_sky at 100 sampled sky hours (RMS and
    worst relative error), and each receiver's sun hours over the whole year against a
-   layer-3 pass at every sun-up hour. Targets: 1% RMS, 0.1 h a year per receiver.
+   layer-3 pass at every sun-up hour; where the two disagree, an Embree ray cast of the disc
+   decides, and the sun hours are also given against those judged references. Targets: 1% RMS,
+   0.1 h a year per receiver.
 
     python benchmarks/annual.py [--receivers 10000] [--check] [--key-days 8] [--gl egl]
 """
@@ -135,19 +137,56 @@ def check(args):
     gl.release()
     ref_hours = ref_f.sum(0, dtype=np.float64)
     err_hours = result.metrics["sun_hours"] - ref_hours
+    # where the study and the per-hour passes disagree, an independent ray cast decides
+    # (`lumiscape.reference.sun_reference`, Embree, from the same lifted point): the passes are
+    # not the truth either (eq. 2's
+    # small-node boxes stand in for small distant nodes; the swept discs' proofs test polygons)
+    from lumiscape.box.parallelepiped import lift_offset
+    from lumiscape.reference import RayCaster, sun_reference
+
+    study_f = result.hourly["sun_fraction"].astype(np.float64)
+    hh, rr = np.nonzero(np.abs(study_f - ref_f) > 1e-6)
+    caster = RayCaster(scene.vertices[scene.triangles])
+    lift = lift_offset(scene.radius)
+
+    def ray_cast(k, h, r):
+        sun = SunPosition(float(alt[h]), float(az[h]), float(dist[h]))
+        if nrm[r] @ sun.direction <= 0:
+            return 0.0
+        share = float(sun_reference(caster, sun.direction, sun.angular_radius, pts[r] + lift * nrm[r], rel_tol=2e-3,
+                                    seed=k).value)
+        # a disc that the horizon or the receiver's plane cuts: the ray cast has neither (rays
+        # below them may pass the scene's edge or a small surface's), so only "all hidden" is sure
+        margin = np.sin(sun.angular_radius)
+        if (nrm[r] @ sun.direction <= margin or sun.direction[2] <= margin) and share > 0.0:
+            return float(ref_f[h, r])
+        return share
+
+    cast = np.array([ray_cast(k, h, r) for k, (h, r) in enumerate(zip(hh, rr))])
+    judged = ref_f.astype(np.float64).copy()
+    judged[hh, rr] = cast
+    err_judged = result.metrics["sun_hours"] - judged.sum(0)
+    study_closer = np.abs(study_f[hh, rr] - cast) < np.abs(ref_f[hh, rr] - cast)
     rows = [["E_sky, 100 sampled hours x 200 receivers", f"{100 * np.sqrt(np.mean(rel ** 2)):.3f}% RMS",
              f"{100 * np.percentile(np.abs(rel), 99):.3f}% p99, {100 * np.abs(rel).max():.3f}% max",
              f"mean {100 * rel.mean():+.3f}%", "1% RMS"],
             ["sun hours a year per receiver", f"{np.abs(err_hours).max():.3f} h max",
              f"{np.sqrt(np.mean(err_hours ** 2)):.4f} h RMS", f"{np.sum(np.abs(err_hours) > 0.1)} receivers > 0.1 h",
+             "0.1 h"],
+            ["sun hours, the disagreements ray cast", f"{np.abs(err_judged).max():.3f} h max",
+             f"{np.sqrt(np.mean(err_judged ** 2)):.4f} h RMS", f"{np.sum(np.abs(err_judged) > 0.1)} receivers > 0.1 h",
              "0.1 h"]]
     md = markdown(["quantity", "error", "spread", "", "target"], rows)
     md += (f"\n\nDaylight-coefficient study: {t_dc:.1f} s ({st['sun_positions_evaluated']} sun positions, "
            f"{st['receiver_positions_per_hour']:.3f} receiver-positions per receiver-hour, key days {args.key_days}); "
-           f"per-hour references: skylight {t_sky:.1f} s for 100 hours, sun {t_sun:.1f} s for {len(up)} hours.")
+           f"per-hour references: skylight {t_sky:.1f} s for 100 hours, sun {t_sun:.1f} s for {len(up)} hours. "
+           f"The study and the per-hour passes disagree at {len(hh)} of {len(up) * len(pts):,} receiver-hours; "
+           f"there the ray cast is closer to the study at {int(study_closer.sum())}.")
     print(md)
     return md, {"rms_rel": float(np.sqrt(np.mean(rel ** 2))), "max_rel": float(np.abs(rel).max()), "mean_rel": float(rel.mean()),
                 "sun_hours_max_err": float(np.abs(err_hours).max()), "sun_hours_rms_err": float(np.sqrt(np.mean(err_hours ** 2))),
+                "sun_hours_max_err_judged": float(np.abs(err_judged).max()), "disagreements": int(len(hh)),
+                "study_closer_to_ray_cast": int(study_closer.sum()),
                 "dc_s": t_dc, "ref_sky_s": t_sky, "ref_sun_s": t_sun, "stats": {k: v for k, v in st.items() if k not in ("retried", "failed")}}
 
 
