@@ -203,6 +203,7 @@ class _PointPasses:
         finally:
             if worker:
                 worker.shutdown(wait=True, cancel_futures=True)
+            renderer.release()  # its buffers, and its hold on the shared geometry, even on an error
         prefix = "sky" if row == "sky" else "sun"
         # the --stats keys of this pass family (unchanged names)
         for key in ("tiles", "triangle_tiles", "commands", "triangle_culled_triangle_tiles",
@@ -211,7 +212,6 @@ class _PointPasses:
         if row == "sky":
             counts["small_node_elements"] = stats.proxy_only_elements
             counts["sky_coverage_culled_triangle_tiles"] = stats.coverage_culled_triangle_tiles
-        renderer.release()
         # lists made on the worker thread while the device drew cost the pass only the time it
         # waited for them; the rest ran alongside the occlusion passes (reported, not booked)
         hidden = max(stats.lists_s - stats.lists_waited_s, 0.0)

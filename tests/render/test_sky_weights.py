@@ -64,3 +64,35 @@ def test_weights_leave_open_and_closed_elements_as_they_were(gl):
     lit = light_points(gl, scene, illum, points, normals, options, Timings(), candidates=cand, passes=("skylight",))
     assert lit.E_sky[0].sum() == pytest.approx(np.pi, rel=1e-9)
     assert np.all(lit.E_sky[1] == 0.0)
+
+
+def test_weighted_coverage_is_the_same_by_normal_and_by_row():
+    # a batch of more distinct normals than are weighed one normal at a time takes the other
+    # path (rows at a time): both must give what one point alone gives
+    from lumiscape.box.lighting import build_illumination
+    from lumiscape.gpu.occlusion.coverage import ElementMap
+    from lumiscape.gpu.occlusion.layout import make_layout
+    from lumiscape.sky.sun import SunPosition
+
+    box = build_illumination(SunPosition(40.0, 150.0, 1.0), {"model": "single-scattering"}, BoxSettings(),
+                             35.0, 139.0, 6).box
+    ss, fb_width = 2, 1024
+    volumes = box.sky_volumes
+    layout = make_layout(box, volumes, ss)
+    per_row = fb_width // layout.block[0]
+    elements = ElementMap(box, layout, {v: i for i, v in enumerate(volumes)}, ss, fb_width, per_row, True)
+    rng = np.random.default_rng(5)
+    n = 100
+    normals = rng.normal(size=(n, 3))
+    normals[:, 2] = np.abs(normals[:, 2]) + 0.2
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    rows = -(-n // per_row)
+    image = (rng.random(rows * layout.block[1] * fb_width) < 0.3).astype(np.uint8) * 255
+    local = np.arange(n)
+    base = (local // per_row) * layout.block[1] * fb_width + (local % per_row) * layout.block[0]
+    mask = np.ones((n, len(volumes)), bool)
+    together = elements.sky_coverage(image, base, normals, mask)
+    alone = np.concatenate([elements.sky_coverage(image, base[k:k + 1], normals[k:k + 1], mask[k:k + 1])
+                            for k in range(n)])
+    assert np.allclose(together, alone, rtol=0, atol=1e-6)
+    assert (together > 0).any() and (together < 1).any()

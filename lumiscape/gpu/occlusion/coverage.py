@@ -161,8 +161,11 @@ class ElementMap:
                     for d in range(len(distinct)):
                         rows = np.nonzero(which == d)[0]
                         hidden[rows] = np.einsum("bes,es->be", gathered[rows], weight[d], dtype=np.float32)
-                else:
-                    hidden[:] = np.einsum("bes,bes->be", gathered, weight[which], dtype=np.float32)
+                else:  # rows at a time, so that the weights' copies stay within the batch's memory
+                    step = max(1, (1 << 22) // max(weight[0].size, 1))
+                    for a in range(0, len(which), step):
+                        rows = slice(a, a + step)
+                        hidden[rows] = np.einsum("bes,bes->be", gathered[rows], weight[which[rows]], dtype=np.float32)
                 hidden /= 255.0
                 # only elements partly covered change: wholly open and wholly covered ones keep
                 # exactly 0 and 1 (a closed crack stays dark)

@@ -161,8 +161,9 @@ def shared_geometry(gl, records, pool) -> DrawGeometry:
     objects that moved, are found or not found as they should be."""
     import hashlib
 
-    key = hashlib.blake2b(records.tobytes(), digest_size=16)
-    key.update(pool.tobytes())
+    key = hashlib.blake2b(np.array([len(records), len(pool)], np.int64).tobytes(), digest_size=16)
+    key.update(memoryview(np.ascontiguousarray(records)).cast("B"))
+    key.update(memoryview(np.ascontiguousarray(pool)).cast("B"))
     key = key.digest()
     cache = gl.__dict__.setdefault("_draw_geometries", {})
     geometry = cache.pop(key, None)
@@ -589,7 +590,9 @@ class OcclusionRenderer:
             for obj in (self.cull_units, self.cull_survivors, self.cull_dispatch, self.cull_indirect, self.cull_kept,
                         self.cull_written):
                 obj.release()
-        self.geometry.leave()
+        if self.geometry is not None:  # once, however often release is called
+            self.geometry.leave()
+            self.geometry = None
 
 
 def _grow(owner, name, nbytes, dynamic=True) -> bool:
