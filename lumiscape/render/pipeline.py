@@ -218,7 +218,6 @@ def render_path(gl, scene, cameras, box_settings, options, quiet=True):
     marked as moving are re-indexed per frame, after moving by their ``path_translate``.
     Yields (frame number, RenderResult); each result's stats hold ``index_seconds``.
     """
-    scene.bounds  # the scene's frame as loaded, before anything moves (`Scene.bounds` keeps it)
     illum = moment_illumination(scene, box_settings)
     index = None
     base = scene.vertices.copy()

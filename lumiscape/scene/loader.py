@@ -94,12 +94,15 @@ class Scene:
 
     _bounds: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
+    def __post_init__(self):
+        self.bounds  # the frame of the scene as loaded (see `bounds`)
+
     @property
     def bounds(self):
-        """(lo, hi) world metres of the vertices as first asked for (cached: the passes ask
-        for it, through `origin` and `radius`, several times per sun position). Moving
-        objects move in place (`render.pipeline.render_path`) and keep the frame of the
-        scene as loaded; assigning new `vertices` makes a new one."""
+        """(lo, hi) world metres of the vertices as loaded (cached: the passes ask for it,
+        through `origin` and `radius`, several times per sun position). Moving objects move in
+        place (`render.pipeline.render_path`) and keep the frame of the scene as loaded;
+        assigning new `vertices` makes a new one."""
         if self._bounds is None or self._bounds[0] is not self.vertices:
             if len(self.vertices) == 0:
                 lo = hi = np.zeros(3)

@@ -66,9 +66,9 @@ def test_weights_leave_open_and_closed_elements_as_they_were(gl):
     assert np.all(lit.E_sky[1] == 0.0)
 
 
-def test_weighted_coverage_is_the_same_by_normal_and_by_row():
-    # a batch of more distinct normals than are weighed one normal at a time takes the other
-    # path (rows at a time): both must give what one point alone gives
+def test_weighted_coverage_of_a_batch_is_each_point_alone():
+    # a batch of many distinct normals, weighed rows at a time, must give each point what it
+    # gets alone
     from lumiscape.box.lighting import build_illumination
     from lumiscape.gpu.occlusion.coverage import ElementMap
     from lumiscape.gpu.occlusion.layout import make_layout

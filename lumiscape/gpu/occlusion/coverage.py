@@ -156,16 +156,12 @@ class ElementMap:
                 weight *= valid
                 weight[no_plane] = 0.0
                 total = weight.sum(axis=2)[which]
+                # rows at a time, so that the copies of the weights stay within the batch's memory
                 hidden = np.empty(total.shape, np.float32)
-                if len(distinct) <= 64:  # by normal: no (b, e, s) copy of the weights
-                    for d in range(len(distinct)):
-                        rows = np.nonzero(which == d)[0]
-                        hidden[rows] = np.einsum("bes,es->be", gathered[rows], weight[d], dtype=np.float32)
-                else:  # rows at a time, so that the weights' copies stay within the batch's memory
-                    step = max(1, (1 << 22) // max(weight[0].size, 1))
-                    for a in range(0, len(which), step):
-                        rows = slice(a, a + step)
-                        hidden[rows] = np.einsum("bes,bes->be", gathered[rows], weight[which[rows]], dtype=np.float32)
+                step = max(1, (1 << 22) // max(weight[0].size, 1))
+                for a in range(0, len(which), step):
+                    rows = slice(a, a + step)
+                    hidden[rows] = np.einsum("bes,bes->be", gathered[rows], weight[which[rows]], dtype=np.float32)
                 hidden /= 255.0
                 # only elements partly covered change: wholly open and wholly covered ones keep
                 # exactly 0 and 1 (a closed crack stays dark)
