@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lumiscape.sky.atmosphere import SkyRadianceTable
+from lumiscape.sky.atmosphere import SKY_TABLE_SIZE, SkyRadianceTable
 from lumiscape.errors import InputError
 from lumiscape.box.parallelepiped import BoxSettings, ReceivingBox, build_box
 from lumiscape.sky.seasonal import LOW_SUN_GUARD_DEG, SeasonalCorrection, resolve_transmittance, seasonal_factors
@@ -53,15 +53,15 @@ class Illumination:
         return sky + float(self.direct_normal.sum()) * max(0.0, float(self.sun.direction[2]))
 
 
-def _radiance_source(model, sun):
+def _radiance_source(model, sun, size=SKY_TABLE_SIZE):
     if getattr(model, "physical", False):
-        return SkyRadianceTable(model, sun.direction)
+        return SkyRadianceTable(model, sun.direction, size, size)
     return model  # analytic standard skies are cheap to evaluate directly
 
 
 def _model_sums(sun, atmosphere, elevation, settings):
     model = make_sky_model(atmosphere, sun, elevation)
-    table = _radiance_source(model, sun)
+    table = _radiance_source(model, sun, settings.sky_table)
     box = build_box(settings, sun, table.radiance)
     return model, table, box, model.direct_normal(), box.horizontal_sky_irradiance()
 

@@ -44,6 +44,7 @@ import numpy as np
 
 from lumiscape.errors import InputError, require_range
 from lumiscape.box.spherical import clip_quads_above, polygon_moment, polygon_solid_angle, rectangle_solid_angle
+from lumiscape.sky.atmosphere import SKY_TABLE_SIZE
 
 SIDE_RULES = ("energy", "uniform")
 #: Samples closer than this cosine to a receiver's plane are not counted by eq. 1 (the shader
@@ -64,6 +65,11 @@ class BoxSettings:
     side_rule: str = "energy"
     subcells: int = 4
     limb_darkening: bool = False
+    #: rows (and columns) of the physical sky's radiance table (`sky.atmosphere.SkyRadianceTable`):
+    #: 129 interpolates the model within 0.014% RMS (0.09% at most) on the default scene's sky
+    #: (sun at 34 deg), 0.025% (0.2%) under a zenith sun; 65, the draft preset's, within 0.058%
+    #: (0.38%) and 0.1% (0.9%), in a quarter of the time
+    sky_table: int = SKY_TABLE_SIZE
 
     def __post_init__(self):
         require_range("render.N1", self.N1, 1, 101, integer=True, odd=True)
@@ -74,6 +80,7 @@ class BoxSettings:
             raise InputError(f"render.Nc = {self.Nc}: must be smaller than render.N1 = {self.N1}")
         require_range("render.box_half_width", self.half_width, 0.2, 5.0)
         require_range("render.subcells", self.subcells, 1, 16, integer=True)
+        require_range("render.sky_table", self.sky_table, 9, 513, integer=True)
         if self.side_rule not in SIDE_RULES:
             raise InputError(f"render.side_rule = {self.side_rule!r}: expected one of {', '.join(SIDE_RULES)}")
 

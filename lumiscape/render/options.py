@@ -4,6 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lumiscape.box.parallelepiped import BoxSettings
+from lumiscape.sky.atmosphere import SKY_TABLE_SIZE
 from lumiscape.errors import InputError, require_range
 from lumiscape.render.effects import parse_forced
 from lumiscape.render.interpolation import INTERPOLATION_RULES
@@ -68,7 +69,7 @@ DEFAULT_POINT_STRIDE = 8
 #: `--quality NAME` applies one, and scene values and `--set` override it.
 QUALITY_PRESETS = {
     "draft": {"N1": 5, "Nc": 1, "N2": 3, "N3": 5, "supersample": 1, "small_node_factor": 32.0,
-              "point_stride": DEFAULT_POINT_STRIDE, "interpolation": "loose"},
+              "point_stride": DEFAULT_POINT_STRIDE, "interpolation": "loose", "sky_table": 65},
     "default": {"N1": 11, "Nc": 3, "N2": 9, "N3": 9, "supersample": 2,
                 "point_stride": DEFAULT_POINT_STRIDE, "interpolation": "strict"},
     "accurate": {"N1": 15, "Nc": 5, "N2": 11, "N3": 15, "supersample": 4, "point_stride": 1},
@@ -94,7 +95,8 @@ def options_from_config(cfg: dict, method=None):
     box = BoxSettings(
         N1=cfg.get("N1", 11), Nc=cfg.get("Nc", 3), N2=cfg.get("N2", 9), N3=cfg.get("N3", 9),
         half_width=cfg.get("box_half_width", 1.0), side_rule=cfg.get("side_rule", "energy"),
-        subcells=cfg.get("subcells", 4), limb_darkening=_flag(cfg, "limb_darkening", False))
+        subcells=cfg.get("subcells", 4), limb_darkening=_flag(cfg, "limb_darkening", False),
+        sky_table=cfg.get("sky_table", SKY_TABLE_SIZE))
     m = method or cfg.get("method", "proposed")
     if m not in METHODS:
         raise InputError(f"method = {m!r}: expected one of {', '.join(METHODS)}")

@@ -34,7 +34,7 @@ KNOWN_KEYS = {
                    "aerosol_single_scattering_albedo", "aerosol_asymmetry", "rayleigh_scale_height_m",
                    "aerosol_scale_height_m", "seasonal_correction"},
     "camera": {"position", "look_at", "up", "fov_deg", "width", "height", "path"},
-    "render": {"N1", "Nc", "N2", "N3", "box_half_width", "side_rule", "subcells", "supersample",
+    "render": {"N1", "Nc", "N2", "N3", "box_half_width", "side_rule", "subcells", "sky_table", "supersample",
                "method", "limb_darkening", "exposure", "ground_albedo", "behind_surface", "small_node",
                "cplanes", "cplane_spacing", "framebuffer_size", "effects", "point_stride", "interpolation", "small_node_factor",
                "near_first", "near_distance", "triangle_cull", "overlap", "sample_weights"},

@@ -252,6 +252,11 @@ class SingleScatteringSky:
         return radiance
 
 
+#: Rows (zenith angles) and columns (azimuths) of `SkyRadianceTable` unless a render's
+#: ``sky_table`` says otherwise (`box.parallelepiped.BoxSettings`).
+SKY_TABLE_SIZE = 129
+
+
 class SkyRadianceTable:
     """Radiance of one sky model tabulated once per sun position (so that a render costs one radiance table per sun).
 
@@ -261,7 +266,7 @@ class SkyRadianceTable:
     interpolate bilinearly in (x, y). Below the horizon the radiance is 0.
     """
 
-    def __init__(self, model, sun_direction, n_zenith=129, n_azimuth=129):
+    def __init__(self, model, sun_direction, n_zenith=SKY_TABLE_SIZE, n_azimuth=SKY_TABLE_SIZE):
         self.sun_direction = np.asarray(sun_direction, dtype=float)
         self.sun_azimuth = np.arctan2(self.sun_direction[0], self.sun_direction[1])
         x = np.linspace(0.0, 1.0, n_zenith)

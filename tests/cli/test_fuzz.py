@@ -23,7 +23,7 @@ VALID = {
                    "aerosol_scale_height_m": 1200.0, "seasonal_correction": True},
     "camera": {"position": [10.0, 10.0, 10.0], "look_at": [0.0, 0.0, 0.0], "up": [0.0, 0.0, 1.0], "fov_deg": 50.0,
                "width": 8, "height": 6, "path": [{"position": [10.0, 10.0, 10.0]}]},
-    "render": {"N1": 5, "Nc": 1, "N2": 3, "N3": 3, "box_half_width": 1.0, "side_rule": "energy", "subcells": 2,
+    "render": {"N1": 5, "Nc": 1, "N2": 3, "N3": 3, "box_half_width": 1.0, "side_rule": "energy", "subcells": 2, "sky_table": 65,
                "supersample": 1, "method": "proposed", "limb_darkening": False, "exposure": 1.0, "ground_albedo": 0.2,
                "behind_surface": True, "small_node": True, "cplanes": True, "cplane_spacing": 0.0, "framebuffer_size": 1024,
                "effects": {"specular": True}, "point_stride": 1, "interpolation": "strict", "small_node_factor": 1.0,

@@ -58,6 +58,35 @@ def test_unoccluded_box_sum_matches_quadrature(physical, alt):
     assert box.horizontal_sky_irradiance().sum() == pytest.approx(reference.sum(), rel=5e-3)
 
 
+@pytest.mark.parametrize("alt", [5, 30, 90])
+@pytest.mark.parametrize("size,rms,worst", [(129, 3e-4, 3e-3), (65, 1.2e-3, 1.2e-2)])
+def test_radiance_table_against_the_model(physical, alt, size, rms, worst):
+    """The tabulated sky (the default size and the draft preset's) against the model itself at
+    random directions above the horizon, the sun's aureole included."""
+    sky = physical[alt]
+    table = SkyRadianceTable(sky, sky.sun_direction, size, size)
+    d = np.random.default_rng(alt).normal(size=(6000, 3))
+    d[:, 2] = np.abs(d[:, 2])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d = d[d[:, 2] > 0.005]
+    true = sky.radiance(d).sum(axis=1)
+    rel = (table.radiance(d).sum(axis=1) - true) / true
+    assert np.sqrt(np.mean(rel ** 2)) < rms and np.abs(rel).max() < worst
+
+
+def test_sky_table_setting_reaches_the_table():
+    from lumiscape.box.lighting import build_illumination
+    from lumiscape.render.options import QUALITY_PRESETS, options_from_config
+
+    sun = SunPosition(35.0, 170.0)
+    box, _ = options_from_config(QUALITY_PRESETS["draft"])
+    assert box.sky_table == 65
+    illum = build_illumination(sun, {"model": "single-scattering", "P": 0.75}, box, 35.0, 139.0, 1)
+    assert illum.radiance_table.values.shape[:2] == (65, 65)
+    with pytest.raises(InputError, match="render.sky_table = 3"):
+        options_from_config({"sky_table": 3})
+
+
 def test_uniform_and_overcast_horizontal():
     sun = SunPosition(40.0, 180.0)
     uniform = make_sky_model({"model": "uniform", "zenith_radiance": 2.0}, sun)
