@@ -17,17 +17,23 @@ The default scene's view, at each image size, with every material white and Lamb
   spp doubling, times cumulative). Mitsuba's usual `perspective` sensor with a box filter is
   left out: its pixels average their footprint, which differs from the centre's value wherever
   a shadow edge crosses a pixel (35% RMS against these references at 160 x 120 at any spp).
-  Times exclude Mitsuba's scene load (its BVH and envmap warp, printed apart) and its kernels'
-  first compilation (a warm-up launch);
+  Times exclude Mitsuba's scene load (the envmap's bitmap made in numpy, its BVH and envmap
+  warp; printed apart) and its kernels' first compilation (a warm-up launch). Each sample traces
+  the pixel's primary ray again, as a path tracer does (a third of its rays);
 - Embree (embreex, the references' ray caster): per pixel, stratified cosine-weighted sky
   samples and stratified samples over the sun disc from the pixel's first hit, vectorised over
-  pixels; its time includes the primary rays.
+  pixels; its time includes the primary rays. embreex casts one ray at a time on one thread,
+  so this column uses one core where Mitsuba and lumiscape use two.
 
 Every result is the broadband irradiance E_sky + E_sun at a pixel (a white Lambertian surface's
 radiance times pi for the path tracer). The reference (`lumiscape.reference`, Embree,
 stratified to 0.1% standard error for the sky and 0.1% of the disc for the sun) is computed at
-the point where an independent float64 ray cast of the pixel's centre ray hits first, with the
-sun ray cast there: no renderer's shadow-ray offset is taken for truth. It is taken at
+the point where an independent float64 ray cast of the pixel's centre ray hits first, lifted
+along the normal by lumiscape's offset (2e-6 of the scene radius: 0.57 mm on the default
+scene), with the sun ray cast there; so Mitsuba's own offset (its rays start 4-14 mm off the
+surface here) is scored as an error, and its penumbrae are also scored against references
+taken at that offset, to show what the offset accounts for. The references' own noise (about
+0.1% RMS) is part of every figure. It is taken at
 `--points` random pixels that lumiscape sees correctly (its visible point is the ray cast's)
 and that lie off edges (the eight neighbours hit the same object, with normals within 10
 degrees and no step: each lies within 0.1 of its distance off the pixel's plane), among
@@ -39,7 +45,7 @@ interpolation along its curve) as a multiple of lumiscape default's time. Writes
 results/peers.{md,json,png}; references are cached in results/peers_reference_WxH.npz
 (`--reuse`).
 
-    python benchmarks/peers.py [--sizes 160x120,320x240] [--points 600] [--reuse]
+    python benchmarks/peers.py [--sizes 160x120,320x240] [--points 1500] [--budget 240] [--reuse]
 """
 import argparse
 import time
@@ -59,6 +65,7 @@ from lumiscape.scene.loader import load_scene
 
 DARK_SHARE = 0.01     # pixels darker than this share of the open horizontal global are not scored
 SUN_DISTANCE = 1e8    # m, the Mitsuba sun disc's distance from the scene frame's origin
+MITSUBA_RAY_EPSILON = 8.940697e-05  # Mitsuba 3's RayEpsilon (float32): its rays start (1 + max|p|) x this off a surface
 PRESETS = ("draft", "default", "accurate")
 EDGE_NORMAL_COS = np.cos(np.radians(10.0))  # off edges: neighbours' normals within 10 degrees
 EDGE_STEP = 0.1                              # and no step out of the pixel's plane beyond 6 degrees
@@ -113,19 +120,21 @@ def eligible_pixels(scene, cam, gl):
     return ok, points, nrm, rays, int(seen.sum()), int((off_edge.ravel() & ~right).sum())
 
 
-def references(scene, illum, points, normals, seed=0):
+def references(scene, illum, points, normals, seeds, offsets=None):
     """(E_total (n,) broadband W/m^2, the sun disc's visible share (n,)): sky to 0.1%, the
-    sun's share to 0.001, at lifted points."""
+    sun's share to 0.001, at the points lifted along their normals by `offsets` (n,) m
+    (default: lumiscape's `lift_offset`, 2e-6 of the scene radius); seeds (n,) one a point."""
     caster = RayCaster(scene.vertices[scene.triangles])
-    lift = lift_offset(scene.radius)
+    lift = np.full(len(points), lift_offset(scene.radius)) if offsets is None else np.asarray(offsets, float)
     s = illum.sun.direction
     out, shares = np.zeros(len(points)), np.zeros(len(points))
     for k, (p, n) in enumerate(zip(points, normals)):
-        q = p + lift * n
-        sky = sky_reference(caster, illum.sky_radiance, q, n, rel_tol=1e-3, seed=seed + k).value.sum()
+        q = p + lift[k] * n
+        seed = int(seeds[k])
+        sky = sky_reference(caster, illum.sky_radiance, q, n, rel_tol=1e-3, seed=seed).value.sum()
         sun = 0.0
         if n @ s > 0 and illum.sun_up:
-            share = float(sun_reference(caster, s, illum.sun.angular_radius, q, rel_tol=1e-3, seed=seed + k).value)
+            share = float(sun_reference(caster, s, illum.sun.angular_radius, q, rel_tol=1e-3, seed=seed).value)
             sun = share * illum.direct_normal.sum() * float(n @ s)
             shares[k] = share
         out[k] = sky + sun
@@ -269,7 +278,7 @@ def mitsuba_curve(mi, mscene, cam, origin, pick, ref, budget, seed=1):
         print(f"  mitsuba pixel centres spp {spp}: {seconds:.2f} s, RMS {100 * rows[-1]['rms']:.3f}%, "
               f"p99 {100 * rows[-1]['p99']:.3f}%", flush=True)
         if seconds * 2 > budget:
-            return rows
+            return rows, total / spp
         step = spp
 
 
@@ -338,7 +347,7 @@ def embree_render(scene, illum, cam, side, seed):
 
 def embree_curve(scene, illum, cam, pick, ref, budget, seed=3):
     rows = []
-    for side in (2, 4, 8, 16, 32):
+    for side in (2, 4, 8, 16, 32, 64):
         t = time.perf_counter()
         e = embree_render(scene, illum, cam, side, seed + side)
         seconds = time.perf_counter() - t
@@ -370,8 +379,8 @@ def main():
     global _penumbra
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="160x120,320x240")
-    ap.add_argument("--points", type=int, default=600, help="scored pixels per size")
-    ap.add_argument("--budget", type=float, default=120.0, help="seconds a peer's curve may take at most")
+    ap.add_argument("--points", type=int, default=1500, help="scored pixels per size")
+    ap.add_argument("--budget", type=float, default=240.0, help="seconds a peer's curve may take at most")
     ap.add_argument("--envmap-height", type=int, default=2048)
     ap.add_argument("--reuse", action="store_true", help="reuse cached references")
     ap.add_argument("--gl", default=None)
@@ -379,7 +388,7 @@ def main():
     gl = create_context(args.gl)
     mi = mitsuba_module()
     path = ROOT / "scenes" / "default.toml"
-    data, md_rows = {"variant": mi.variant(), "sizes": {}}, []
+    data, md_rows = {"variant": mi.variant(), "arguments": vars(args), "sizes": {}}, []
     for size in args.sizes.split(","):
         w, h = (int(v) for v in size.split("x"))
         scene = white_scene(path)
@@ -399,7 +408,7 @@ def main():
             pick, ref, share = [], [], []
             t = time.perf_counter()
             for chunk in np.array_split(pool, max(1, len(pool) // 100)):  # until enough bright ones
-                e, sh = references(scene, illum, points[chunk], normals[chunk], seed=int(chunk[0]))
+                e, sh = references(scene, illum, points[chunk], normals[chunk], seeds=chunk)
                 bright = e >= DARK_SHARE * horizontal
                 pick.extend(chunk[bright])
                 ref.extend(e[bright])
@@ -431,7 +440,20 @@ def main():
         mscene = mitsuba_scene(mi, scene, illum, cam, args.envmap_height, RESULTS)
         entry["mitsuba_load_s"] = time.perf_counter() - t
         print(f"  mitsuba scene load {entry['mitsuba_load_s']:.1f} s ({mi.variant()})", flush=True)
-        entry["mitsuba_centres"] = mitsuba_curve(mi, mscene, cam, scene.origin, pick, ref, args.budget)
+        entry["mitsuba_centres"], last = mitsuba_curve(mi, mscene, cam, scene.origin, pick, ref, args.budget)
+        # Mitsuba's penumbrae against references taken where its shadow rays start: its offset
+        # along the normal, (1 + the largest coordinate's magnitude, scene frame) x RayEpsilon
+        pen = np.nonzero(_penumbra)[0]
+        if len(pen):
+            local = points[pick[pen]] - scene.origin
+            offset = (1.0 + np.abs(local).max(axis=1)) * MITSUBA_RAY_EPSILON
+            at_offset, _ = references(scene, illum, points[pick[pen]], normals[pick[pen]], seeds=pick[pen], offsets=offset)
+            rel = lambda r: float(np.sqrt(np.mean(((last[pick[pen]] - r) / r) ** 2)))  # noqa: E731
+            entry["mitsuba_penumbra"] = {"pixels": int(len(pen)), "offset_m": [float(offset.min()), float(offset.max())],
+                                         "rms_against_lifted": rel(ref[pen]), "rms_against_its_offset": rel(at_offset)}
+            print(f"  mitsuba's {len(pen)} penumbra pixels, RMS against references at lumiscape's lift "
+                  f"{100 * rel(ref[pen]):.2f}%, at Mitsuba's own offset ({1000 * offset.min():.1f}-{1000 * offset.max():.1f} mm) "
+                  f"{100 * rel(at_offset):.2f}%", flush=True)
         entry["embree"] = embree_curve(scene, illum, cam, pick, ref, args.budget)
         base = entry["lumiscape"]["default"]
         entry["ratios"] = {}
@@ -457,7 +479,11 @@ def main():
              "correctly seen pixels off edges against ray-cast references\n\n"
              + markdown(["image", "renderer", "spp", "seconds", "RMS", "p99", "RMS in penumbra", "RMS elsewhere"], curves)
              + "\n\nTime each peer needs to reach lumiscape default's error, as a multiple of lumiscape default's time:\n\n"
-             + markdown(["image", "peer", "at default's RMS", "at default's p99"], md_rows))
+             + markdown(["image", "peer", "at default's RMS", "at default's p99"], md_rows)
+             + "".join(f"\n\n{size}: Mitsuba's RMS on its {e['mitsuba_penumbra']['pixels']} penumbra pixels, against "
+                       f"references at lumiscape's lift {100 * e['mitsuba_penumbra']['rms_against_lifted']:.2f}%, at its own "
+                       f"offset {100 * e['mitsuba_penumbra']['rms_against_its_offset']:.2f}%"
+                       for size, e in data["sizes"].items() if "mitsuba_penumbra" in e))
     print(table)
     save("peers", table, data)
     plot(data)
