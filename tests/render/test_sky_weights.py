@@ -91,8 +91,17 @@ def test_weighted_coverage_of_a_batch_is_each_point_alone():
     local = np.arange(n)
     base = (local // per_row) * layout.block[1] * fb_width + (local % per_row) * layout.block[0]
     mask = np.ones((n, len(volumes)), bool)
-    together = elements.sky_coverage(image, base, normals, mask)
-    alone = np.concatenate([elements.sky_coverage(image, base[k:k + 1], normals[k:k + 1], mask[k:k + 1])
-                            for k in range(n)])
+    # the block gather reads the samples that the target's pixel offsets name
+    assert np.array_equal(elements._block_samples(image, n), image[base[:, None, None] + elements.sky_offsets[None]])
+    together = elements.sky_coverage(image, n, normals, mask)
+
+    def block_alone(k):  # point k's block moved to the origin of an image of its own
+        (bw, bh) = layout.block
+        own = np.zeros(bh * fb_width, np.uint8)
+        r0, c0 = (k // per_row) * bh, (k % per_row) * bw
+        own.reshape(bh, fb_width)[:, :bw] = image.reshape(-1, fb_width)[r0:r0 + bh, c0:c0 + bw]
+        return own
+
+    alone = np.concatenate([elements.sky_coverage(block_alone(k), 1, normals[k:k + 1], mask[k:k + 1]) for k in range(n)])
     assert np.allclose(together, alone, rtol=0, atol=1e-6)
     assert (together > 0).any() and (together < 1).any()

@@ -78,6 +78,9 @@ class ElementMap:
             # sample k = dx * ss + dy, sub-cell a * m + b: the product of the two axes' shares
             self.sample_moment = np.einsum("km,emc->ekc", np.kron(share, share), box.subcell_G).astype(np.float32)
         self.sun_offsets, sun_slot = offsets(np.full(len(box.sun_cell_i), box.sun_volume), box.sun_cell_i, box.sun_cell_j)
+        # the same samples as indices into one point's block of pixels, row by row (`_block_samples`)
+        bw = lay.block[0]
+        self.sky_in_block = ((self.sky_offsets // self.fb_width) * bw + self.sky_offsets % self.fb_width).ravel()
         self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
         self.draws_sky = bool((self.sky_slot >= 0).any())
         # unit direction through each coverage pixel's centre, per slot: (h, w, 3), row j col i
@@ -89,6 +92,18 @@ class ElementMap:
         return ((pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0],
                 (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1])
 
+    def _blocks(self, image, n):
+        """(n, block pixels) uint8: each point's block of the target, row by row (one copy of
+        the batch's blocks instead of an index per sample)."""
+        (bw, bh), per_row = self.layout.block, self.blocks_per_row
+        rows = -(-n // per_row)
+        tiles = image[:rows * bh * self.fb_width].reshape(rows, bh, self.fb_width)[:, :, :per_row * bw]
+        return tiles.reshape(rows, bh, per_row, bw).transpose(0, 2, 1, 3).reshape(rows * per_row, bh * bw)[:n]
+
+    def _block_samples(self, image, n):
+        """(n, n_sky, k^2) uint8: the coverage samples of every sky element of the batch's points."""
+        return np.take(self._blocks(image, n), self.sky_in_block, axis=1).reshape((n,) + self.sky_offsets.shape)
+
     def batch_result(self, image, only, n, normals, tile_mask):
         """(H, S, proxy-only element count) of a batch from its coverage (see `render_batches`)."""
         lay = self.layout
@@ -99,10 +114,10 @@ class ElementMap:
         if not self.draws_sky:  # the direct-light pass: no sky element to read
             H = np.ones((n, len(self.box.C)), dtype=np.float32)
         else:
-            H = self.sky_coverage(image, base, normals, tile_mask)
+            H = self.sky_coverage(image, n, normals, tile_mask)
         if only is not None and self.draws_sky:
             drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
-            proxy_only = int((only[base[:, None, None] + self.sky_offsets[None]].any(axis=2) & drawn_sky).sum())
+            proxy_only = int((self._block_samples(only.view(np.uint8), n).any(axis=2) & drawn_sky).sum())
         if self.sun_slot >= 0 and len(self.sun_offsets):
             S = self.sun_visibility(image, base, n)
             S[~tile_mask[:, self.sun_slot]] = 1.0
@@ -130,9 +145,9 @@ class ElementMap:
             S[mixed] = 1.0 - cover
         return S
 
-    def sky_coverage(self, image, base, normals, tile_mask):
-        """H (b, n_sky) of one batch from its coverage image (see `render_batches`)."""
-        gathered = image[base[:, None, None] + self.sky_offsets[None]]  # (b, e, s) uint8
+    def sky_coverage(self, image, n, normals, tile_mask):
+        """H (n, n_sky) of the n points of one batch from its coverage image (see `render_batches`)."""
+        gathered = self._block_samples(image, n)  # (n, e, s) uint8
         covered = gathered.sum(axis=2, dtype=np.float32) / 255.0
         if self.supersample > 1 and np.any(normals):
             # judge each element by its samples that the shader can draw: above the horizon (in
@@ -155,18 +170,14 @@ class ElementMap:
                 np.maximum(weight, 0.0, out=weight)
                 weight *= valid
                 weight[no_plane] = 0.0
-                total = weight.sum(axis=2)[which]
-                # rows at a time, so that the copies of the weights stay within the batch's memory
-                hidden = np.empty(total.shape, np.float32)
-                step = max(1, (1 << 22) // max(weight[0].size, 1))
-                for a in range(0, len(which), step):
-                    rows = slice(a, a + step)
-                    hidden[rows] = np.einsum("bes,bes->be", gathered[rows], weight[which[rows]], dtype=np.float32)
-                hidden /= 255.0
-                # only elements partly covered change: wholly open and wholly covered ones keep
-                # exactly 0 and 1 (a closed crack stays dark)
-                partial = (total > 0.0) & (cover > 0.0) & (cover < 1.0)
-                cover = np.where(partial, np.minimum(hidden / np.where(partial, total, 1.0), 1.0), cover)
+                # only elements partly covered change, so only their samples are weighed: wholly
+                # open and wholly covered ones keep exactly 0 and 1 (a closed crack stays dark)
+                pb, pe = np.nonzero((cover > 0.0) & (cover < 1.0))
+                w = weight[which[pb], pe]  # (m, s) float32
+                total = w.sum(axis=1)
+                hidden = np.einsum("ms,ms->m", gathered[pb, pe], w, dtype=np.float32) / np.float32(255.0)
+                ok = total > 0.0
+                cover[pb[ok], pe[ok]] = np.minimum(hidden[ok] / total[ok], 1.0)
         else:
             cover = covered / self.sky_samples
         H = 1.0 - cover
