@@ -28,7 +28,7 @@ from lumiscape.render.options import QUALITY_PRESETS, options_from_config
 from lumiscape.render.pipeline import moment_illumination, render
 from lumiscape.render.points import light_points
 from lumiscape.render.timings import Timings
-from lumiscape.reference import RayCaster, first_hits, sky_reference, sun_reference
+from lumiscape.reference import RayCaster, facing_normals, first_hits, sky_reference, sun_reference
 from lumiscape.scene.loader import load_scene
 from lumiscape.render.visible import extract_visible_surfaces
 
@@ -75,10 +75,7 @@ def main():
                              rng.choice(penumbra, size=min(args.points // 3, len(penumbra)), replace=False)])
     d = rays.reshape(-1, 3)[pixels]
     pts = cam.position + t_hit.ravel()[pixels, None] * d
-    a, b, c = (scene.vertices[scene.triangles[tri_hit.ravel()[pixels], i]] for i in range(3))
-    nrm = np.cross(b - a, c - a)
-    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-    nrm = np.where((np.einsum("ij,ij->i", nrm, d) > 0)[:, None], -nrm, nrm)
+    nrm = facing_normals(scene.vertices, scene.triangles, tri_hit.ravel()[pixels], d)
     gl_points = np.full((cam.width * cam.height, 3), np.nan)
     gl_points[vis.pixels] = vis.points
     wrong_point = np.linalg.norm(gl_points[pixels] - pts, axis=1) > 1e-5 * t_hit.ravel()[pixels] + 1e-3

@@ -59,7 +59,7 @@ from lumiscape.gpu import create_context
 from lumiscape.render.options import QUALITY_PRESETS, options_from_config
 from lumiscape.render.pipeline import moment_illumination, render
 from lumiscape.render.visible import extract_visible_surfaces
-from lumiscape.reference import RayCaster, first_hits, pinhole_rays, sky_reference, sun_reference
+from lumiscape.reference import RayCaster, facing_normals, first_hits, pinhole_rays, sky_reference, sun_reference
 from lumiscape.scene.camera import Camera
 from lumiscape.scene.loader import load_scene
 
@@ -93,10 +93,7 @@ def eligible_pixels(scene, cam, gl):
     d = rays.reshape(-1, 3)
     points = cam.position + np.where(seen.ravel(), t_hit.ravel(), 0.0)[:, None] * d
     safe = np.where(tri.ravel() >= 0, tri.ravel(), 0)
-    a, b, c = (scene.vertices[scene.triangles[safe, i]] for i in range(3))
-    nrm = np.cross(b - a, c - a)
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-    nrm = np.where((np.einsum("ij,ij->i", nrm, d) > 0)[:, None], -nrm, nrm)
+    nrm = facing_normals(scene.vertices, scene.triangles, safe, d)
     obj = np.where(seen.ravel(), scene.triangle_object[safe], -1).reshape(h, w)
     P, N = points.reshape(h, w, 3), nrm.reshape(h, w, 3)
     off_edge = seen.copy()

@@ -225,6 +225,15 @@ def first_hits(position, look_at, up, fov_deg, width, height, vertices, triangle
     return best_t.reshape(rows, cols), best_tri.reshape(rows, cols), rays
 
 
+def facing_normals(vertices, triangles, tri, rays):
+    """(n, 3) unit geometric normals of triangles `tri` (n,), each turned against its ray
+    (n, 3): the side that a `first_hits` ray sees."""
+    a, b, c = (np.asarray(vertices, float)[np.asarray(triangles)[tri, i]] for i in range(3))
+    n = np.cross(b - a, c - a)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return np.where((np.einsum("ij,ij->i", n, rays) > 0)[:, None], -n, n)
+
+
 def edge_distance_px(rays, tri, vertices, triangles, position, fov_deg, height):
     """(n,) angular distance, in pixels at the image centre, from each ray to the nearest
     edge line of its triangle `tri` (camera-relative planes through the eye and each edge)."""

@@ -93,6 +93,8 @@ def test_weighted_coverage_of_a_batch_is_each_point_alone():
     mask = np.ones((n, len(volumes)), bool)
     # the block gather reads the samples that the target's pixel offsets name
     assert np.array_equal(elements._block_samples(image, n), image[base[:, None, None] + elements.sky_offsets[None]])
+    some = np.array([0, 8, 9, 57, n - 1])  # blocks picked one by one (the sun's mixed tiles) are the same blocks
+    assert np.array_equal(elements._blocks(image, n, some), elements._blocks(image, n)[some])
     together = elements.sky_coverage(image, n, normals, mask)
 
     def block_alone(k):  # point k's block moved to the origin of an image of its own

@@ -80,7 +80,10 @@ class ElementMap:
         self.sun_offsets, sun_slot = offsets(np.full(len(box.sun_cell_i), box.sun_volume), box.sun_cell_i, box.sun_cell_j)
         # the same samples as indices into one point's block of pixels, row by row (`_block_samples`)
         bw = lay.block[0]
-        self.sky_in_block = ((self.sky_offsets // self.fb_width) * bw + self.sky_offsets % self.fb_width).ravel()
+        def in_block(flat):
+            return ((flat // self.fb_width) * bw + flat % self.fb_width).ravel()
+
+        self.sky_in_block, self.sun_in_block = in_block(self.sky_offsets), in_block(self.sun_offsets)
         self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
         self.draws_sky = bool((self.sky_slot >= 0).any())
         # unit direction through each coverage pixel's centre, per slot: (h, w, 3), row j col i
@@ -92,13 +95,19 @@ class ElementMap:
         return ((pi % self.blocks_per_row) * lay.block[0] + lay.offsets[slot, 0],
                 (pi // self.blocks_per_row) * lay.block[1] + lay.offsets[slot, 1])
 
-    def _blocks(self, image, n):
-        """(n, block pixels) uint8: each point's block of the target, row by row (one copy of
-        the batch's blocks instead of an index per sample)."""
+    def _block_grid(self, image, n):
+        """A view (block rows, bh, blocks a row, bw) of the target's blocks of n points."""
         (bw, bh), per_row = self.layout.block, self.blocks_per_row
         rows = -(-n // per_row)
-        tiles = image[:rows * bh * self.fb_width].reshape(rows, bh, self.fb_width)[:, :, :per_row * bw]
-        return tiles.reshape(rows, bh, per_row, bw).transpose(0, 2, 1, 3).reshape(rows * per_row, bh * bw)[:n]
+        return image[:rows * bh * self.fb_width].reshape(rows, bh, self.fb_width)[:, :, :per_row * bw].reshape(rows, bh, per_row, bw)
+
+    def _blocks(self, image, n, which=None):
+        """(n, block pixels) uint8: each point's block of the target (or only the points
+        `which`), row by row: one copy of the blocks instead of an index per sample."""
+        grid = self._block_grid(image, n)
+        if which is not None:
+            return grid[which // self.blocks_per_row, :, which % self.blocks_per_row, :].reshape(len(which), -1)
+        return grid.transpose(0, 2, 1, 3).reshape(-1, grid.shape[1] * grid.shape[3])[:n]
 
     def _block_samples(self, image, n):
         """(n, n_sky, k^2) uint8: the coverage samples of every sky element of the batch's points."""
@@ -106,10 +115,6 @@ class ElementMap:
 
     def batch_result(self, image, only, n, normals, tile_mask):
         """(H, S, proxy-only element count) of a batch from its coverage (see `render_batches`)."""
-        lay = self.layout
-        local = np.arange(n)
-        base = ((local // self.blocks_per_row) * lay.block[1] * self.fb_width
-                + (local % self.blocks_per_row) * lay.block[0])
         proxy_only = 0
         if not self.draws_sky:  # the direct-light pass: no sky element to read
             H = np.ones((n, len(self.box.C)), dtype=np.float32)
@@ -119,29 +124,28 @@ class ElementMap:
             drawn_sky = tile_mask[:, np.maximum(self.sky_slot, 0)] & (self.sky_slot >= 0)[None, :]
             proxy_only = int((self._block_samples(only.view(np.uint8), n).any(axis=2) & drawn_sky).sum())
         if self.sun_slot >= 0 and len(self.sun_offsets):
-            S = self.sun_visibility(image, base, n)
+            S = self.sun_visibility(image, n)
             S[~tile_mask[:, self.sun_slot]] = 1.0
         else:
             S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
         return H, S, proxy_only
 
-    def sun_visibility(self, image, base, n):
+    def sun_visibility(self, image, n):
         """S (n, n_sun) float32: the unoccluded share of each layer-3 element of the batch's
         n points. A tile left wholly open (or wholly covered) gives exactly 1 (0) for every
         element without gathering its samples: a wide disc has thousands, and most tiles are
         one or the other (a swept disc's, `studies.annual`, nearly all)."""
         lay, slot = self.layout, self.sun_slot
-        (bw, bh), (ox, oy), (w, h) = lay.block, lay.offsets[slot], lay.sizes[slot]
-        rows, per_row = -(-n // self.blocks_per_row), self.blocks_per_row
-        tiles = image[:rows * bh * self.fb_width].reshape(rows, bh, self.fb_width)[:, oy:oy + h, :per_row * bw]
-        tiles = tiles.reshape(rows, h, per_row, bw)[:, :, :, ox:ox + w]
+        (ox, oy), (w, h) = lay.offsets[slot], lay.sizes[slot]
+        tiles = self._block_grid(image, n)[:, oy:oy + h, :, ox:ox + w]
         open_ = (tiles.max(axis=(1, 3)).ravel()[:n] == 0)
         shut = (tiles.min(axis=(1, 3)).ravel()[:n] == 255)
         S = np.ones((n, len(self.sun_offsets)), dtype=np.float32)
         S[shut] = 0.0
         mixed = np.nonzero(~(open_ | shut))[0]
         if len(mixed):
-            cover = image[base[mixed, None, None] + self.sun_offsets[None]].mean(axis=2, dtype=np.float32) / 255.0
+            samples = np.take(self._blocks(image, n, mixed), self.sun_in_block, axis=1).reshape((len(mixed),) + self.sun_offsets.shape)
+            cover = samples.mean(axis=2, dtype=np.float32) / 255.0
             S[mixed] = 1.0 - cover
         return S
 
