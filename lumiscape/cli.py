@@ -411,7 +411,8 @@ def cmd_irradiance(args):
 
     def rows():
         # chunk by chunk: only one chunk's candidate lists and results are held at a time
-        for c in light_receivers(gl, scene, illum, points, normals, options, timings, quiet=args.quiet):
+        for c in light_receivers(gl, scene, illum, points, normals, options, timings, quiet=args.quiet,
+                                 grid_shape=grid.shape if grid is not None else None):
             add_counts(counts, {**c.counts, "inside_receivers": int(c.inside.sum())})
             if lux is not None:
                 lux[c.rows], inside[c.rows] = c.lux, c.inside

@@ -34,6 +34,11 @@ or from the candidate culling's proof that nothing can touch its sun disc or tha
 wholly hidden (`culling.CandidateSelector.classify_sun`); shadow edges and penumbrae are therefore
 exact to the pixel, and the direct-light passes are about a fiftieth of the skylight's cost.
 
+Receiver grids (`render.receivers.GridGeometry`) take the same rule with each receiver a
+"pixel": its object is the one it faces along its normal (none, a roof, the terrain above it),
+it has no contact pixels, its guarded borders are where that object changes, and closed
+receivers (no sky at all) are kept apart from lit ones (``closed_apart``).
+
 Where it fails: skylight that varies inside a cell without changing at its corners, such as the
 shade of a thin occluder (a cable, a pole) that is not itself in the cell, or a dip narrower than
 the cell; and a smooth gradient whose curvature the corners do not show. benchmarks/adaptive.py
@@ -284,7 +289,7 @@ def bilinear_weights(cells: Cells, dr, dc) -> np.ndarray:
     return np.stack([(1 - ty) * (1 - tx), (1 - ty) * tx, ty * (1 - tx), ty * tx], axis=-1)
 
 
-def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_values, floor):
+def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_values, floor, closed_apart=False):
     """Skylight at every visible pixel from adaptive calculation points (module docstring).
 
     geometry: the image's `PixelGeometry`; stride: the coarsest cell side (pixels); rule: a
@@ -294,6 +299,9 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     the same quantities at every visible point with nothing occluded (what is interpolated is
     their ratio, so that a pixel keeps its own normal's cosines); floor: (c,) the scale below
     which spreads are not refined (FLOOR_SHARE of the open horizontal sky irradiance).
+    closed_apart: points that receive no sky at all (every decisive quantity 0: enclosed, maybe
+    inside a solid) and points that receive some never agree, however dark (receiver grids, whose
+    enclosed receivers must stay exactly 0 for the inside test).
     Returns (values (n, c) of the n visible points, counts).
     """
     cols = geometry.cols
@@ -323,7 +331,10 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         values = (corner_ratio * free_scale[:, None, :])[..., :DECISIVE]
         big = np.where(weight_mask[..., None], values, -np.inf).max(axis=1)
         small = np.where(weight_mask[..., None], values, np.inf).min(axis=1)
-        return np.all(big - small <= tolerance * np.maximum(big, floor[None, :DECISIVE]), axis=1)
+        ok = np.all(big - small <= tolerance * np.maximum(big, floor[None, :DECISIVE]), axis=1)
+        if closed_apart:
+            ok &= ~_mixes_closed(corner_ratio, weight_mask)
+        return ok
 
     cells, edges = geometric_leaves(geometry, initial_cells(rows, cols, stride), angle)
     contact, guarded = geometry.edges(angle)
@@ -365,6 +376,9 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         deviation = (np.abs(predicted - actual) * child_scale)[..., :DECISIVE]
         on_surface = np.all(deviation <= tolerance * np.maximum((np.abs(actual) * child_scale)[..., :DECISIVE],
                                                                 floor[:DECISIVE]), axis=(1, 2))
+        if closed_apart:
+            on_surface &= ~_mixes_closed(np.concatenate([ratio[parent_corner], actual], axis=1),
+                                         np.ones((len(actual), 8), bool))
         linear = np.bincount(parent, weights=~on_surface, minlength=len(rest)) == 0
         # (a cell on a guarded border must be flat: the skylight may bend there, toward a wall
         # or an edge that no pixel shows, between the probes)
@@ -405,6 +419,13 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     visible = visible[np.argsort(geometry.point[visible])]
     counts["interpolated_points"] = int((filled & ~known)[visible].sum())
     return ratio[visible] * open_values, counts
+
+
+def _mixes_closed(corner_ratio, weight_mask) -> np.ndarray:
+    """(m,) bool: sets of corners (m, k, c) (those of `weight_mask` (m, k)) that mix closed
+    points (no decisive quantity above 0) with points that receive some sky."""
+    closed = ~np.any(corner_ratio[..., :DECISIVE] > 0, axis=-1)
+    return np.any(closed & weight_mask, axis=1) & np.any(~closed & weight_mask, axis=1)
 
 
 def _touches(cells: Cells, cols, mask) -> np.ndarray:

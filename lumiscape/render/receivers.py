@@ -1,5 +1,13 @@
-"""Receivers: irradiance at many points in chunks (`light_receivers`), and receivers that lie
-inside solids (issue: hardening).
+"""Receivers: irradiance at many points in chunks (`light_receivers`), adaptive points on
+receiver grids, and receivers that lie inside solids (issue: hardening).
+
+A grid (`--grid`: a regular lattice on one plane, one normal) is an image of receivers: with
+``render.point_stride`` above 1 its skylight is computed at adaptive points and interpolated
+between them by the rule of `interpolation` (the renderer's), over `GridGeometry`. Where a
+pixel's surface changes, a receiver's changes what it faces along its normal (a roof, a
+canopy, the terrain overhead): cells are split there, never interpolated across. Receivers
+that see no sky at all are never interpolated with lit ones, so that the inside test below
+finds the same receivers as with every one computed. The sun is computed at every receiver.
 
 A receiver placed inside a building (a grid laid over a town puts many there) gets no light,
 and would count as 0 lx and as full shade hours, which makes a shadow-hours map wrong. The rule:
@@ -12,7 +20,8 @@ one through, the count becomes positive (`behind_every_axis_surface`). That is t
 closed meshes with outward-facing triangles, as trimesh's primitives, the generated town and
 well-formed models have, overlapping or not. A receiver under an open canopy or a bridge deck
 meets the deck's underside from the front and stays a receiver; a mesh with flipped windings
-is not recognised (its receivers count as shade, as before). Frame: world, metres.
+is not recognised (its receivers count as shade, as before). The ray cast is vectorised over
+receivers (`behind_every_axis_surface`). Frame: world, metres.
 """
 from __future__ import annotations
 
@@ -21,39 +30,95 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lumiscape.render.interpolation import PixelGeometry
+
 #: The axis rays of the test (axis, sign).
 RAYS = ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0))
 
-def behind_every_axis_surface(vertices, triangles, points) -> np.ndarray:
+def behind_every_axis_surface(vertices, triangles, points, max_pairs=2_000_000) -> np.ndarray:
     """(n,) bool: each of `points` (n, 3) lies inside the solids by the module's rule: along
-    each of the five axis rays +-x, +-y, +z, counting the triangles met in order of distance,
-    +1 for one seen from behind (leaving a solid) and -1 for one seen from the front (entering
-    one), the count becomes positive somewhere. From outside, every solid is entered before it
-    is left, so the count never does; overlapping closed meshes (the town's houses overlap,
-    and each is walls plus a roof) and open surfaces met later (terrain) change nothing.
-    Float64; candidates are the triangles whose bounding box the ray crosses."""
+    each of the five axis rays +-x, +-y, +z, counting the triangles met in order of distance
+    (ties in triangle order), +1 for one seen from behind (leaving a solid) and -1 for one seen
+    from the front (entering one), the count becomes positive somewhere. From outside, every
+    solid is entered before it is left, so the count never does; overlapping closed meshes (the
+    town's houses overlap, and each is walls plus a roof) and open surfaces met later (terrain)
+    change nothing. Float64, vectorised over points: a ray's candidates are the triangles whose
+    bounding box holds the point's two other coordinates, found through bins on the plane across
+    the axis; only the points still inside go on to the next axis."""
     points = np.asarray(points, float)
-    out = np.zeros(len(points), bool)
+    inside = np.ones(len(points), bool)
     if len(points) == 0 or len(triangles) == 0:
-        return out
+        return ~inside
     corners = np.asarray(vertices, float)[np.asarray(triangles)]
     lo, hi = corners.min(axis=1), corners.max(axis=1)
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    for k, p in enumerate(points):
-        inside = True
-        for axis, sign in RAYS:
-            u, v = [b for b in range(3) if b != axis]
-            ahead = hi[:, axis] >= p[axis] if sign > 0 else lo[:, axis] <= p[axis]
-            cand = np.nonzero((lo[:, u] <= p[u]) & (hi[:, u] >= p[u]) & (lo[:, v] <= p[v]) & (hi[:, v] >= p[v])
-                              & ahead)[0]
-            t, facing = _axis_hits(corners[cand], normals[cand], p, axis, u, v, sign)
-            hit = np.isfinite(t) & (t > 1e-9)
-            steps = np.sign(facing[hit])[np.argsort(t[hit], kind="stable")]
-            if not (np.cumsum(steps) > 0).any():  # never more solids left than entered
-                inside = False
-                break
-        out[k] = inside
-    return out
+    for axis in (0, 1, 2):
+        todo = np.nonzero(inside)[0]
+        if not len(todo):
+            break
+        u, v = [b for b in range(3) if b != axis]
+        verdict = np.ones(len(todo), bool)
+        for chunk, pair_point, tri in _axis_candidates(points[todo][:, [u, v]], lo[:, [u, v]], hi[:, [u, v]],
+                                                       max_pairs):
+            p = points[todo[chunk]][pair_point]
+            for ray_axis, sign in RAYS:
+                if ray_axis != axis:
+                    continue
+                ahead = hi[tri, axis] >= p[:, axis] if sign > 0 else lo[tri, axis] <= p[:, axis]
+                t, facing = _axis_hits(corners[tri[ahead]], normals[tri[ahead]], p[ahead], axis, u, v, sign)
+                hit = np.isfinite(t) & (t > 1e-9)
+                owner, tri_hit, t, steps = pair_point[ahead][hit], tri[ahead][hit], t[hit], np.sign(facing[hit])
+                order = np.lexsort((tri_hit, t, owner))
+                owner, steps = owner[order], steps[order]
+                left_more = np.zeros(len(chunk), bool)
+                if len(owner):
+                    starts = np.nonzero(np.r_[True, owner[1:] != owner[:-1]])[0]
+                    total = np.cumsum(steps)
+                    before = np.where(starts > 0, total[starts - 1], 0.0)
+                    # the count within a point's own hits: the running total less what came before
+                    left_more[owner[starts]] = np.maximum.reduceat(total, starts) > before
+                verdict[chunk] &= left_more
+        inside[todo] = verdict
+    return inside
+
+
+def _axis_candidates(pts_uv, lo_uv, hi_uv, max_pairs):
+    """Yield (chunk: indices into the points, pair_point: indices into the chunk, tri: triangle
+    ids) for every (point, triangle) whose bounding box, on the plane across the axis (coordinates
+    (u, v)), holds the point; every point's pairs in one chunk of at most about `max_pairs`."""
+    n = len(pts_uv)
+    p_lo, p_hi = pts_uv.min(axis=0), pts_uv.max(axis=0)
+    bins = int(np.clip(np.sqrt(n), 1, 512))
+    size = np.where(p_hi > p_lo, (p_hi - p_lo) / bins, 1.0)
+    meets = np.all((hi_uv >= p_lo) & (lo_uv <= p_hi), axis=1)
+    tris = np.nonzero(meets)[0]
+    b_lo = np.clip(np.floor((lo_uv[tris] - p_lo) / size), 0, bins - 1).astype(np.int64)
+    b_hi = np.clip(np.floor((hi_uv[tris] - p_lo) / size), 0, bins - 1).astype(np.int64)
+    span = b_hi - b_lo + 1
+    per_tri = span[:, 0] * span[:, 1]
+    owner = np.repeat(np.arange(len(tris)), per_tri)
+    local = np.arange(int(per_tri.sum())) - np.repeat(np.cumsum(per_tri) - per_tri, per_tri)
+    cell = (b_lo[owner, 0] + local % span[owner, 0]) * bins + b_lo[owner, 1] + local // span[owner, 0]
+    order = np.argsort(cell, kind="stable")
+    cell_tris = tris[owner[order]]
+    cell_start = np.searchsorted(cell[order], np.arange(bins * bins + 1))
+    p_cell = np.clip(np.floor((pts_uv - p_lo) / size), 0, bins - 1).astype(np.int64)
+    p_cell = p_cell[:, 0] * bins + p_cell[:, 1]
+    count = cell_start[p_cell + 1] - cell_start[p_cell]
+    ends = np.cumsum(count)
+    start = 0
+    while start < n:
+        base = ends[start - 1] if start else 0
+        stop = max(int(np.searchsorted(ends, base + max_pairs, side="right")), start + 1)
+        chunk = np.arange(start, stop)
+        k = count[chunk]
+        pair_point = np.repeat(np.arange(len(chunk)), k)
+        offset = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
+        tri = cell_tris[cell_start[p_cell[chunk]][pair_point] + offset]
+        q = pts_uv[chunk][pair_point]
+        held = np.all((lo_uv[tri] <= q) & (hi_uv[tri] >= q), axis=1)
+        yield chunk, pair_point[held], tri[held]
+        start = stop
 
 
 def _axis_hits(corners, normals, p, axis, u, v, sign):
@@ -84,6 +149,117 @@ def inside_solids(scene, points, enclosed_by_gl) -> np.ndarray:
     return out
 
 
+def front_objects(vertices, triangles, triangle_object, points, shape, normal, max_pairs=4_000_000) -> np.ndarray:
+    """(n,) int: for each receiver of a regular grid (`points` (n, 3) world m, row-major in
+    `shape` (rows, cols), one shared unit `normal`), the scene object of the nearest triangle
+    that the ray from the receiver along its normal meets (strictly in front of the grid's
+    plane), or -1 where it meets none. A numpy rasterisation of the triangles, projected along
+    the normal onto the grid's lattice (edge-on triangles, such as the walls over a ground grid,
+    cover no receiver); a lattice point on a triangle's edge counts as covered."""
+    rows, cols = shape
+    points = np.asarray(points, float)
+    n = np.asarray(normal, float)
+    p0 = points[0]
+    du = points[1] - p0 if cols > 1 else None
+    dv = points[cols] - p0 if rows > 1 else None
+    if du is None:
+        du = np.cross(n, dv) / np.linalg.norm(dv)
+    if dv is None:
+        dv = np.cross(n, du) / np.linalg.norm(du)
+    out = np.full(len(points), -1, np.int64)
+    nearest = np.full(len(points), np.inf)
+    if len(triangles) == 0:
+        return out
+    rel = np.asarray(vertices, float) - p0
+    vc = rel @ du / (du @ du)  # lattice column coordinate of every vertex
+    vr = rel @ dv / (dv @ dv)
+    vw = rel @ n  # height along the normal above the grid's plane, m
+    tri = np.asarray(triangles, np.int64)
+    c, r, w = vc[tri], vr[tri], vw[tri]  # (t, 3)
+    area = (c[:, 1] - c[:, 0]) * (r[:, 2] - r[:, 0]) - (c[:, 2] - c[:, 0]) * (r[:, 1] - r[:, 0])
+    c_lo = np.maximum(np.ceil(c.min(1) - 1e-9), 0)
+    c_hi = np.minimum(np.floor(c.max(1) + 1e-9), cols - 1)
+    r_lo = np.maximum(np.ceil(r.min(1) - 1e-9), 0)
+    r_hi = np.minimum(np.floor(r.max(1) + 1e-9), rows - 1)
+    keep = (w.max(1) > 0) & (np.abs(area) > 1e-12) & (c_hi >= c_lo) & (r_hi >= r_lo)
+    idx = np.nonzero(keep)[0]
+    nc = (c_hi - c_lo + 1)[idx].astype(np.int64)
+    nr = (r_hi - r_lo + 1)[idx].astype(np.int64)
+    pairs = nc * nr
+    ends = np.cumsum(pairs)
+    start = 0
+    while start < len(idx):
+        stop = int(np.searchsorted(ends, (ends[start - 1] if start else 0) + max_pairs, side="right"))
+        stop = max(stop, start + 1)
+        sel, k = idx[start:stop], pairs[start:stop]
+        t = np.repeat(np.arange(len(sel)), k)
+        local = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
+        cc = c_lo[sel][t] + local % nc[start:stop][t]
+        rr = r_lo[sel][t] + local // nc[start:stop][t]
+        tc, tr, tw, ta = c[sel][t], r[sel][t], w[sel][t], area[sel][t]
+        # barycentric weights of the lattice point in the projected triangle
+        b1 = ((cc - tc[:, 0]) * (tr[:, 2] - tr[:, 0]) - (tc[:, 2] - tc[:, 0]) * (rr - tr[:, 0])) / ta
+        b2 = ((tc[:, 1] - tc[:, 0]) * (rr - tr[:, 0]) - (cc - tc[:, 0]) * (tr[:, 1] - tr[:, 0])) / ta
+        b0 = 1.0 - b1 - b2
+        eps = -1e-9
+        inside = (b0 >= eps) & (b1 >= eps) & (b2 >= eps)
+        height = b0 * tw[:, 0] + b1 * tw[:, 1] + b2 * tw[:, 2]
+        hit = inside & (height > 0)
+        flat = (rr * cols + cc).astype(np.int64)[hit]
+        height, owner = height[hit], sel[t[hit]]
+        order = np.lexsort((height, flat))
+        flat, height, owner = flat[order], height[order], owner[order]
+        first = np.r_[True, flat[1:] != flat[:-1]]
+        flat, height, owner = flat[first], height[first], owner[first]
+        nearer = height < nearest[flat]
+        nearest[flat[nearer]] = height[nearer]
+        out[flat[nearer]] = np.asarray(triangle_object)[owner[nearer]]
+        start = stop
+    return out
+
+
+class GridGeometry(PixelGeometry):
+    """A receiver grid seen as an image for the adaptive points (`interpolation`): every
+    receiver is a "pixel" with its own point, world position and normal; its "object" is the
+    one the receiver faces along its normal (`front_objects`; one more id where it faces
+    none), so that cells are split where a roof, a canopy or the terrain begins overhead (a
+    ground grid) or where another building begins across the street (a facade grid), and never
+    interpolated across such a border. Footprint: the grid's largest spacing, m; no depth."""
+
+    @classmethod
+    def of_grid(cls, scene, points, normals, shape) -> "GridGeometry":
+        points, normals = np.asarray(points, float), np.asarray(normals, float)
+        n = len(points)
+        obj = front_objects(scene.vertices, scene.triangles, scene.triangle_object, points, shape, normals[0])
+        obj = np.where(obj >= 0, obj, len(scene.objects))
+        rows, cols = shape
+        spacing = max(np.linalg.norm(points[1] - points[0]) if cols > 1 else 0.0,
+                      np.linalg.norm(points[cols] - points[0]) if rows > 1 else 0.0)
+        return cls(np.arange(n), obj, points, normals, cols, np.full(n, spacing), np.zeros(n))
+
+    def edges(self, angle_deg):
+        """(contact, guarded): no contact receivers (a grid has no surface of its own to meet
+        another); guarded: receivers whose 4-neighbour faces another object."""
+        n_pix, cols = len(self.point), self.cols
+        guarded = np.zeros(n_pix, bool)
+        for off, along_row in ((1, True), (cols, False)):
+            a = np.arange(max(n_pix - off, 0))
+            if along_row:
+                a = a[(a + 1) % cols != 0]
+            b = a + off
+            differ = self.obj[a] != self.obj[b]
+            guarded[a[differ]] = True
+            guarded[b[differ]] = True
+        return np.zeros(n_pix, bool), guarded
+
+
+def grid_is_adaptive(options, shape, normals) -> bool:
+    """Whether a grid's skylight is taken at adaptive points: `render.point_stride` above 1, a
+    grid of at least 3 x 3 receivers sharing one normal."""
+    rows, cols = shape
+    return options.point_stride > 1 and rows >= 3 and cols >= 3 and bool(np.all(normals == normals[0]))
+
+
 #: Receivers lit together: bounds the memory of the candidate structures and of the results
 #: of one chunk (a million receivers run as 20 chunks; the culling index is shared).
 RECEIVER_CHUNK = 50_000
@@ -110,40 +286,110 @@ class ReceiverChunk:
     counts: dict
 
 
-def light_receivers(gl, scene, illum, points, normals, options, timings, quiet=True, chunk=RECEIVER_CHUNK):
+def light_receivers(gl, scene, illum, points, normals, options, timings, quiet=True, chunk=RECEIVER_CHUNK,
+                    grid_shape=None):
     """Irradiance at receivers (n, 3) world m with unit normals, chunk by chunk (a generator
     of `ReceiverChunk`s in order): the culling index is built once, each chunk gets its own
-    candidate lists, passes and inside test, and only its results are kept. One progress bar
-    on stderr follows the skylight passes over all receivers."""
-    from lumiscape.culling.candidates import CandidateSelector, CullingIndex
-    from lumiscape.render.points import light_points
+    candidate lists, passes and inside test, and only its results are kept. A progress bar on
+    stderr follows the passes over all receivers.
+
+    grid_shape: (rows, cols) when the receivers are a regular grid in row-major order (`--grid`).
+    With ``render.point_stride`` above 1 (the `default` and `draft` presets) the grid's skylight
+    is then taken at adaptive points and interpolated between them, as an image's is
+    (`interpolation`, over `GridGeometry`), before the first chunk; the sun is still computed
+    at every receiver."""
+    from lumiscape.render.effects import plan_effects
+    from lumiscape.render.points import PointLighting
     from lumiscape.render.timings import Progress
 
     points, normals = np.asarray(points, float), np.asarray(normals, float)
     if options.framebuffer_size is None:
         options = dataclasses.replace(options, framebuffer_size=RECEIVER_FRAMEBUFFER_SIZE)
-    bar = Progress(len(points), "receivers", quiet)
-    index = None
+    lighting = _ReceiverLighting(gl, scene, illum, points, normals, options, timings)
+    sky, adaptive_counts = None, {}
+    plan = plan_effects(scene, illum, options.forced_effects, None)
+    if (grid_shape is not None and grid_is_adaptive(options, grid_shape, normals) and plan.runs("skylight")
+            and plan.runs("sky_occlusion") and len(points)):
+        sky, adaptive_counts = _adaptive_grid_skylight(lighting, scene, illum, points, normals, options,
+                                                       grid_shape, chunk, quiet)
+    bar = Progress(len(points), "receivers" if sky is None else "sun at receivers", quiet)
     for start in range(0, len(points), chunk):
         rows = slice(start, min(start + chunk, len(points)))
-        candidates = None
-        if options.method == "proposed" and scene.n_polygons:
-            with timings("candidate_limitation"):
-                index = index or CullingIndex(scene, illum.box, options)
-                candidates = CandidateSelector(scene, illum.box, options, points[rows], normals[rows], None, index=index)
-            candidates.mark_booked()  # (booked by the block above)
         reported = [0]
 
         def advance(n):
             reported[0] += n
             bar(n)
 
-        lit = light_points(gl, scene, illum, points[rows], normals[rows], options, timings, candidates=candidates,
-                           progress=advance)
+        if sky is None:
+            lit = lighting(rows, progress=advance)
+        else:
+            sun = lighting(rows, passes=("direct_light",))
+            counts = add_counts(dict(sun.counts), adaptive_counts) if start == 0 else sun.counts
+            lit = PointLighting(sky[rows], sun.E_sun, sun.sun_fraction, None, counts)
         bar(rows.stop - rows.start - reported[0])  # chunks without skylight passes
         E_sky, E_sun = lit.E_sky.sum(1), lit.E_sun.sum(1)
         inside = inside_solids(scene, points[rows], (E_sky == 0) & (lit.sun_fraction == 0))
         yield ReceiverChunk(rows, E_sky, E_sun, lit.sun_fraction, lit.lux, inside, lit.counts)
+
+
+class _ReceiverLighting:
+    """`light_points` at a selection of the receivers, with their own candidate lists from one
+    culling index (built on the first call)."""
+
+    def __init__(self, gl, scene, illum, points, normals, options, timings):
+        self.gl, self.scene, self.illum, self.options, self.timings = gl, scene, illum, options, timings
+        self.points, self.normals = points, normals
+        self.index = None
+
+    def __call__(self, sel, passes=("skylight", "direct_light"), progress=None):
+        from lumiscape.culling.candidates import CandidateSelector, CullingIndex
+        from lumiscape.render.points import light_points
+
+        scene, options, timings = self.scene, self.options, self.timings
+        candidates = None
+        if options.method == "proposed" and scene.n_polygons:
+            with timings("candidate_limitation"):
+                self.index = self.index or CullingIndex(scene, self.illum.box, options)
+                candidates = CandidateSelector(scene, self.illum.box, options, self.points[sel], self.normals[sel],
+                                               None, index=self.index)
+            candidates.mark_booked()  # (booked by the block above)
+        return light_points(self.gl, scene, self.illum, self.points[sel], self.normals[sel], options, timings,
+                            candidates=candidates, progress=progress, passes=passes)
+
+
+def _adaptive_grid_skylight(lighting, scene, illum, points, normals, options, shape, chunk, quiet):
+    """E_sky (n, 3) W/m^2 at every receiver of a grid from adaptive points
+    (`interpolation.adaptive_skylight` over `GridGeometry`), and the refinement's counts. The
+    computed points are lit in chunks of at most `chunk`, and a progress bar counts them (their
+    number is not known before). Enclosed receivers (no sky at all) are never interpolated
+    with lit ones (``closed_apart``), so that the inside test sees the same zeros as with every
+    receiver computed."""
+    from lumiscape.box.illuminance import open_sky_irradiance
+    from lumiscape.render.interpolation import FLOOR_SHARE, adaptive_skylight
+    from lumiscape.render.timings import Progress
+
+    with lighting.timings("other"):
+        geometry = GridGeometry.of_grid(scene, points, normals, shape)
+    with lighting.timings("illuminance_sky"):
+        open_values = open_sky_irradiance(illum.box, normals[:1]).repeat(len(points), axis=0)
+    bar = Progress(None, "skylight points", quiet)
+    calls = {}
+
+    def sky(which):
+        out = np.empty((len(which), 3))
+        for s in range(0, len(which), chunk):
+            part = which[s:s + chunk]
+            lit = lighting(part, passes=("skylight",), progress=bar)
+            out[s:s + len(part)] = lit.E_sky
+            add_counts(calls, {k: v for k, v in lit.counts.items() if k not in ("points", "effects")})
+        return out
+
+    floor = FLOOR_SHARE * illum.box.horizontal_sky_irradiance()
+    values, counts = adaptive_skylight(geometry, shape[0], options.point_stride, options.interpolation, sky,
+                                       open_values, floor, closed_apart=True)
+    bar.close()
+    return values, {**calls, **counts}
 
 
 def add_counts(total: dict, counts: dict) -> dict:

@@ -29,16 +29,20 @@ class Timings(dict):
 
 class Progress:
     """A progress bar on stderr (tqdm), silent when quiet or when stderr is not a terminal;
-    ``bar(n)`` adds n finished items."""
+    ``bar(n)`` adds n finished items. total None: a counter with its rate, for work whose
+    size is not known before (adaptive points)."""
 
     def __init__(self, total, label, quiet=False):
         from tqdm import tqdm
 
-        self.total = max(int(total), 1)
+        self.total = max(int(total), 1) if total is not None else None
         self._bar = tqdm(total=self.total, desc=label, file=sys.stderr, unit="pt", leave=True, dynamic_ncols=True,
                          disable=quiet or not sys.stderr.isatty())
 
     def __call__(self, n):
         self._bar.update(n)
-        if self._bar.n >= self.total:
+        if self.total is not None and self._bar.n >= self.total:
             self._bar.close()
+
+    def close(self):
+        self._bar.close()

@@ -77,6 +77,26 @@ def test_irradiance_csv(tmp_path, gl_backend):
 
 
 @pytest.mark.gl
+def test_a_grid_takes_adaptive_points_unless_accurate(tmp_path, gl_backend):
+    """`irradiance --grid` at the default quality computes the skylight at some receivers and
+    says how many (`sky_points`); `--quality accurate` and receivers from `--points` compute
+    every one; the rows and their order are the same."""
+    scene = write_scene(tmp_path, objects='[[object]]\nprimitive = "box"\nsize = [6, 6, 10]\ntranslate = [0, 0, 5]\n')
+    grid = "ground:-30,-12,30,12,40,16,0.05"
+    counts = {}
+    for name, extra in (("default", []), ("accurate", ["--quality", "accurate"])):
+        out, stats = tmp_path / f"{name}.csv", tmp_path / f"{name}.json"
+        r = run("irradiance", scene, "--grid", grid, "-o", out, "--stats", stats, "--gl", gl_backend, "--quiet", *extra)
+        assert r.returncode == 0, r.stderr
+        counts[name] = json.loads(stats.read_text())["counts"]
+        rows = np.genfromtxt(out, delimiter=",", names=True)
+        assert len(rows) == 640 and rows["x"][0] == pytest.approx(-29.25) and rows["y"][0] == pytest.approx(11.25)
+    assert counts["default"]["sky_points"] + counts["default"]["interpolated_points"] == 640
+    assert counts["default"]["sky_points"] < 640 and "sky_points" not in counts["accurate"]
+    assert counts["default"]["inside_receivers"] == counts["accurate"]["inside_receivers"] > 0
+
+
+@pytest.mark.gl
 def test_irradiance_on_a_mesh_comes_back_as_the_same_mesh(tmp_path, gl_backend):
     import trimesh
 

@@ -240,3 +240,25 @@ def test_adaptive_render_against_every_pixel(gl):
     seen = dense.E_sky > 0
     rel = np.abs(adaptive.E_sky - dense.E_sky)[seen] / dense.E_sky[seen]
     assert np.sqrt(np.mean(rel ** 2)) < 0.01 and rel.max() < 0.2
+
+
+def test_closed_points_are_never_interpolated_with_lit_ones():
+    """A receiver grid's enclosed receivers (no sky at all) beside faintly lit ones (below the
+    floor, where spreads are not refined): with closed_apart no value mixes the two, so exactly
+    the closed points are 0 (the inside test needs them so), and none of the lit ones."""
+    rows, cols = 33, 33
+    g = _plane_image(rows, cols)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    field = np.where((r >= 5) & (r <= 13) & (c >= 5) & (c <= 13), 0.0, 0.01 + 0.0002 * c)  # spreads under the floor
+    mixed, _, _ = _run(g, rows, field)
+    assert ((mixed == 0) != (field == 0)).any()  # the floor lets a cell's corners mix the two
+    computed = []
+
+    def sky(points):
+        computed.append(points)
+        return np.repeat(field[points][:, None], 3, axis=1)
+
+    open_values = np.full((rows * cols, 3), 100.0)
+    values, _ = adaptive_skylight(g, rows, 8, "strict", sky, open_values, np.full(3, 1.0), closed_apart=True)
+    assert np.array_equal(values[:, 0] == 0, field == 0)
+    assert len(np.concatenate(computed)) < rows * cols / 2

@@ -88,3 +88,99 @@ def test_receivers_in_chunks_match_one_chunk(gl, tmp_path):
     assert np.array_equal(joined["sun_fraction"], whole[0].sun_fraction)
     rel = np.abs(joined["E_sky"] - whole[0].E_sky) / np.maximum(whole[0].E_sky, 1.0)
     assert np.mean(rel > 0) < 0.05 and rel.max() < 0.05
+
+
+def _first_object_along(vertices, triangles, triangle_object, points, direction):
+    """Brute-force Moller-Trumbore: the object of the nearest triangle along +direction (t > 0)
+    from each point, or -1 (the test's own ray cast, one point at a time)."""
+    v = np.asarray(vertices, float)[np.asarray(triangles)]
+    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
+    out = []
+    for p in points:
+        pv = np.cross(direction, e2)
+        det = np.einsum("tk,tk->t", e1, pv)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = p - v[:, 0]
+            u = np.einsum("tk,tk->t", s, pv) / det
+            q = np.cross(s, e1)
+            w = (q @ direction) / det
+            t = np.einsum("tk,tk->t", e2, q) / det
+            hit = (np.abs(det) > 1e-12) & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 0)
+        out.append(int(triangle_object[np.nonzero(hit)[0][np.argmin(t[hit])]]) if hit.any() else -1)
+    return np.array(out)
+
+
+GRID_SCENE = """
+[[object]]
+name = "house"
+primitive = "box"
+size = [10, 10, 10]
+translate = [0, 0, 5]
+[[object]]
+name = "canopy"
+primitive = "box"
+size = [8, 8, 0.3]
+translate = [30, 0, 4]
+rotate_deg = [0, 0, 30]
+[[object]]
+name = "roof"
+primitive = "box"
+size = [12, 6, 0.5]
+translate = [0, 0, 14]
+rotate_deg = [20, 0, 0]
+[[object]]
+name = "ground"
+primitive = "plane"
+size = [200, 200]
+"""
+
+
+@pytest.mark.parametrize("grid", ["ground:-20,-15,45,15,53,31,0.05", "facade:-6,-30,-6,30,0.5,20,40,17"])
+def test_front_objects_match_a_ray_cast(tmp_path, grid):
+    """The rasterised first object along the grids' normal (`front_objects`, the adaptive
+    receivers' geometry) against an independent ray cast from every receiver: under the house,
+    the tilted slab above it, the turned canopy, the open sky; and across a facade grid."""
+    from lumiscape.render.receivers import front_objects
+    from lumiscape.scene.loader import load_scene
+    from lumiscape.studies.maps import parse_grid
+
+    scene = load_scene(write_scene(tmp_path, objects=GRID_SCENE))
+    g = parse_grid(grid)
+    got = front_objects(scene.vertices, scene.triangles, scene.triangle_object, g.points, g.shape, g.normals[0])
+    want = _first_object_along(scene.vertices, scene.triangles, scene.triangle_object, g.points, g.normals[0])
+    assert len(np.unique(want)) >= 3
+    assert np.array_equal(got, want)
+
+
+@pytest.mark.gl
+def test_an_adaptive_grid_follows_every_receiver_computed(gl, tmp_path):
+    """A ground grid's skylight from adaptive points (`render.point_stride` 8, the default)
+    against every receiver computed: far fewer skylight passes, E_sky within the strict rule's
+    tolerance of each receiver's own, the sun and the inside flags the same at every receiver."""
+    from lumiscape.render.options import options_from_config
+    from lumiscape.render.pipeline import moment_illumination
+    from lumiscape.render.timings import Timings
+    from lumiscape.render.receivers import light_receivers
+    from lumiscape.scene.loader import load_scene
+    from lumiscape.studies.maps import parse_grid
+
+    scene = load_scene(write_scene(tmp_path, objects=GRID_SCENE, atmosphere='model = "single-scattering"', lat=35.0))
+    grid = parse_grid("ground:-20,-15,45,15,65,30,0.05")
+    illum = None
+    runs = {}
+    for stride in (1, 8):
+        box, options = options_from_config({"N1": 7, "Nc": 1, "N2": 5, "N3": 5, "point_stride": stride})
+        illum = illum or moment_illumination(scene, box)
+        parts = list(light_receivers(gl, scene, illum, grid.points, grid.normals, options, Timings(), chunk=700,
+                                     grid_shape=grid.shape))
+        runs[stride] = ({k: np.concatenate([getattr(p, k) for p in parts]) for k in ("E_sky", "sun_fraction", "inside")},
+                        parts[0].counts)
+    (exact, _), (adaptive, counts) = runs[1], runs[8]
+    n = len(grid.points)
+    assert counts["sky_points"] + counts["interpolated_points"] == n and counts["sky_points"] < 0.6 * n
+    assert np.array_equal(adaptive["sun_fraction"], exact["sun_fraction"])
+    assert np.array_equal(adaptive["inside"], exact["inside"]) and exact["inside"].sum() >= 20
+    assert np.array_equal(adaptive["E_sky"] == 0, exact["E_sky"] == 0)
+    lit = exact["E_sky"] > 0
+    rel = np.abs(adaptive["E_sky"][lit] / exact["E_sky"][lit] - 1)
+    assert np.percentile(rel, 99) < 0.04 and np.sqrt(np.mean(rel ** 2)) < 0.01
