@@ -110,29 +110,14 @@ def _first_object_along(vertices, triangles, triangle_object, points, direction)
     return np.array(out)
 
 
-GRID_SCENE = """
-[[object]]
-name = "house"
-primitive = "box"
-size = [10, 10, 10]
-translate = [0, 0, 5]
-[[object]]
-name = "canopy"
-primitive = "box"
-size = [8, 8, 0.3]
-translate = [30, 0, 4]
-rotate_deg = [0, 0, 30]
-[[object]]
-name = "roof"
-primitive = "box"
-size = [12, 6, 0.5]
-translate = [0, 0, 14]
-rotate_deg = [20, 0, 0]
-[[object]]
-name = "ground"
-primitive = "plane"
-size = [200, 200]
-"""
+def _turned_box(name, size, translate, rotate_deg):
+    return (f'[[object]]\nname = "{name}"\nprimitive = "box"\nsize = {list(size)}\ntranslate = {list(translate)}\n'
+            f'rotate_deg = {list(rotate_deg)}\n')
+
+
+# BUILDING with a tilted slab over the house and a second canopy turned off the grid's axes
+GRID_SCENE = (BUILDING + _turned_box("slab", (12, 6, 0.5), (0, 0, 14), (20, 0, 0))
+              + _turned_box("turned canopy", (6, 6, 0.3), (-14, 0, 3), (0, 0, 30)))
 
 
 @pytest.mark.parametrize("grid", ["ground:-20,-15,45,15,53,31,0.05", "facade:-6,-30,-6,30,0.5,20,40,17"])
