@@ -40,6 +40,56 @@ def test_inside_rule_against_cases():
         [True, True, False]
 
 
+def _inside_by_brute_force(vertices, triangles, point):
+    """The module's rule for one point, by the test's own means: every triangle tested along
+    each axis ray (Moller-Trumbore), hits in order of distance, then triangle order."""
+    v = np.asarray(vertices, float)[np.asarray(triangles)]
+    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
+    normal = np.cross(e1, e2)
+    for axis, sign in ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0)):
+        d = np.zeros(3)
+        d[axis] = sign
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pv = np.cross(d, e2)
+            det = np.einsum("tk,tk->t", e1, pv)
+            s = point - v[:, 0]
+            u = np.einsum("tk,tk->t", s, pv) / det
+            q = np.cross(s, e1)
+            w = (q @ d) / det
+            t = np.einsum("tk,tk->t", e2, q) / det
+            hit = (np.abs(det) > 0) & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 1e-9)
+        idx = np.nonzero(hit)[0]
+        steps = np.sign(normal[idx] @ d)[np.lexsort((idx, t[idx]))]
+        if not (np.cumsum(steps) > 0).any():
+            return False
+    return True
+
+
+def test_the_vectorised_inside_rule_matches_one_point_at_a_time():
+    """`behind_every_axis_surface` (bins, chunks of pairs) against the rule applied point by
+    point with every triangle: overlapping closed boxes, an open sheet, points inside, beside,
+    under and between them; chunks of a few pairs, so that every point's pairs span chunks'
+    edges."""
+    import trimesh
+
+    parts = [trimesh.creation.box(extents=e).apply_translation(t) for e, t in
+             (((4, 4, 4), (0, 0, 2)), ((3, 6, 2), (2, 1, 1)), ((2, 2, 8), (-3, -2, 4)))]
+    sheet = trimesh.Trimesh([[-8, -8, 5], [8, -8, 5], [8, 8, 5], [-8, 8, 5]], [[0, 1, 2], [0, 2, 3]], process=False)
+    vertices, triangles, base = [], [], 0
+    for mesh in parts + [sheet]:
+        vertices.append(mesh.vertices)
+        triangles.append(mesh.faces + base)
+        base += len(mesh.vertices)
+    vertices, triangles = np.vstack(vertices), np.vstack(triangles)
+    rng = np.random.default_rng(11)
+    points = np.vstack([rng.uniform([-6, -6, -1], [6, 6, 9], (400, 3)),
+                        np.column_stack([rng.integers(-4, 5, (100, 2)), rng.integers(0, 9, 100)]).astype(float)])
+    want = np.array([_inside_by_brute_force(vertices, triangles, p) for p in points])
+    assert 30 < want.sum() < len(points) - 30
+    assert np.array_equal(behind_every_axis_surface(vertices, triangles, points, max_pairs=7), want)
+    assert np.array_equal(behind_every_axis_surface(vertices, triangles, points), want)
+
+
 @pytest.mark.gl
 def test_irradiance_marks_inside_receivers_and_greys_them_on_the_map(tmp_path):
     scene = write_scene(tmp_path, objects=BUILDING, time="2026-06-21T12:00:00+00:00", lat=35.0,
