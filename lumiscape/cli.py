@@ -358,13 +358,27 @@ def _receivers(args):
         from lumiscape.studies.maps import read_receiver_mesh
 
         args.receiver_mesh = read_receiver_mesh(args.mesh)
-        return args.receiver_mesh.vertices, args.receiver_mesh.normals, None
+        return _within_bound(args.receiver_mesh.vertices, str(args.mesh)), args.receiver_mesh.normals, None
     if args.grid is not None:
         from lumiscape.studies.maps import parse_grid
 
         grid = parse_grid(args.grid)
         return grid.points, grid.normals, grid
-    return (*read_points_csv(args.points), None)
+    points, normals = read_points_csv(args.points)
+    return _within_bound(points, str(args.points)), normals, None
+
+
+def _within_bound(points, source):
+    """`points` (n, 3), or an InputError naming the first receiver beyond the scene's coordinate
+    bound (`loader.MAX_COORDINATE_M`), where float32 geometry and the passes lose all precision."""
+    from lumiscape.scene.loader import MAX_COORDINATE_M
+
+    far = np.nonzero(~(np.abs(points) <= MAX_COORDINATE_M).all(axis=1))[0]
+    if len(far):
+        k = int(far[0])
+        raise InputError(f"{source}: receiver {k + 1} at ({', '.join(f'{v:g}' for v in points[k])}) m lies beyond "
+                         f"the coordinate bound of {MAX_COORDINATE_M:.0e} m")
+    return points
 
 
 def _receiver_args(p):
@@ -792,6 +806,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of stdout went away (`| head`): stop quietly, as other tools do; stdout is
+        # pointed at /dev/null so that the interpreter's own flush at exit does not fail again
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except Exception as exc:  # internal failure: one line unless debugging
         if os.environ.get("LUMISCAPE_DEBUG"):
             raise

@@ -36,7 +36,8 @@ exact to the pixel, and the direct-light passes are about a fiftieth of the skyl
 
 Receiver grids (`render.receivers.GridGeometry`) take the same rule with each receiver a
 "pixel": its object is the one it faces along its normal (none, a roof, the terrain above it),
-it has no contact pixels, its guarded borders are where that object changes, and closed
+surfaces that cross the grid's plane between receivers cut it, it has no contact pixels, its
+guarded borders are where that object changes or a cut lies (diagonals included), and closed
 receivers (no sky at all) are kept apart from lit ones (``closed_apart``).
 
 Where it fails: skylight that varies inside a cell without changing at its corners, such as the

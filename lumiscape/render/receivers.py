@@ -157,15 +157,7 @@ def front_objects(vertices, triangles, triangle_object, points, shape, normal, m
     the normal onto the grid's lattice (edge-on triangles, such as the walls over a ground grid,
     cover no receiver); a lattice point on a triangle's edge counts as covered."""
     rows, cols = shape
-    points = np.asarray(points, float)
-    n = np.asarray(normal, float)
-    p0 = points[0]
-    du = points[1] - p0 if cols > 1 else None
-    dv = points[cols] - p0 if rows > 1 else None
-    if du is None:
-        du = np.cross(n, dv) / np.linalg.norm(dv)
-    if dv is None:
-        dv = np.cross(n, du) / np.linalg.norm(du)
+    p0, du, dv, n = _lattice_frame(points, shape, normal)
     out = np.full(len(points), -1, np.int64)
     nearest = np.full(len(points), np.inf)
     if len(triangles) == 0:
@@ -218,13 +210,96 @@ def front_objects(vertices, triangles, triangle_object, points, shape, normal, m
     return out
 
 
+def grid_plane_cuts(vertices, triangles, points, shape, normal):
+    """Where surfaces cross a regular grid's plane between neighbouring receivers: (across
+    (rows, cols - 1) bool: the segment from receiver (r, c) to (r, c + 1) meets a triangle;
+    down (rows - 1, cols) bool: the one from (r, c) to (r + 1, c) does). `points` (n, 3) world m,
+    row-major in `shape` (rows, cols), on one plane of unit `normal`. A triangle that straddles
+    the plane meets it in a segment; the lattice edges that segment crosses are cut (numpy, in the
+    grid's lattice coordinates; a segment that runs along a lattice line cuts the edges across
+    it). Triangles touching the plane without crossing it cut nothing."""
+    rows, cols = shape
+    p0, du, dv, n = _lattice_frame(points, shape, normal)
+    across = np.zeros((rows, max(cols - 1, 0)), bool)
+    down = np.zeros((max(rows - 1, 0), cols), bool)
+    if len(triangles) == 0:
+        return across, down
+    rel = np.asarray(vertices, float) - p0
+    lat = np.stack([rel @ du / (du @ du), rel @ dv / (dv @ dv)], axis=1)  # (column, row) of each vertex
+    tri = np.asarray(triangles, np.int64)
+    tw = (rel @ n)[tri]
+    tri, tw = tri[(tw.min(1) < 0) & (tw.max(1) > 0)], tw[(tw.min(1) < 0) & (tw.max(1) > 0)]
+    # the two points where the triangle's edges cross the plane (an edge from a vertex on the
+    # plane counts at that vertex; of three such points two coincide)
+    crossing = []
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        wi, wj = tw[:, i], tw[:, j]
+        meets = (wi < 0) != (wj < 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(meets, wi / (wi - wj), np.nan)
+        crossing.append(lat[tri[:, i]] + s[:, None] * (lat[tri[:, j]] - lat[tri[:, i]]))
+    crossing = np.stack(crossing, axis=1)  # (t, 3, 2), NaN where an edge does not cross
+    valid = np.isfinite(crossing[..., 0])
+    k = np.arange(len(tri))
+    A = crossing[k, np.argmax(valid, axis=1)]
+    B = crossing[k, 2 - np.argmax(valid[:, ::-1], axis=1)]
+    _mark_crossed(A, B, across, fixed=1)
+    _mark_crossed(A, B, down, fixed=0)
+    return across, down
+
+
+def _mark_crossed(A, B, out, fixed):
+    """Mark in `out` the lattice edges that the segments A-B ((m, 2) lattice (column, row))
+    cross. fixed 1: the edges along rows (`out` (rows, cols - 1)): each integer row the segment
+    spans, at the column where it meets it; fixed 0: the edges along columns."""
+    along = 1 - fixed
+    lines, edges = (out.shape[0], out.shape[1]) if fixed == 1 else (out.shape[1], out.shape[0])
+    a_f, b_f = A[:, fixed], B[:, fixed]
+    lo = np.maximum(np.ceil(np.minimum(a_f, b_f)), 0)
+    hi = np.minimum(np.floor(np.maximum(a_f, b_f)), lines - 1)
+    count = np.where((hi >= lo) & (a_f != b_f), hi - lo + 1, 0).astype(np.int64)
+    owner = np.repeat(np.arange(len(A)), count)
+    line = lo[owner] + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
+    s = (line - a_f[owner]) / (b_f[owner] - a_f[owner])
+    at = A[owner, along] + s * (B[owner, along] - A[owner, along])
+    edge = np.floor(at)
+    ok = (edge >= 0) & (edge < edges)
+    line, edge = line[ok].astype(np.int64), edge[ok].astype(np.int64)
+    if fixed == 1:
+        out[line, edge] = True
+    else:
+        out[edge, line] = True
+
+
+def _lattice_frame(points, shape, normal):
+    """(first receiver, column step, row step, unit normal) of a regular grid, world m; a grid
+    of one row or column gets the step across it at right angles to the other and the normal."""
+    rows, cols = shape
+    points = np.asarray(points, float)
+    n = np.asarray(normal, float)
+    p0 = points[0]
+    du = points[1] - p0 if cols > 1 else None
+    dv = points[cols] - p0 if rows > 1 else None
+    if du is None and dv is None:
+        du, dv = np.eye(3)[np.argsort(np.abs(n))[:2]]
+    elif du is None:
+        du = np.cross(n, dv)
+    elif dv is None:
+        dv = np.cross(n, du)
+    return p0, du, dv, n
+
+
 class GridGeometry(PixelGeometry):
     """A receiver grid seen as an image for the adaptive points (`interpolation`): every
     receiver is a "pixel" with its own point, world position and normal; its "object" is the
     one the receiver faces along its normal (`front_objects`; one more id where it faces
     none), so that cells are split where a roof, a canopy or the terrain begins overhead (a
-    ground grid) or where another building begins across the street (a facade grid), and never
-    interpolated across such a border. Footprint: the grid's largest spacing, m; no depth."""
+    ground grid) or where another building begins across the street (a facade grid). Surfaces
+    that cross the grid's plane between two receivers (a fence, a free-standing wall, a trunk:
+    `grid_plane_cuts`) split cells too, and no receiver takes a value from across one.
+    Guarded (never extrapolated toward, `PixelGeometry.edges`): receivers next to another
+    object, diagonals included, or to a cut. Footprint: the grid's largest spacing, m; no
+    depth."""
 
     @classmethod
     def of_grid(cls, scene, points, normals, shape) -> "GridGeometry":
@@ -235,22 +310,59 @@ class GridGeometry(PixelGeometry):
         rows, cols = shape
         spacing = max(np.linalg.norm(points[1] - points[0]) if cols > 1 else 0.0,
                       np.linalg.norm(points[cols] - points[0]) if rows > 1 else 0.0)
-        return cls(np.arange(n), obj, points, normals, cols, np.full(n, spacing), np.zeros(n))
+        geometry = cls(np.arange(n), obj, points, normals, cols, np.full(n, spacing), np.zeros(n))
+        geometry.cuts = grid_plane_cuts(scene.vertices, scene.triangles, points, shape, normals[0])
+        return geometry
+
+    def _cut_tables(self):
+        """Summed-area tables of the cut lattice edges (along rows, along columns)."""
+        if not hasattr(self, "_tables"):
+            across, down = self.cuts
+            self._tables = tuple(np.pad(np.cumsum(np.cumsum(a.astype(np.int64), 0), 1), ((1, 0), (1, 0)))
+                                 for a in (across, down))
+        return self._tables
+
+    def cut_between(self, r0, c0, r1, c1) -> np.ndarray:
+        """(m,) bool: a cut lattice edge joins two receivers of the rectangle rows r0..r1,
+        columns c0..c1 (inclusive; arrays, r0 <= r1 and c0 <= c1)."""
+        sa, sd = self._cut_tables()
+        across = sa[r1 + 1, c1] - sa[r0, c1] - sa[r1 + 1, c0] + sa[r0, c0]  # edges (r, c)-(r, c + 1), c < c1
+        down = sd[r1, c1 + 1] - sd[r0, c1 + 1] - sd[r1, c0] + sd[r0, c0]  # edges (r, c)-(r + 1, c), r < r1
+        return (across > 0) | (down > 0)
+
+    def uniform(self, cells, angle_deg) -> np.ndarray:
+        return super().uniform(cells, angle_deg) & ~self.cut_between(cells.r0, cells.c0, cells.r1, cells.c1)
+
+    def compatible(self, pixels, corners, angle_deg) -> np.ndarray:
+        ok = super().compatible(pixels, corners, angle_deg)
+        pr, pc = np.divmod(np.asarray(pixels)[:, None], self.cols)
+        cr, cc = np.divmod(np.asarray(corners), self.cols)
+        pr, pc = np.broadcast_to(pr, cr.shape), np.broadcast_to(pc, cc.shape)
+        return ok & ~self.cut_between(np.minimum(pr, cr), np.minimum(pc, cc), np.maximum(pr, cr), np.maximum(pc, cc))
 
     def edges(self, angle_deg):
         """(contact, guarded): no contact receivers (a grid has no surface of its own to meet
-        another); guarded: receivers whose 4-neighbour faces another object."""
-        n_pix, cols = len(self.point), self.cols
-        guarded = np.zeros(n_pix, bool)
-        for off, along_row in ((1, True), (cols, False)):
-            a = np.arange(max(n_pix - off, 0))
-            if along_row:
-                a = a[(a + 1) % cols != 0]
-            b = a + off
-            differ = self.obj[a] != self.obj[b]
-            guarded[a[differ]] = True
-            guarded[b[differ]] = True
-        return np.zeros(n_pix, bool), guarded
+        another); guarded: receivers with a neighbour (diagonals included) that faces another
+        object, and receivers at either end of a cut."""
+        rows, cols = len(self.point) // self.cols, self.cols
+        obj = self.obj.reshape(rows, cols)
+        border = np.zeros((rows, cols), bool)
+        for a, b in (((slice(None), slice(None, -1)), (slice(None), slice(1, None))),
+                     ((slice(None, -1), slice(None)), (slice(1, None), slice(None)))):
+            differ = obj[a] != obj[b]
+            border[a] |= differ
+            border[b] |= differ
+        across, down = self.cuts
+        border[:, :-1] |= across
+        border[:, 1:] |= across
+        border[:-1] |= down
+        border[1:] |= down
+        guarded = border.copy()  # and their 8-neighbours: a receiver diagonal to another
+        for dr in (-1, 0, 1):  # surface takes no corner from beyond it either
+            for dc in (-1, 0, 1):
+                guarded[max(dr, 0):rows + min(dr, 0), max(dc, 0):cols + min(dc, 0)] |= \
+                    border[max(-dr, 0):rows + min(-dr, 0), max(-dc, 0):cols + min(-dc, 0)]
+        return np.zeros(rows * cols, bool), guarded.ravel()
 
 
 def grid_is_adaptive(options, shape, normals) -> bool:
@@ -323,6 +435,8 @@ def light_receivers(gl, scene, illum, points, normals, options, timings, quiet=T
 
         if sky is None:
             lit = lighting(rows, progress=advance)
+            # (the same keys as an adaptive grid's: every receiver's skylight computed)
+            lit.counts.update(sky_points=(rows.stop - rows.start) * plan.runs("skylight"), interpolated_points=0)
         else:
             sun = lighting(rows, passes=("direct_light",))
             counts = add_counts(dict(sun.counts), adaptive_counts) if start == 0 else sun.counts

@@ -38,6 +38,12 @@ def parse_grid(text: str) -> Grid:
         raise InputError(f"--grid {text!r}: expected numbers after '{kind}:'") from None
     if not all(np.isfinite(values)):
         raise InputError(f"--grid {text!r}: values must be finite")
+    from lumiscape.scene.loader import MAX_COORDINATE_M
+
+    coordinates = values[:4] + values[6:7] if kind == "ground" else values[:6]
+    if any(abs(v) > MAX_COORDINATE_M for v in coordinates):
+        raise InputError(f"--grid {text!r}: coordinates must lie within {MAX_COORDINATE_M:.0e} m "
+                         "(the scene's coordinate bound)")
     if kind == "ground" and len(values) in (6, 7):
         x0, y0, x1, y1, nx, ny = values[:6]
         z = values[6] if len(values) == 7 else 0.0

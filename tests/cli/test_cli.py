@@ -80,7 +80,7 @@ def test_irradiance_csv(tmp_path, gl_backend):
 def test_a_grid_takes_adaptive_points_unless_accurate(tmp_path, gl_backend):
     """`irradiance --grid` at the default quality computes the skylight at some receivers and
     says how many (`sky_points`); `--quality accurate` and receivers from `--points` compute
-    every one; the rows and their order are the same."""
+    every one (and says so in the same keys); the rows and their order are the same."""
     scene = write_scene(tmp_path, objects='[[object]]\nprimitive = "box"\nsize = [6, 6, 10]\ntranslate = [0, 0, 5]\n')
     grid = "ground:-30,-12,30,12,40,16,0.05"
     counts = {}
@@ -92,7 +92,8 @@ def test_a_grid_takes_adaptive_points_unless_accurate(tmp_path, gl_backend):
         rows = np.genfromtxt(out, delimiter=",", names=True)
         assert len(rows) == 640 and rows["x"][0] == pytest.approx(-29.25) and rows["y"][0] == pytest.approx(11.25)
     assert counts["default"]["sky_points"] + counts["default"]["interpolated_points"] == 640
-    assert counts["default"]["sky_points"] < 640 and "sky_points" not in counts["accurate"]
+    assert counts["default"]["sky_points"] < 640
+    assert counts["accurate"]["sky_points"] == 640 and counts["accurate"]["interpolated_points"] == 0
     assert counts["default"]["inside_receivers"] == counts["accurate"]["inside_receivers"] > 0
 
 
@@ -146,6 +147,9 @@ BAD = [
     ("sun", "--lat", "10", "--lon", "0", "--time", "2026-01-01T00:00:00"),
     ("sky", "--lat", "10", "--lon", "0", "--time", "2026-01-01T12:00:00+00:00", "--P", "1.5"),
     ("irradiance", "{scene}", "--points", "{tmp}/nope.csv"),
+    ("irradiance", "{scene}", "--grid", "ground:0,0,1e308,10,5,5", "-o", "{out}.csv"),
+    ("irradiance", "{scene}", "--grid", "facade:0,0,1e200,0,0,10,5,5", "-o", "{out}.csv"),
+    ("irradiance", "{scene}", "--points", "{tmp}/far.csv", "-o", "{out}.csv"),
     ("frobnicate",),
 ]
 
@@ -154,12 +158,22 @@ BAD = [
 def test_bad_input_is_one_line_exit_2(tmp_path, argv, capsys):
     scene = write_scene(tmp_path, camera="[camera]\nposition=[10,10,10]\nlook_at=[0,0,0]\nwidth=8\nheight=6\n")
     subs = {"scene": scene, "missing": tmp_path / "missing.toml", "out": tmp_path / "out", "tmp": tmp_path}
+    (tmp_path / "far.csv").write_text("x,y,z,nx,ny,nz\n0,0,1,0,0,1\n1e308,0,1,0,0,1\n")  # beyond the bound
     args = [a.format(**subs) for a in argv]
     code = main(args)
     err = capsys.readouterr().err
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("lumiscape: error:") and "Traceback" not in err
     assert not [p for p in tmp_path.iterdir() if p.name.startswith("out") or p.name.startswith(".")]
+
+
+@pytest.mark.gl
+def test_a_reader_that_goes_away_ends_the_run_quietly(tmp_path, gl_backend):
+    """`irradiance ... | head -1`: no traceback and no internal error when stdout closes."""
+    scene = write_scene(tmp_path)
+    proc = subprocess.run(f"{sys.executable} -m lumiscape irradiance {scene} --grid ground:-5,-5,5,5,60,60 --quiet "
+                          f"--gl {gl_backend} | head -1", shell=True, capture_output=True, text=True)
+    assert proc.stdout.startswith("x,y,z,") and proc.stderr == ""
 
 
 def test_existing_output_untouched_on_error(tmp_path, capsys):

@@ -187,6 +187,43 @@ def test_front_objects_match_a_ray_cast(tmp_path, grid):
     assert np.array_equal(got, want)
 
 
+FENCED = BUILDING + _turned_box("fence", (30, 0.1, 1.2), (5, -8, 0.6), (0, 0, 17)) + \
+    _turned_box("leaning wall", (0.2, 9, 5), (-20, 3, 2.5), (0, 35, 0))
+
+
+@pytest.mark.parametrize("grid", ["ground:-30,-15,45,15,61,27,0.37", "facade:1,-30,1,30,0.3,9,45,19"])
+def test_plane_cuts_match_segments_cast_between_neighbours(tmp_path, grid):
+    """`grid_plane_cuts` against a ray cast along every segment between two neighbouring
+    receivers (the test's own Moller-Trumbore, 0 < t < 1): the fence, a leaning wall, the
+    house's walls and the ground plane's edge-on crossings of a facade grid."""
+    from lumiscape.render.receivers import grid_plane_cuts
+    from lumiscape.scene.loader import load_scene
+    from lumiscape.studies.maps import parse_grid
+
+    scene = load_scene(write_scene(tmp_path, objects=FENCED))
+    g = parse_grid(grid)
+    rows, cols = g.shape
+    across, down = grid_plane_cuts(scene.vertices, scene.triangles, g.points, g.shape, g.normals[0])
+    v = np.asarray(scene.vertices, float)[np.asarray(scene.triangles)]
+    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
+    p = g.points.reshape(rows, cols, 3)
+    assert across.sum() + down.sum() > 10
+    for got, a, b in ((across, p[:, :-1], p[:, 1:]), (down, p[:-1], p[1:])):
+        want = np.zeros(got.shape, bool)
+        for idx in np.ndindex(got.shape):
+            d = b[idx] - a[idx]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                pv = np.cross(d, e2)
+                det = np.einsum("tk,tk->t", e1, pv)
+                s0 = a[idx] - v[:, 0]
+                u = np.einsum("tk,tk->t", s0, pv) / det
+                q = np.cross(s0, e1)
+                w = (q @ d) / det
+                t = np.einsum("tk,tk->t", e2, q) / det
+                want[idx] = ((np.abs(det) > 1e-12) & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 0) & (t < 1)).any()
+        assert np.array_equal(got, want)
+
+
 @pytest.mark.gl
 def test_an_adaptive_grid_follows_every_receiver_computed(gl, tmp_path):
     """A ground grid's skylight from adaptive points (`render.point_stride` 8, the default)
