@@ -446,6 +446,10 @@ def cmd_irradiance(args):
     if args.stats:
         effects = counts.pop("effects", {})
         _write_json(args.stats, {"timings": dict(timings), "counts": counts, "effects": effects, "method": options.method})
+    if not args.quiet:
+        print(f"irradiance: {len(points):,} receivers ({counts.get('sky_points', 0):,} with their own skylight passes, "
+              f"{counts.get('inside_receivers', 0):,} inside solids), {timings['total']:.1f} s"
+              + (f"; wrote {args.output}" if args.output else ""), file=sys.stderr)
     gl.release()
     return 0
 

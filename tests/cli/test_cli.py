@@ -73,6 +73,9 @@ def test_irradiance_csv(tmp_path, gl_backend):
     assert lines[0] == "x,y,z,nx,ny,nz,E_sky,E_sun,sun_fraction,E_total,lux,inside"
     open_e = float(lines[1].split(",")[6])
     assert open_e == pytest.approx(np.pi, rel=2e-9)  # the CSV keeps 10 digits
+    # a summary line last on stderr (the CSV went to stdout; the line before warns of the material)
+    assert r.stderr.splitlines()[-1].startswith("irradiance: 2 receivers (2 with their own skylight passes, "
+                                                "0 inside solids), ")
 
 
 
