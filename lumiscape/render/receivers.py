@@ -157,15 +157,11 @@ def front_objects(vertices, triangles, triangle_object, points, shape, normal, m
     the normal onto the grid's lattice (edge-on triangles, such as the walls over a ground grid,
     cover no receiver); a lattice point on a triangle's edge counts as covered."""
     rows, cols = shape
-    p0, du, dv, n = _lattice_frame(points, shape, normal)
     out = np.full(len(points), -1, np.int64)
     nearest = np.full(len(points), np.inf)
     if len(triangles) == 0:
         return out
-    rel = np.asarray(vertices, float) - p0
-    vc = rel @ du / (du @ du)  # lattice column coordinate of every vertex
-    vr = rel @ dv / (dv @ dv)
-    vw = rel @ n  # height along the normal above the grid's plane, m
+    vc, vr, vw = _lattice_coordinates(vertices, points, shape, normal)
     tri = np.asarray(triangles, np.int64)
     c, r, w = vc[tri], vr[tri], vw[tri]  # (t, 3)
     area = (c[:, 1] - c[:, 0]) * (r[:, 2] - r[:, 0]) - (c[:, 2] - c[:, 0]) * (r[:, 1] - r[:, 0])
@@ -219,15 +215,14 @@ def grid_plane_cuts(vertices, triangles, points, shape, normal):
     grid's lattice coordinates; a segment that runs along a lattice line cuts the edges across
     it). Triangles touching the plane without crossing it cut nothing."""
     rows, cols = shape
-    p0, du, dv, n = _lattice_frame(points, shape, normal)
     across = np.zeros((rows, max(cols - 1, 0)), bool)
     down = np.zeros((max(rows - 1, 0), cols), bool)
     if len(triangles) == 0:
         return across, down
-    rel = np.asarray(vertices, float) - p0
-    lat = np.stack([rel @ du / (du @ du), rel @ dv / (dv @ dv)], axis=1)  # (column, row) of each vertex
+    vc, vr, vw = _lattice_coordinates(vertices, points, shape, normal)
+    lat = np.stack([vc, vr], axis=1)  # (column, row) of each vertex
     tri = np.asarray(triangles, np.int64)
-    tw = (rel @ n)[tri]
+    tw = vw[tri]
     tri, tw = tri[(tw.min(1) < 0) & (tw.max(1) > 0)], tw[(tw.min(1) < 0) & (tw.max(1) > 0)]
     # the two points where the triangle's edges cross the plane (an edge from a vertex on the
     # plane counts at that vertex; of three such points two coincide)
@@ -271,9 +266,11 @@ def _mark_crossed(A, B, out, fixed):
         out[edge, line] = True
 
 
-def _lattice_frame(points, shape, normal):
-    """(first receiver, column step, row step, unit normal) of a regular grid, world m; a grid
-    of one row or column gets the step across it at right angles to the other and the normal."""
+def _lattice_coordinates(vertices, points, shape, normal):
+    """(column, row, height) of each vertex (n,) in a regular grid's lattice: the column and row
+    steps are the grid's own (a grid of one row or column gets the step across it at right
+    angles to the other and the normal), the height is metres along the unit `normal` above
+    the grid's plane."""
     rows, cols = shape
     points = np.asarray(points, float)
     n = np.asarray(normal, float)
@@ -286,9 +283,11 @@ def _lattice_frame(points, shape, normal):
         du = np.cross(n, dv)
     elif dv is None:
         dv = np.cross(n, du)
-    return p0, du, dv, n
+    rel = np.asarray(vertices, float) - p0
+    return rel @ du / (du @ du), rel @ dv / (dv @ dv), rel @ n
 
 
+@dataclass
 class GridGeometry(PixelGeometry):
     """A receiver grid seen as an image for the adaptive points (`interpolation`): every
     receiver is a "pixel" with its own point, world position and normal; its "object" is the
@@ -301,6 +300,13 @@ class GridGeometry(PixelGeometry):
     object, diagonals included, or to a cut. Footprint: the grid's largest spacing, m; no
     depth."""
 
+    cuts: tuple = ()  # (across (rows, cols - 1), down (rows - 1, cols)) bool, `grid_plane_cuts`
+
+    def __post_init__(self):
+        # summed-area tables of the cuts, for `cut_between`
+        self._tables = tuple(np.pad(np.cumsum(np.cumsum(a.astype(np.int64), 0), 1), ((1, 0), (1, 0)))
+                             for a in self.cuts)
+
     @classmethod
     def of_grid(cls, scene, points, normals, shape) -> "GridGeometry":
         points, normals = np.asarray(points, float), np.asarray(normals, float)
@@ -310,22 +316,13 @@ class GridGeometry(PixelGeometry):
         rows, cols = shape
         spacing = max(np.linalg.norm(points[1] - points[0]) if cols > 1 else 0.0,
                       np.linalg.norm(points[cols] - points[0]) if rows > 1 else 0.0)
-        geometry = cls(np.arange(n), obj, points, normals, cols, np.full(n, spacing), np.zeros(n))
-        geometry.cuts = grid_plane_cuts(scene.vertices, scene.triangles, points, shape, normals[0])
-        return geometry
-
-    def _cut_tables(self):
-        """Summed-area tables of the cut lattice edges (along rows, along columns)."""
-        if not hasattr(self, "_tables"):
-            across, down = self.cuts
-            self._tables = tuple(np.pad(np.cumsum(np.cumsum(a.astype(np.int64), 0), 1), ((1, 0), (1, 0)))
-                                 for a in (across, down))
-        return self._tables
+        cuts = grid_plane_cuts(scene.vertices, scene.triangles, points, shape, normals[0])
+        return cls(np.arange(n), obj, points, normals, cols, np.full(n, spacing), np.zeros(n), cuts)
 
     def cut_between(self, r0, c0, r1, c1) -> np.ndarray:
         """(m,) bool: a cut lattice edge joins two receivers of the rectangle rows r0..r1,
         columns c0..c1 (inclusive; arrays, r0 <= r1 and c0 <= c1)."""
-        sa, sd = self._cut_tables()
+        sa, sd = self._tables
         across = sa[r1 + 1, c1] - sa[r0, c1] - sa[r1 + 1, c0] + sa[r0, c0]  # edges (r, c)-(r, c + 1), c < c1
         down = sd[r1, c1 + 1] - sd[r0, c1 + 1] - sd[r1, c0] + sd[r0, c0]  # edges (r, c)-(r + 1, c), r < r1
         return (across > 0) | (down > 0)

@@ -40,25 +40,33 @@ def test_inside_rule_against_cases():
         [True, True, False]
 
 
+def _line_hits(corners, origin, direction, min_det=0.0):
+    """The test's own Moller-Trumbore: for each triangle (corners (t, 3, 3)), the parameter t
+    where the line origin + t direction passes through it, inf where it misses (or lies within
+    `min_det` of the triangle's plane direction); callers keep the t they want."""
+    e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pv = np.cross(direction, e2)
+        det = np.einsum("tk,tk->t", e1, pv)
+        s = origin - corners[:, 0]
+        u = np.einsum("tk,tk->t", s, pv) / det
+        q = np.cross(s, e1)
+        w = (q @ direction) / det
+        t = np.einsum("tk,tk->t", e2, q) / det
+        inside = (np.abs(det) > min_det) & (u >= 0) & (w >= 0) & (u + w <= 1)
+    return np.where(inside, t, np.inf)
+
+
 def _inside_by_brute_force(vertices, triangles, point):
     """The module's rule for one point, by the test's own means: every triangle tested along
-    each axis ray (Moller-Trumbore), hits in order of distance, then triangle order."""
+    each axis ray, hits in order of distance, then triangle order."""
     v = np.asarray(vertices, float)[np.asarray(triangles)]
-    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
-    normal = np.cross(e1, e2)
+    normal = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
     for axis, sign in ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0)):
         d = np.zeros(3)
         d[axis] = sign
-        with np.errstate(divide="ignore", invalid="ignore"):
-            pv = np.cross(d, e2)
-            det = np.einsum("tk,tk->t", e1, pv)
-            s = point - v[:, 0]
-            u = np.einsum("tk,tk->t", s, pv) / det
-            q = np.cross(s, e1)
-            w = (q @ d) / det
-            t = np.einsum("tk,tk->t", e2, q) / det
-            hit = (np.abs(det) > 0) & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 1e-9)
-        idx = np.nonzero(hit)[0]
+        t = _line_hits(v, point, d)
+        idx = np.nonzero(np.isfinite(t) & (t > 1e-9))[0]
         steps = np.sign(normal[idx] @ d)[np.lexsort((idx, t[idx]))]
         if not (np.cumsum(steps) > 0).any():
             return False
@@ -141,22 +149,14 @@ def test_receivers_in_chunks_match_one_chunk(gl, tmp_path):
 
 
 def _first_object_along(vertices, triangles, triangle_object, points, direction):
-    """Brute-force Moller-Trumbore: the object of the nearest triangle along +direction (t > 0)
-    from each point, or -1 (the test's own ray cast, one point at a time)."""
+    """The object of the nearest triangle along +direction (t > 0) from each point, or -1 (the
+    test's own ray cast, one point at a time)."""
     v = np.asarray(vertices, float)[np.asarray(triangles)]
-    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
     out = []
     for p in points:
-        pv = np.cross(direction, e2)
-        det = np.einsum("tk,tk->t", e1, pv)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = p - v[:, 0]
-            u = np.einsum("tk,tk->t", s, pv) / det
-            q = np.cross(s, e1)
-            w = (q @ direction) / det
-            t = np.einsum("tk,tk->t", e2, q) / det
-            hit = (np.abs(det) > 1e-12) & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 0)
-        out.append(int(triangle_object[np.nonzero(hit)[0][np.argmin(t[hit])]]) if hit.any() else -1)
+        t = _line_hits(v, p, direction, min_det=1e-12)
+        t = np.where(t > 0, t, np.inf)
+        out.append(int(triangle_object[np.argmin(t)]) if np.isfinite(t).any() else -1)
     return np.array(out)
 
 
@@ -205,22 +205,13 @@ def test_plane_cuts_match_segments_cast_between_neighbours(tmp_path, grid):
     rows, cols = g.shape
     across, down = grid_plane_cuts(scene.vertices, scene.triangles, g.points, g.shape, g.normals[0])
     v = np.asarray(scene.vertices, float)[np.asarray(scene.triangles)]
-    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
     p = g.points.reshape(rows, cols, 3)
     assert across.sum() + down.sum() > 10
     for got, a, b in ((across, p[:, :-1], p[:, 1:]), (down, p[:-1], p[1:])):
         want = np.zeros(got.shape, bool)
         for idx in np.ndindex(got.shape):
-            d = b[idx] - a[idx]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                pv = np.cross(d, e2)
-                det = np.einsum("tk,tk->t", e1, pv)
-                s0 = a[idx] - v[:, 0]
-                u = np.einsum("tk,tk->t", s0, pv) / det
-                q = np.cross(s0, e1)
-                w = (q @ d) / det
-                t = np.einsum("tk,tk->t", e2, q) / det
-                want[idx] = ((np.abs(det) > 1e-12) & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 0) & (t < 1)).any()
+            t = _line_hits(v, a[idx], b[idx] - a[idx], min_det=1e-12)
+            want[idx] = ((t > 0) & (t < 1)).any()
         assert np.array_equal(got, want)
 
 
