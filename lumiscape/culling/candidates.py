@@ -38,8 +38,8 @@ are then drawn whole: one draw range instead of many, since an indirect command 
 as much as a few dozen triangles. Both are conservative (a box's index bounds its polygons').
 
 Sharing: the tiles of points with the same view volume, the same c-plane cell and the same
-visible surface have the same candidates, so they share one index range (one list, many
-indirect commands). The small-node test is made once per such group with the distance from the
+visible surface (for receivers given without one, the same plane: `shared_planes`) have the
+same candidates, so they share one index range (one list, many indirect commands). The small-node test is made once per such group with the distance from the
 node's centre to the group's nearest point, so it fires only where it would fire for every
 member: as conservative as the per-point test of the paper, or more.
 
@@ -174,7 +174,8 @@ class CandidateSelector:
     Uses a `CullingIndex` (built here unless one is given, e.g. shared by a camera path's
     frames) and the calculation points. `sky_lists` and `sun_lists` produce the index ranges
     that `OcclusionRenderer` draws. points, normals: world frame; surface_ids: the visible
-    triangle of each point (points on the same triangle share its plane), or None.
+    triangle of each point (points on the same triangle share its plane), or None: points with
+    the same normal on one plane (`shared_planes`) share lists, as a grid of receivers does.
     """
 
     def __init__(self, scene, box, options, points, normals, surface_ids=None, index=None):
@@ -188,8 +189,9 @@ class CandidateSelector:
         self.plane_margin = 0.25 * lift  # see `_node_passes`
         self.eyes = np.asarray(points, float) + lift * np.asarray(normals, float) - self.origin
         self.normals = np.asarray(normals, float)
-        self.surface = (np.arange(len(points)) if surface_ids is None else np.asarray(surface_ids, np.int64))
         self.plane_offset = np.einsum("ij,ij->i", self.normals, self.eyes)
+        self.surface = (shared_planes(self.normals, self.plane_offset, self.plane_margin) if surface_ids is None
+                        else np.asarray(surface_ids, np.int64))
         self.near_distance = options.near_distance or default_near_distance(scene.radius)
         self.point_cells = self.cplanes.point_index(self.eyes) if self.cplanes else None
         self.counts = {"tree_nodes": int(self.tree.n_nodes), "tree_depth": self.tree.depth,
@@ -318,7 +320,11 @@ class CandidateSelector:
         g_vol = uniq[:, 0]
         g_point = pids[first]
         g_normal = self.normals[g_point]
-        g_offset = self.plane_offset[g_point]
+        # the group's lowest plane offset: its members' planes are parallel and differ by
+        # rounding (or a bin of `shared_planes`), and a lower plane keeps every node that a
+        # higher one keeps (conservative)
+        g_offset = np.full(G, np.inf)
+        np.minimum.at(g_offset, inverse, self.plane_offset[pids])
         g_cells = uniq[:, 2:] if self.cplanes is not None else None
         g_packed = self.index.pack_cells(g_vol, g_cells) if g_cells is not None else None
         # the group's points' bounding box, for the conservative small-node distance
@@ -460,6 +466,20 @@ class CandidateSelector:
             nodes = tree.child_ids[np.repeat(tree.child_start[inodes], cnt) + offs]
         return tuple(np.concatenate(parts) if parts else np.zeros(0, np.int8 if k in (2, 5) else np.int64)
                      for k, parts in enumerate(out))
+
+
+def shared_planes(normals, offsets, tolerance) -> np.ndarray:
+    """(n,) int64: one id per plane that points share: the same normal (n, 3), exactly, and
+    plane offsets n . p (n,) (m) in the same bin of `tolerance` metres. What points with one id
+    share is conservative whatever the bins: a group's behind-surface test takes its lowest
+    offset (`CandidateSelector._lists`)."""
+    bins = np.floor(np.asarray(offsets, float) / tolerance)
+    order = np.lexsort((bins, normals[:, 2], normals[:, 1], normals[:, 0]))
+    new = np.ones(len(order), bool)
+    new[1:] = np.any(normals[order][1:] != normals[order][:-1], axis=1) | (bins[order][1:] != bins[order][:-1])
+    ids = np.empty(len(order), np.int64)
+    ids[order] = np.cumsum(new) - 1
+    return ids
 
 
 def _unique_rows(keys):

@@ -67,6 +67,44 @@ def test_exact_without_small_node(gl, town):
     assert proposed.counts["sky_triangle_tiles"] < 0.5 * conventional.counts["sky_triangle_tiles"]
 
 
+def test_shared_planes_group_points_on_one_plane_with_one_normal():
+    n = np.array([[0, 0, 1.0], [0, 0, 1.0], [0, 0, 1.0], [1.0, 0, 0], [0, 0, 1.0]])
+    offsets = np.array([0.05, 0.05 + 1e-9, 0.30, 0.05, 0.05])
+    ids = culling.shared_planes(n, offsets, 1e-3)
+    assert ids[0] == ids[1] == ids[4]  # one plane, offsets within a bin
+    assert len({ids[0], ids[2], ids[3]}) == 3  # another offset, another normal
+    assert len(culling.shared_planes(np.zeros((0, 3)), np.zeros(0), 1e-3)) == 0
+
+
+@pytest.mark.gl
+def test_receivers_on_shared_planes_share_lists_and_change_no_number(gl, town):
+    # Receivers given without surfaces (grids, studies) share candidate lists where they share a
+    # plane; triangle culling is exact, so with eq. 2's boxes off every number is the same as
+    # with one list per receiver, for fewer lists.
+    box = BoxSettings()
+    illum = build_illumination(SunPosition(34.37, 182.2, 0.984), {"P": 0.8}, box, 35.68, 139.77, 1)
+    # (spaced well below the c-planes' 1.8 m, so that receivers share cells as a dense grid's do)
+    x, y = np.meshgrid(np.linspace(-10, 10, 41), np.linspace(-10, 10, 41))
+    ground = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.05)])
+    facade = np.column_stack([np.full(40, 3.0), np.linspace(-5, 5, 40), np.linspace(0.5, 9.0, 40)])
+    rng = np.random.default_rng(4)
+    tilted = rng.normal(size=(30, 3))
+    tilted[:, 2] = np.abs(tilted[:, 2]) + 0.2
+    points = np.concatenate([ground, facade, ground[:30] + [0.3, 0.2, 1.5]])
+    normals = np.concatenate([np.tile([0, 0, 1.0], (len(ground), 1)), np.tile([1.0, 0, 0], (40, 1)),
+                              tilted / np.linalg.norm(tilted, axis=1, keepdims=True)])
+    options = RenderOptions(method="proposed", small_node=False, supersample=2)
+    results = {}
+    for label, ids in (("own", np.arange(len(points))), ("shared", None)):
+        cand = CandidateSelector(town, illum.box, options, points, normals, ids)
+        results[label] = light_points(gl, town, illum, points, normals, options, Timings(), candidates=cand)
+        results[label].groups = cand.counts["candidate_groups"]
+    own, shared = results["own"], results["shared"]
+    assert np.array_equal(own.E_sky, shared.E_sky)
+    assert np.array_equal(own.sun_fraction, shared.sun_fraction)
+    assert 0 < shared.E_sky.sum() and shared.groups < 0.5 * own.groups
+
+
 @pytest.mark.gl
 @pytest.mark.parametrize("supersample,bands", [(1, (1.0,)), (2, (1.0,)), (2, (0.5, 1.0, 2.0))])
 def test_near_first_coverage_culling_is_exact(gl, town, supersample, bands, monkeypatch):
