@@ -26,6 +26,7 @@ receivers (`behind_every_axis_surface`). Frame: world, metres.
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -399,7 +400,8 @@ def light_receivers(gl, scene, illum, points, normals, options, timings, quiet=T
                     grid_shape=None):
     """Irradiance at receivers (n, 3) world m with unit normals, chunk by chunk (a generator
     of `ReceiverChunk`s in order): the culling index is built once, each chunk gets its own
-    candidate lists, passes and inside test, and only its results are kept. A progress bar on
+    candidate lists, passes and inside test (on a worker thread, beside the next chunk's passes),
+    and only its results are kept. A progress bar on
     stderr follows the passes over all receivers.
 
     grid_shape: (rows, cols) when the receivers are a regular grid in row-major order (`--grid`).
@@ -422,26 +424,44 @@ def light_receivers(gl, scene, illum, points, normals, options, timings, quiet=T
         sky, adaptive_counts = _adaptive_grid_skylight(lighting, scene, illum, points, normals, options,
                                                        grid_shape, chunk, quiet)
     bar = Progress(len(points), "receivers" if sky is None else "sun at receivers", quiet)
-    for start in range(0, len(points), chunk):
-        rows = slice(start, min(start + chunk, len(points)))
-        reported = [0]
+    # Each chunk's inside test (CPU only) runs on a worker thread while the next chunk's passes
+    # run on this one; a chunk is handed on once its test is done, in order.
+    waiting = None  # the chunk before: (rows, its lighting, E_sky, E_sun, its inside test's future)
+    with ThreadPoolExecutor(1, thread_name_prefix="lumiscape-inside") as pool:
+        try:
+            for start in range(0, len(points), chunk):
+                rows = slice(start, min(start + chunk, len(points)))
+                reported = [0]
 
-        def advance(n):
-            reported[0] += n
-            bar(n)
+                def advance(n):
+                    reported[0] += n
+                    bar(n)
 
-        if sky is None:
-            lit = lighting(rows, progress=advance)
-            # (the same keys as an adaptive grid's: every receiver's skylight computed)
-            lit.counts.update(sky_points=(rows.stop - rows.start) * plan.runs("skylight"), interpolated_points=0)
-        else:
-            sun = lighting(rows, passes=("direct_light",))
-            counts = add_counts(dict(sun.counts), adaptive_counts) if start == 0 else sun.counts
-            lit = PointLighting(sky[rows], sun.E_sun, sun.sun_fraction, None, counts)
-        bar(rows.stop - rows.start - reported[0])  # chunks without skylight passes
-        E_sky, E_sun = lit.E_sky.sum(1), lit.E_sun.sum(1)
-        inside = inside_solids(scene, points[rows], (E_sky == 0) & (lit.sun_fraction == 0))
-        yield ReceiverChunk(rows, E_sky, E_sun, lit.sun_fraction, lit.lux, inside, lit.counts)
+                if sky is None:
+                    lit = lighting(rows, progress=advance)
+                    # (the same keys as an adaptive grid's: every receiver's skylight computed)
+                    lit.counts.update(sky_points=(rows.stop - rows.start) * plan.runs("skylight"), interpolated_points=0)
+                else:
+                    sun = lighting(rows, passes=("direct_light",))
+                    counts = add_counts(dict(sun.counts), adaptive_counts) if start == 0 else sun.counts
+                    lit = PointLighting(sky[rows], sun.E_sun, sun.sun_fraction, None, counts)
+                bar(rows.stop - rows.start - reported[0])  # chunks without skylight passes
+                E_sky, E_sun = lit.E_sky.sum(1), lit.E_sun.sum(1)
+                test = pool.submit(inside_solids, scene, points[rows], (E_sky == 0) & (lit.sun_fraction == 0))
+                if waiting is not None:
+                    yield _finished(*waiting)
+                waiting = (rows, lit, E_sky, E_sun, test)
+            if waiting is not None:
+                yield _finished(*waiting)
+                waiting = None
+        finally:
+            if waiting is not None:  # the caller stopped early: no need to finish the last test
+                waiting[-1].cancel()
+
+
+def _finished(rows, lit, E_sky, E_sun, inside_test) -> ReceiverChunk:
+    """A chunk's `ReceiverChunk` once its inside test is done."""
+    return ReceiverChunk(rows, E_sky, E_sun, lit.sun_fraction, lit.lux, inside_test.result(), lit.counts)
 
 
 class _ReceiverLighting:
