@@ -47,6 +47,7 @@ Frames and units: scene frame (world minus origin), metres; planes' normals worl
 """
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -200,6 +201,7 @@ class CandidateSelector:
                        "candidate_groups": 0, "candidate_triangles": 0, "proxy_boxes": 0}
         self.seconds = time.perf_counter() - t0 + (0.0 if index is not None else self.index.seconds)
         self._booked = 0.0  # of `seconds`, already booked to a Table 1 row by the caller
+        self._lock = threading.Lock()
 
     def unbooked_seconds(self) -> float:
         """Seconds of candidate work since the last call (or `mark_booked`), for the caller to
@@ -385,10 +387,11 @@ class CandidateSelector:
         tile = np.repeat(np.arange(len(pids)), n_runs)
         offs = np.arange(int(n_runs.sum())) - np.repeat(np.cumsum(n_runs) - n_runs, n_runs)
         r = np.repeat(group_first_run[inverse], n_runs) + offs
-        self.counts["candidate_groups"] += int(G)
-        self.counts["candidate_triangles"] += int(run_len.sum() // 3)
-        self.counts["proxy_boxes"] += int(len(proxy_n))
-        self.seconds += time.perf_counter() - t0
+        with self._lock:  # (two GL contexts' batches ask for lists at once: `render.points.two_contexts`)
+            self.counts["candidate_groups"] += int(G)
+            self.counts["candidate_triangles"] += int(run_len.sum() // 3)
+            self.counts["proxy_boxes"] += int(len(proxy_n))
+            self.seconds += time.perf_counter() - t0
         if band_edges is None:
             return DrawRanges(tile, run_start[r], run_len[r])
         return DrawRanges(tile, run_start[r], run_len[r], run_band[r], r, run_lo, run_hi)

@@ -240,11 +240,48 @@ class GLContext:
             "multi_draw_indirect": "GL_ARB_multi_draw_indirect" in c.extensions or c.version_code >= 430,
         }
 
+    def draws_on_the_cpu(self) -> bool:
+        """Whether the GL is a software rasteriser (Mesa's llvmpipe or softpipe)."""
+        renderer = str(self.ctx.info.get("GL_RENDERER", "")).lower()
+        return any(name in renderer for name in ("llvmpipe", "softpipe", "swrast"))
+
+    def second(self) -> "SecondContext":
+        """A second context of this backend on a thread of its own (`SecondContext`), made on
+        first use and kept until `release`."""
+        if self.__dict__.get("_second") is None:
+            self.__dict__["_second"] = SecondContext(self.backend)
+        return self.__dict__["_second"]
+
     def release(self):
+        second = self.__dict__.pop("_second", None)
+        if second is not None:
+            second.release()
         try:
             self.ctx.release()
         except Exception:  # release is best-effort at shutdown
             pass
+
+
+class SecondContext:
+    """Another context of the same backend, current on one worker thread that runs whatever is
+    submitted to it: a software rasteriser (llvmpipe) does a draw's vertex work on the thread
+    that draws, on one core, so two contexts drawing different batches keep two cores busy."""
+
+    def __init__(self, backend):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._thread = ThreadPoolExecutor(1, thread_name_prefix="lumiscape-gl2")
+        self.gl = self._thread.submit(create_context, backend).result()
+
+    def submit(self, fn, *args):
+        """Run fn(*args) on the context's thread; a Future of its result."""
+        return self._thread.submit(fn, *args)
+
+    def release(self):
+        try:
+            self._thread.submit(self.gl.release).result()
+        finally:
+            self._thread.shutdown(wait=True)
 
 
 def _egl_proc():

@@ -2,6 +2,7 @@
 skylight and direct-light occlusion passes over batches of points, and their illuminance."""
 from __future__ import annotations
 
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -163,18 +164,28 @@ class _PointPasses:
         """One family of occlusion passes (skylight or direct light) over the points
         `point_ids`, batch by batch; consume(rows of point_ids, H, S) takes each batch."""
         options, candidates, timings, counts = self.options, self.candidates, self.timings, self.counts
-        renderer = OcclusionRenderer(self.gl, self.box, self.vertices, self.scene.triangles, volumes, options.supersample,
+
+        def make_renderer(gl):
+            return OcclusionRenderer(gl, self.box, self.vertices, self.scene.triangles, volumes, options.supersample,
                                      options.framebuffer_size, near=self.lift / 4, proxy_vertices=self.proxies,
                                      horizon=horizon, index_pool=None if candidates is None else candidates.index_pool,
                                      max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
                                      triangle_cull=candidates is not None and options.triangle_cull,
                                      sample_weights=options.sample_weights)
+
+        renderer = make_renderer(self.gl)
         row = "sky" if name == "skylight" else "direct"
         own_bar = self.progress is None or row != "sky"
         bar = Progress(len(point_ids), name, self.quiet or self.progress is not None) if own_bar else self.progress
         stats = PassStats()
-        batches = renderer.render_batches(self.eyes[point_ids], self.normals[point_ids], mask, draw,
-                                          overlap=options.overlap, stats=stats)
+        eyes, normals = self.eyes[point_ids], self.normals[point_ids]
+        per_batch = renderer.points_per_batch
+        if options.overlap and self.gl.draws_on_the_cpu() and (os.cpu_count() or 1) > 1 and len(point_ids) > per_batch:
+            # a software rasteriser: a second context draws every other batch (`two_contexts`)
+            batches = two_contexts(renderer, make_renderer, self.gl.second(), eyes, normals, mask, draw, stats)
+            counts["gl_contexts"] = 2
+        else:
+            batches = renderer.render_batches(eyes, normals, mask, draw, overlap=options.overlap, stats=stats)
         # with overlap, each batch's illuminance is computed on a worker thread while the next
         # batches are drawn (batches write disjoint rows); the row books only the final wait
         worker = ThreadPoolExecutor(1, thread_name_prefix="lumiscape-illuminance") if options.overlap else None
@@ -227,6 +238,89 @@ def _move_candidate_time(timings, candidates, row, hidden=0.0):
     spent = max(candidates.unbooked_seconds() - hidden, 0.0)
     timings[row] -= spent
     timings["candidate_limitation"] += spent
+
+
+def two_contexts(renderer, make_renderer, second, eyes, normals, mask, draw, stats):
+    """`OcclusionRenderer.render_batches` over two GL contexts: `renderer` (of the calling
+    thread's context) draws batches 0, 2, 4, ... and a renderer of `second` (a
+    `gpu.context.SecondContext`, on its own thread) batches 1, 3, 5, ...; yields (rows, H, S) as
+    render_batches does, in the order they finish. llvmpipe does a draw's vertex work and its
+    binning on the thread that draws, on one core, while the other waits: the second context's
+    culling and rasterising fill that time (measured: benchmarks/receivers.py and
+    docs/tried.md). Each context's batches are whole batches of the one-context run, in the same
+    order, so every tile lies where it would: the numbers are the same to the bit (a test).
+    eyes, normals, mask: the pass's (P, ...) arrays; draw: its draw-list callable (point indices
+    of the pass) or None; stats: the `PassStats` that both contexts' counts are added to."""
+    import queue
+    import threading
+
+    per_batch, total = renderer.points_per_batch, len(eyes)
+    n_batches = -(-total // per_batch)
+
+    def points_of(parity):
+        """(index of each of the context's points in the pass, first row of each of its batches)."""
+        firsts = np.arange(parity, n_batches, 2) * per_batch
+        index = np.concatenate([np.arange(f, min(f + per_batch, total)) for f in firsts])
+        return index, firsts
+
+    def batches(r, parity, own_stats):
+        index, firsts = points_of(parity)
+        lists = (lambda p, v: draw(index[np.asarray(p)], v)) if draw is not None else None
+        for k, (rows, H, S) in enumerate(r.render_batches(eyes[index], normals[index], mask[index], lists, stats=own_stats)):
+            yield slice(firsts[k], firsts[k] + rows.stop - rows.start), H, S
+
+    handed, stop, second_stats = queue.Queue(maxsize=4), threading.Event(), PassStats()
+    done = object()
+
+    def run_second():
+        r = make_renderer(second.gl)
+        try:
+            for item in batches(r, 1, second_stats):
+                while not stop.is_set():
+                    try:
+                        handed.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            handed.put(done)
+        except BaseException as exc:  # handed on to the calling thread, which raises it
+            handed.put(exc)
+        finally:
+            r.release()
+
+    job = second.submit(run_second)
+
+    def take(block):
+        item = handed.get(block=block)
+        if isinstance(item, BaseException):
+            raise item
+        return item
+
+    try:
+        second_done = False
+        for item in batches(renderer, 0, stats):
+            yield item
+            while not second_done and not handed.empty():
+                item = take(False)
+                second_done = item is done
+                if not second_done:
+                    yield item
+        while not second_done:
+            item = take(True)
+            second_done = item is done
+            if not second_done:
+                yield item
+        job.result()
+        stats.add({k: v for k, v in vars(second_stats).items()})
+    finally:  # (also when the caller stops early: the second context's thread stops too)
+        stop.set()
+        while not job.done():  # let it see the stop, and make room for a put in progress
+            try:
+                handed.get(timeout=0.05)
+            except queue.Empty:
+                pass
 
 
 def sky_element_visibility(gl, scene, illum: Illumination, points, normals, options, timings: Timings,

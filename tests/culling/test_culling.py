@@ -155,6 +155,9 @@ def test_overlap_changes_nothing_but_the_order(gl, town, method, monkeypatch):
     work = [k for k in serial.counts if k.endswith("_tiles") or k.endswith("_commands") or k == "small_node_elements"]
     assert {k: serial.counts[k] for k in work} == {k: overlapped.counts[k] for k in work}
     assert serial.counts["sky_triangle_tiles"] > 0
+    # on a software rasteriser every other batch is drawn by a second context, with the same numbers
+    assert overlapped.counts.get("gl_contexts", 1) == (2 if gl.draws_on_the_cpu() else 1)
+    assert serial.counts.get("gl_contexts", 1) == 1
 
 
 @pytest.mark.gl
