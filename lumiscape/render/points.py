@@ -313,7 +313,11 @@ def two_contexts(renderer, make_renderer, second, eyes, normals, mask, draw, sta
             if not second_done:
                 yield item
         job.result()
-        stats.add({k: v for k, v in vars(second_stats).items()})
+        # the second context's waits for its lists and steps keep its own thread waiting, not
+        # this one: the Table 1 rows hold this thread's wall time, so its lists count as made
+        # alongside (`candidate_lists_overlapped_s`), as lists made on a worker do
+        second_stats.lists_waited_s = second_stats.steps_waited_s = 0.0
+        stats.add(vars(second_stats))
     finally:  # (also when the caller stops early: the second context's thread stops too)
         stop.set()
         while not job.done():  # let it see the stop, and make room for a put in progress
