@@ -478,8 +478,9 @@ def shared_planes(normals, offsets, tolerance) -> np.ndarray:
     offset (`CandidateSelector._lists`)."""
     bins = np.floor(np.asarray(offsets, float) / tolerance)
     order = np.lexsort((bins, normals[:, 2], normals[:, 1], normals[:, 0]))
+    n_sorted, b_sorted = normals[order], bins[order]
     new = np.ones(len(order), bool)
-    new[1:] = np.any(normals[order][1:] != normals[order][:-1], axis=1) | (bins[order][1:] != bins[order][:-1])
+    new[1:] = np.any(n_sorted[1:] != n_sorted[:-1], axis=1) | (b_sorted[1:] != b_sorted[:-1])
     ids = np.empty(len(order), np.int64)
     ids[order] = np.cumsum(new) - 1
     return ids

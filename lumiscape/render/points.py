@@ -3,6 +3,8 @@ skylight and direct-light occlusion passes over batches of points, and their ill
 from __future__ import annotations
 
 import os
+import queue
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -251,9 +253,6 @@ def two_contexts(renderer, make_renderer, second, eyes, normals, mask, draw, sta
     order, so every tile lies where it would: the numbers are the same to the bit (a test).
     eyes, normals, mask: the pass's (P, ...) arrays; draw: its draw-list callable (point indices
     of the pass) or None; stats: the `PassStats` that both contexts' counts are added to."""
-    import queue
-    import threading
-
     per_batch, total = renderer.points_per_batch, len(eyes)
     n_batches = -(-total // per_batch)
 
@@ -298,20 +297,22 @@ def two_contexts(renderer, make_renderer, second, eyes, normals, mask, draw, sta
             raise item
         return item
 
-    try:
-        second_done = False
-        for item in batches(renderer, 0, stats):
-            yield item
-            while not second_done and not handed.empty():
-                item = take(False)
-                second_done = item is done
-                if not second_done:
-                    yield item
-        while not second_done:
-            item = take(True)
+    second_done = False
+
+    def from_second(wait):
+        """The second context's finished batches: those ready (or, with wait, all of them)."""
+        nonlocal second_done
+        while not second_done and (wait or not handed.empty()):
+            item = take(wait)
             second_done = item is done
             if not second_done:
                 yield item
+
+    try:
+        for item in batches(renderer, 0, stats):
+            yield item
+            yield from from_second(False)
+        yield from from_second(True)
         job.result()
         # the second context's waits for its lists and steps keep its own thread waiting, not
         # this one: the Table 1 rows hold this thread's wall time, so its lists count as made

@@ -98,7 +98,7 @@ def _axis_candidates(pts_uv, lo_uv, hi_uv, max_pairs):
     span = b_hi - b_lo + 1
     per_tri = span[:, 0] * span[:, 1]
     owner = np.repeat(np.arange(len(tris)), per_tri)
-    local = np.arange(int(per_tri.sum())) - np.repeat(np.cumsum(per_tri) - per_tri, per_tri)
+    local = _places_in_runs(per_tri)
     cell = (b_lo[owner, 0] + local % span[owner, 0]) * bins + b_lo[owner, 1] + local // span[owner, 0]
     order = np.argsort(cell, kind="stable")
     cell_tris = tris[owner[order]]
@@ -114,12 +114,19 @@ def _axis_candidates(pts_uv, lo_uv, hi_uv, max_pairs):
         chunk = np.arange(start, stop)
         k = count[chunk]
         pair_point = np.repeat(np.arange(len(chunk)), k)
-        offset = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
+        offset = _places_in_runs(k)
         tri = cell_tris[cell_start[p_cell[chunk]][pair_point] + offset]
         q = pts_uv[chunk][pair_point]
         held = np.all((lo_uv[tri] <= q) & (hi_uv[tri] >= q), axis=1)
         yield chunk, pair_point[held], tri[held]
         start = stop
+
+
+def _places_in_runs(counts):
+    """(sum(counts),) int: 0 .. counts[i] - 1 for each run i, one after another (the place of
+    each item of a ragged expansion ``np.repeat(np.arange(len(counts)), counts)`` in its run)."""
+    counts = np.asarray(counts, np.int64)
+    return np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
 
 
 def _axis_hits(corners, normals, p, axis, u, v, sign):
@@ -182,7 +189,7 @@ def front_objects(vertices, triangles, triangle_object, points, shape, normal, m
         stop = max(stop, start + 1)
         sel, k = idx[start:stop], pairs[start:stop]
         t = np.repeat(np.arange(len(sel)), k)
-        local = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
+        local = _places_in_runs(k)
         cc = c_lo[sel][t] + local % nc[start:stop][t]
         rr = r_lo[sel][t] + local // nc[start:stop][t]
         tc, tr, tw, ta = c[sel][t], r[sel][t], w[sel][t], area[sel][t]
@@ -255,7 +262,7 @@ def _mark_crossed(A, B, out, fixed):
     hi = np.minimum(np.floor(np.maximum(a_f, b_f)), lines - 1)
     count = np.where((hi >= lo) & (a_f != b_f), hi - lo + 1, 0).astype(np.int64)
     owner = np.repeat(np.arange(len(A)), count)
-    line = lo[owner] + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
+    line = lo[owner] + _places_in_runs(count)
     s = (line - a_f[owner]) / (b_f[owner] - a_f[owner])
     at = A[owner, along] + s * (B[owner, along] - A[owner, along])
     edge = np.floor(at)
