@@ -182,21 +182,24 @@ class PixelGeometry:
         depth[vis.pixels] = distance
         return cls(point, obj, position, normal, camera.width, footprint, depth)
 
-    def uniform(self, cells: Cells, angle_deg) -> np.ndarray:
-        """(n,) bool: cells whose every pixel is visible and lies on the first corner's object,
-        normal (within `angle_deg`) and tangent plane (module docstring, step 1)."""
-        ok = np.zeros(len(cells), bool)
+    def uniform(self, cells: Cells, angle_deg):
+        """((n,) bool, (n,) bool): cells whose every pixel is visible and lies on the first
+        corner's object, normal (within `angle_deg`) and tangent plane (module docstring, step
+        1); and cells with no visible pixel at all (nothing to compute or interpolate)."""
+        ok, empty = np.zeros(len(cells), bool), np.zeros(len(cells), bool)
         cos_limit = np.cos(np.radians(angle_deg))
         for sel, flat, _, _ in _cell_pixels(cells, self.cols):
             first = flat[:, 0]
-            good = np.all(self.point[flat] >= 0, axis=1) & np.all(self.obj[flat] == self.obj[first][:, None], axis=1)
+            seen = self.point[flat] >= 0
+            empty[sel] = ~seen.any(axis=1)
+            good = seen.all(axis=1) & np.all(self.obj[flat] == self.obj[first][:, None], axis=1)
             n0, p0 = self.normal[first], self.position[first]
             good &= np.all(np.einsum("mkc,mc->mk", self.normal[flat], n0) >= cos_limit, axis=1)
             span = np.linalg.norm(self.position[flat[:, -1]] - p0, axis=1)
             offset = np.abs(np.einsum("mkc,mc->mk", self.position[flat] - p0[:, None], n0)).max(axis=1)
             good &= offset <= self.step_limit(span, p0, angle_deg)
             ok[sel] = good
-        return ok
+        return ok, empty
 
     @staticmethod
     def step_limit(span, p0, angle_deg):
@@ -267,12 +270,13 @@ def _concat(parts) -> Cells:
 def geometric_leaves(geometry: PixelGeometry, cells: Cells, angle_deg, edge_side=EDGE_CELL_SIDE):
     """(uniform cells, edge cells): every cell that spans an edge, crease, step or the
     background is split until it is uniform or at most `edge_side` pixels across (module
-    docstring, step 1)."""
+    docstring, step 1); cells of background alone are dropped (nothing in them is computed or
+    interpolated)."""
     leaves, edges = [], []
     while len(cells):
-        ok = geometry.uniform(cells, angle_deg)
+        ok, empty = geometry.uniform(cells, angle_deg)
         leaves.append(cells.take(ok))
-        rest = cells.take(~ok)
+        rest = cells.take(~ok & ~empty)
         small = np.maximum(rest.r1 - rest.r0, rest.c1 - rest.c0) <= edge_side
         edges.append(rest.take(small))
         cells = rest.take(~small).split()

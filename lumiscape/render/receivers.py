@@ -335,8 +335,9 @@ class GridGeometry(PixelGeometry):
         down = sd[r1, c1 + 1] - sd[r0, c1 + 1] - sd[r1, c0] + sd[r0, c0]  # edges (r, c)-(r + 1, c), r < r1
         return (across > 0) | (down > 0)
 
-    def uniform(self, cells, angle_deg) -> np.ndarray:
-        return super().uniform(cells, angle_deg) & ~self.cut_between(cells.r0, cells.c0, cells.r1, cells.c1)
+    def uniform(self, cells, angle_deg):
+        ok, empty = super().uniform(cells, angle_deg)
+        return ok & ~self.cut_between(cells.r0, cells.c0, cells.r1, cells.c1), empty
 
     def compatible(self, pixels, corners, angle_deg) -> np.ndarray:
         ok = super().compatible(pixels, corners, angle_deg)
