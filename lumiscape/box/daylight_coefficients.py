@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lumiscape.arrays import distinct_rows
 from lumiscape.box.parallelepiped import UP, BoxSettings, ReceivingBox, build_box
 from lumiscape.box.spherical import clip_polygons_above, polygon_moment, polygon_solid_angle
 from lumiscape.sky.sun import SunPosition
@@ -128,8 +129,7 @@ def cosine_weights(elements: SkyElements, normals, radiance=None) -> np.ndarray:
     of that sky at sub-cell resolution (W/m^2), for a fixed sky such as the CIE overcast one.
     """
     normals = np.asarray(normals, float)
-    distinct, which = np.unique(normals, axis=0, return_inverse=True)
-    which = which.ravel()
+    distinct, which = distinct_rows(normals)
     shape = elements.omega.shape
     scale = np.ones(shape) if radiance is None else np.asarray(radiance, float).reshape(shape)
     weighted_moment = (elements.moment * scale[..., None]).sum(axis=1)  # (n, 3)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lumiscape.arrays import distinct_rows
 from lumiscape.box.parallelepiped import SEEN_COSINE
 from lumiscape.sky.seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
 
@@ -29,8 +30,7 @@ def sky_irradiance(box, visible, normals, chunk=2048) -> np.ndarray:
     for s in range(0, len(normals), chunk):
         # the weights depend on the normal alone, and the points of one flat surface share it:
         # computed once per distinct normal (the same arithmetic, so the same numbers)
-        distinct, which = np.unique(normals[s:s + chunk], axis=0, return_inverse=True)
-        which = which.ravel()
+        distinct, which = distinct_rows(normals[s:s + chunk])
         cosw = np.einsum("pk,eck->pec", distinct, box.G)
         np.maximum(cosw, 0.0, out=cosw)
         seen = np.einsum("pk,ek->pe", distinct, box.sample_direction) > SEEN_COSINE
@@ -46,8 +46,7 @@ def open_sky_irradiance(box, normals, chunk=65536) -> np.ndarray:
     normals = np.asarray(normals, dtype=np.float64)
     out = np.empty((len(normals), 3))
     for s in range(0, len(normals), chunk):
-        distinct, which = np.unique(normals[s:s + chunk], axis=0, return_inverse=True)
-        which = which.ravel()
+        distinct, which = distinct_rows(normals[s:s + chunk])
         total = np.empty((len(distinct), 3))
         for d in range(0, len(distinct), 2048):
             part = distinct[d:d + 2048]

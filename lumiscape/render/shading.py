@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from lumiscape.arrays import distinct_rows
+
 
 def reflect(view_to_camera, normals):
     """Mirror directions r = 2 (n . o) n - o of the unit directions o toward the camera."""
@@ -44,8 +46,7 @@ def open_sky_specular(box, normals, mirror, shininess, chunk=4096):
     them once, as a matrix product with their lobes."""
     normals = np.asarray(normals, float)
     out = np.empty((len(normals), 3))
-    distinct, which = np.unique(normals, axis=0, return_inverse=True)
-    which = which.ravel()
+    distinct, which = distinct_rows(normals)
     order = np.argsort(which, kind="stable")
     bounds = np.searchsorted(which[order], np.arange(len(distinct) + 1))
     for u in range(len(distinct)):

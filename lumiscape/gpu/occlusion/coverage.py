@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lumiscape.arrays import distinct_rows
 from lumiscape.gpu.constants import FRONT_COSINE
 from lumiscape.gpu.occlusion.layout import pixel_centre_points, unit_vectors
 
@@ -157,8 +158,7 @@ class ElementMap:
             # judge each element by its samples that the shader can draw: above the horizon (in
             # the skylight passes) and in front of this receiver's plane; these depend on the
             # normal alone, and the points of a flat surface share one: once per distinct normal
-            distinct, which = np.unique(normals.astype(np.float32), axis=0, return_inverse=True)
-            which = which.ravel()
+            distinct, which = distinct_rows(normals.astype(np.float32))
             front = np.einsum("dk,esk->des", distinct, self.sample_dirs) > FRONT_COSINE
             valid = front & self.sample_above[None] if self.horizon else front
             no_plane = ~distinct.any(axis=1)  # no receiver plane: every sample above the horizon
