@@ -6,8 +6,10 @@ preset (default: the `default` preset) and timed. Its error is taken against the
 every visible pixel a calculation point (the paper's way): a whole per-pixel render up to
 --full-max pixels (and its time beside the adaptive one's); above that, the per-pixel passes at
 --sample random visible pixels of the same G-buffer (the same points, normals and materials as a
-whole per-pixel render would use at those pixels; a point's result does not depend on the others
-in its batch, which the backend and batching tests hold bit for bit).
+whole per-pixel render would use at those pixels). A point's result depends on its batch only
+through the rasteriser's sub-pixel snapping at its tiles' place in the framebuffer: measured,
+1,200 points drawn in batches of 300 instead of 1,200 (every polygon drawn, no candidate lists)
+gave 9 that differ, by at most 2.5% (one coverage sample of a bright element turning over).
 
 Errors, on the pixels whose reference total irradiance is at least 1% of the unoccluded
 horizontal global irradiance (darker ones carry no meaningful relative error; their absolute

@@ -23,6 +23,11 @@ from lumiscape.render.timings import Progress, Timings
 
 #: Points per batch with candidate lists: bounds the per-batch index buffer (a few 100 MB at most).
 PROPOSED_BATCH_POINTS = 4096
+#: With two GL contexts (`two_contexts`), a call is cut into at least this many batches of at
+#: least SMALL_CALL_MIN_POINTS points (measured: 2 and 4 batches took a 96 x 72 default render
+#: from 3.9 s to 3.0 s, 320 x 240 from 18.0 s to 15.1 s; docs/method.md).
+SMALL_CALL_BATCHES = 4
+SMALL_CALL_MIN_POINTS = 64
 
 
 @dataclass
@@ -167,24 +172,34 @@ class _PointPasses:
         `point_ids`, batch by batch; consume(rows of point_ids, H, S) takes each batch."""
         options, candidates, timings, counts = self.options, self.candidates, self.timings, self.counts
 
-        def make_renderer(gl):
+        def make_renderer(gl, max_points):
             return OcclusionRenderer(gl, self.box, self.vertices, self.scene.triangles, volumes, options.supersample,
                                      options.framebuffer_size, near=self.lift / 4, proxy_vertices=self.proxies,
                                      horizon=horizon, index_pool=None if candidates is None else candidates.index_pool,
-                                     max_points=PROPOSED_BATCH_POINTS if candidates is not None else None,
+                                     max_points=max_points,
                                      triangle_cull=candidates is not None and options.triangle_cull,
                                      sample_weights=options.sample_weights)
 
-        renderer = make_renderer(self.gl)
+        # a call of fewer points than SMALL_CALL_BATCHES batches (every call of a small image,
+        # the refinement's later calls) is cut into that many, so that each batch's lists are
+        # made while the one before draws, and on a software rasteriser two contexts draw
+        # (`two_contexts`); cut alike with one context or two, so that neither changes a number
+        # (and alike with or without candidate lists: a tile drawn at another place in the
+        # framebuffer may see a vertex snapped to another sub-pixel, and a sample turn over)
+        max_points = max(-(-len(point_ids) // SMALL_CALL_BATCHES), SMALL_CALL_MIN_POINTS)
+        if candidates is not None:
+            max_points = min(max_points, PROPOSED_BATCH_POINTS)
+        renderer = make_renderer(self.gl, max_points)
+        two = options.overlap and self.gl.draws_on_the_cpu() and (os.cpu_count() or 1) > 1
         row = "sky" if name == "skylight" else "direct"
         own_bar = self.progress is None or row != "sky"
         bar = Progress(len(point_ids), name, self.quiet or self.progress is not None) if own_bar else self.progress
         stats = PassStats()
         eyes, normals = self.eyes[point_ids], self.normals[point_ids]
         per_batch = renderer.points_per_batch
-        if options.overlap and self.gl.draws_on_the_cpu() and (os.cpu_count() or 1) > 1 and len(point_ids) > per_batch:
-            # a software rasteriser: a second context draws every other batch (`two_contexts`)
-            batches = two_contexts(renderer, make_renderer, self.gl.second(), eyes, normals, mask, draw, stats)
+        if two and len(point_ids) > per_batch:
+            batches = two_contexts(renderer, lambda gl: make_renderer(gl, max_points), self.gl.second(), eyes, normals,
+                                   mask, draw, stats)
             counts["gl_contexts"] = 2
         else:
             batches = renderer.render_batches(eyes, normals, mask, draw, overlap=options.overlap, stats=stats)
