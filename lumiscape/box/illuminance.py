@@ -18,8 +18,9 @@ def sky_irradiance(box, visible, normals, chunk=2048) -> np.ndarray:
     """Sky irradiance of eq. 1 (paper §2.1): ``E = sum_i H_i C_i cos(phi_i)``, W/m^2 per channel.
 
     visible: (p, n) H_i in [0, 1] (fractional with supersampled coverage); normals: (p, 3)
-    unit surface normals. ``C_i cos(phi_i)`` is ``max(0, n . G_i)`` with G_i the element's
-    cosine moment (`parallelepiped`): elements behind the surface give nothing, and neither does
+    unit surface normals. ``C_i cos(phi_i)`` is `ReceivingBox.cosine_weights`: ``max(0, n . G_i)``
+    with G_i the element's cosine moment, and for an element that the surface's plane cuts the
+    light of its front sub-cells. Elements behind the surface give nothing, and neither does
     an element cut by the surface's plane whose sample direction lies behind it (its coverage
     cannot be seen: the passes discard what lies behind the receiver), so a closed crack is
     exactly dark.
@@ -31,8 +32,7 @@ def sky_irradiance(box, visible, normals, chunk=2048) -> np.ndarray:
         # the weights depend on the normal alone, and the points of one flat surface share it:
         # computed once per distinct normal (the same arithmetic, so the same numbers)
         distinct, which = distinct_rows(normals[s:s + chunk])
-        cosw = np.einsum("pk,eck->pec", distinct, box.G)
-        np.maximum(cosw, 0.0, out=cosw)
+        cosw = box.cosine_weights(distinct)
         seen = np.einsum("pk,ek->pe", distinct, box.sample_direction) > SEEN_COSINE
         weights = cosw * seen[:, :, None]  # (distinct, e, c)
         out[s:s + chunk] = np.einsum("pe,pec->pc", visible[s:s + chunk], weights[which])
@@ -50,7 +50,7 @@ def open_sky_irradiance(box, normals, chunk=65536) -> np.ndarray:
         total = np.empty((len(distinct), 3))
         for d in range(0, len(distinct), 2048):
             part = distinct[d:d + 2048]
-            cosw = np.maximum(np.einsum("pk,eck->pec", part, box.G), 0.0)
+            cosw = box.cosine_weights(part)
             seen = np.einsum("pk,ek->pe", part, box.sample_direction) > SEEN_COSINE
             total[d:d + 2048] = np.einsum("pe,pec->pc", seen.astype(np.float64), cosw)
         out[s:s + chunk] = total[which]

@@ -154,8 +154,10 @@ class ReceivingBox:
     layer 2), in world frame:
       volume_index, cell_i, cell_j (int); direction (n, 3) unit centre direction;
       solid_angle (n,) sr, unclipped; C (n, 3) W/m^2; G (n, 3 channels, 3 xyz) W/m^2;
-      subcell_G (n, m * m, 3) W/m^2 the cosine moment of each of an element's m x m sub-cells
-      (``settings.subcells``; the channels summed), which weighs its coverage samples (eq. 1).
+      subcell_G (n, m * m, 3 channels, 3 xyz) W/m^2 the cosine moment of each of an element's
+      m x m sub-cells (``settings.subcells``): it weighs the element's coverage samples (eq. 1,
+      the channels summed) and gives the front part of an element that a receiver's plane cuts
+      (`cosine_weights`).
     Sun arrays (layer 3 elements inside the disc): sun_cell_i, sun_cell_j, sun_weight (k, 3),
     each channel summing to 1; sun_sample_direction (k, 3) their centres' unit directions.
     """
@@ -185,6 +187,44 @@ class ReceivingBox:
         """Elements that carry sky energy (drawn in the occlusion passes)."""
         return self.C.sum(axis=1) > 0.0
 
+    def cosine_weights(self, normals) -> np.ndarray:
+        """(p, n, 3) W/m^2: eq. 1's ``C_i cos(phi_i)`` of every element for receivers of unit
+        normals (p, 3) (paper §2.1), before any occlusion: ``max(0, n . G_i)`` for an element
+        wholly in front of the receiver's plane or wholly behind it; for one that the plane cuts,
+        the sum of its sub-cells' ``max(0, n . g)`` (the light of its front part, to the
+        sub-cell: ``n . G_i`` alone would subtract the part behind the plane, which gives no
+        light; measured, tilted and vertical receivers were 0.1% too dark on open ground,
+        benchmarks/sky_bias.py)."""
+        normals = np.asarray(normals, dtype=np.float64)
+        weights = np.maximum(np.einsum("pk,eck->pec", normals, self.G), 0.0)
+        if self.subcell_G is None or not len(normals):
+            return weights
+        moments, reach = self._subcell_directions()
+        # a plane farther from an element's direction than its sub-cells reach cuts none of them
+        near_p, near_e = np.nonzero(np.abs(normals @ self.direction.T) <= reach[None, :])
+        if len(near_p):
+            sub_cos = np.einsum("mk,msk->ms", normals[near_p], moments[near_e])
+            cut = (sub_cos < 0.0).any(axis=1) & (sub_cos > 0.0).any(axis=1)
+            cut_p, cut_e = near_p[cut], near_e[cut]
+            per = np.einsum("mk,msck->msc", normals[cut_p], self.subcell_G[cut_e])
+            weights[cut_p, cut_e] = np.maximum(per, 0.0).sum(axis=1)
+        return weights
+
+    def _subcell_directions(self):
+        """(sub-cells' moments, channels summed (n, s, 3); per element the sine of the largest
+        angle between its direction and a sub-cell's moment, plus a margin), once per box (and
+        again if its moments are replaced, as the seasonal correction scales them)."""
+        cached = getattr(self, "_subcell_reach", None)
+        if cached is None or cached[0] is not self.subcell_G:
+            moments = self.subcell_G.sum(axis=2)
+            length = np.linalg.norm(moments, axis=2)
+            cos = np.einsum("esk,ek->es", moments, self.direction) / np.maximum(length, 1e-300)
+            cos = np.where(length > 0.0, cos, 1.0)
+            reach = np.sqrt(np.clip(1.0 - cos.min(axis=1) ** 2, 0.0, 1.0)) + 1e-9
+            reach = np.where(cos.min(axis=1) < 0.0, 1.0, reach)
+            self._subcell_reach = cached = (self.subcell_G, moments, reach)
+        return cached[1], cached[2]
+
     def horizontal_sky_irradiance(self) -> np.ndarray:
         """Eq. 6 per channel: sum_i C_i cos(phi_i) from the zenith, W/m^2 (unoccluded)."""
         return np.clip(self.G[:, :, 2], 0.0, None).sum(axis=0)
@@ -213,12 +253,12 @@ class ReceivingBox:
 def _element_coefficients(vol, xs, ys, radiance, m, subcells=False):
     """C (n, 3), G (n, 3, 3) of the grid cells of `vol` spanned by edges xs, ys (subdivided m x
     m); zeros where `radiance` is None (a box that only carries the sun's geometry). With
-    `subcells`, also each sub-cell's moment summed over the channels, (n, m * m, 3) with sub-cell
-    a * m + b at the a-th step along the cell's i and the b-th along its j."""
+    `subcells`, also each sub-cell's moment per channel, (n, m * m, 3, 3) with sub-cell a * m + b
+    at the a-th step along the cell's i and the b-th along its j."""
     nx, ny = len(xs) - 1, len(ys) - 1
     if radiance is None:
         zeros = (np.zeros((nx * ny, 3)), np.zeros((nx * ny, 3, 3)))
-        return (*zeros, np.zeros((nx * ny, m * m, 3))) if subcells else zeros
+        return (*zeros, np.zeros((nx * ny, m * m, 3, 3))) if subcells else zeros
     fx = np.linspace(0, 1, m + 1)
     sx = xs[:-1, None] + (xs[1:] - xs[:-1])[:, None] * fx  # (nx, m+1)
     sy = ys[:-1, None] + (ys[1:] - ys[:-1])[:, None] * fx
@@ -239,7 +279,7 @@ def _element_coefficients(vol, xs, ys, radiance, m, subcells=False):
     per_subcell = (rad[:, :, None] * moment[:, None, :]).reshape(nx, ny, m * m, 3, 3)
     G = per_subcell.sum(2)
     if subcells:
-        return C.reshape(-1, 3), G.reshape(-1, 3, 3), per_subcell.sum(3).reshape(nx * ny, m * m, 3)
+        return C.reshape(-1, 3), G.reshape(-1, 3, 3), per_subcell.reshape(nx * ny, m * m, 3, 3)
     return C.reshape(-1, 3), G.reshape(-1, 3, 3)
 
 

@@ -34,7 +34,7 @@ def sky_specular(box, visible, normals, mirror, shininess, chunk=1024):
     out = np.empty((len(normals), 3))
     for s in range(0, len(normals), chunk):
         sl = slice(s, s + chunk)
-        cosw = np.maximum(np.einsum("pk,eck->pec", normals[sl], box.G), 0.0)
+        cosw = box.cosine_weights(normals[sl])
         lobe = phong_lobe(mirror[sl] @ box.direction.T, shininess[sl, None])
         out[sl] = np.einsum("pe,pec->pc", visible[sl] * lobe, cosw)
     return out
@@ -51,7 +51,7 @@ def open_sky_specular(box, normals, mirror, shininess, chunk=4096):
     bounds = np.searchsorted(which[order], np.arange(len(distinct) + 1))
     for u in range(len(distinct)):
         members = order[bounds[u]:bounds[u + 1]]
-        cosw = np.maximum(np.einsum("k,eck->ec", distinct[u], box.G), 0.0)  # (e, 3)
+        cosw = box.cosine_weights(distinct[u][None])[0]  # (e, 3)
         for s in range(0, len(members), chunk):
             part = members[s:s + chunk]
             out[part] = phong_lobe(mirror[part] @ box.direction.T, shininess[part, None]) @ cosw

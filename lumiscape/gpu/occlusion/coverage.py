@@ -77,7 +77,7 @@ class ElementMap:
             share = np.clip(np.minimum(edges_s[1:, None], edges_m[None, 1:])
                             - np.maximum(edges_s[:-1, None], edges_m[None, :-1]), 0.0, None) * m
             # sample k = dx * ss + dy, sub-cell a * m + b: the product of the two axes' shares
-            self.sample_moment = np.einsum("km,emc->ekc", np.kron(share, share), box.subcell_G).astype(np.float32)
+            self.sample_moment = np.einsum("km,emc->ekc", np.kron(share, share), box.subcell_G.sum(axis=2)).astype(np.float32)
         self.sun_offsets, sun_slot = offsets(np.full(len(box.sun_cell_i), box.sun_volume), box.sun_cell_i, box.sun_cell_j)
         # the same samples as indices into one point's block of pixels, row by row (`_block_samples`)
         bw = lay.block[0]
