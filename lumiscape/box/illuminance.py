@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 
 from lumiscape.arrays import distinct_rows
-from lumiscape.box.parallelepiped import SEEN_COSINE
 from lumiscape.sky.seasonal import EFFICACY_BEAM_LM_PER_W, EFFICACY_SKY_LM_PER_W
 
 
@@ -20,10 +19,9 @@ def sky_irradiance(box, visible, normals, chunk=2048) -> np.ndarray:
     visible: (p, n) H_i in [0, 1] (fractional with supersampled coverage); normals: (p, 3)
     unit surface normals. ``C_i cos(phi_i)`` is `ReceivingBox.cosine_weights`: ``max(0, n . G_i)``
     with G_i the element's cosine moment, and for an element that the surface's plane cuts the
-    light of its front sub-cells. Elements behind the surface give nothing, and neither does
-    an element cut by the surface's plane whose sample direction lies behind it (its coverage
-    cannot be seen: the passes discard what lies behind the receiver), so a closed crack is
-    exactly dark.
+    light of its front sub-cells; elements behind the surface give nothing. (An element of
+    which the passes draw nothing in front of the plane has the H of its nearest neighbour
+    that they do draw: `coverage.ElementMap`.)
     """
     visible = np.asarray(visible, dtype=np.float64)
     normals = np.asarray(normals, dtype=np.float64)
@@ -32,9 +30,7 @@ def sky_irradiance(box, visible, normals, chunk=2048) -> np.ndarray:
         # the weights depend on the normal alone, and the points of one flat surface share it:
         # computed once per distinct normal (the same arithmetic, so the same numbers)
         distinct, which = distinct_rows(normals[s:s + chunk])
-        cosw = box.cosine_weights(distinct)
-        seen = np.einsum("pk,ek->pe", distinct, box.sample_direction) > SEEN_COSINE
-        weights = cosw * seen[:, :, None]  # (distinct, e, c)
+        weights = box.cosine_weights(distinct)  # (distinct, e, c)
         out[s:s + chunk] = np.einsum("pe,pec->pc", visible[s:s + chunk], weights[which])
     return out
 
@@ -50,9 +46,7 @@ def open_sky_irradiance(box, normals, chunk=65536) -> np.ndarray:
         total = np.empty((len(distinct), 3))
         for d in range(0, len(distinct), 2048):
             part = distinct[d:d + 2048]
-            cosw = box.cosine_weights(part)
-            seen = np.einsum("pk,ek->pe", part, box.sample_direction) > SEEN_COSINE
-            total[d:d + 2048] = np.einsum("pe,pec->pc", seen.astype(np.float64), cosw)
+            total[d:d + 2048] = box.cosine_weights(part).sum(axis=1)
         out[s:s + chunk] = total[which]
     return out
 

@@ -210,10 +210,37 @@ class ReceivingBox:
             weights[cut_p, cut_e] = np.maximum(per, 0.0).sum(axis=1)
         return weights
 
-    def _subcell_directions(self):
+    def front_elements(self, normals, slack=1e-5) -> np.ndarray:
+        """(p, n) bool: elements with a sub-cell in front of each receiver's plane, or within
+        `slack` (a cosine) of it: every element that `cosine_weights` may give light, with
+        room for the rounding of a normal (the passes take float32 normals)."""
+        normals = np.asarray(normals, dtype=np.float64)
+        along = normals @ self.direction.T
+        if self.subcell_G is None:
+            return along > -slack
+        _, reach, unit = self._subcell_directions(units=True)
+        out = along > 0.0
+        # only an element whose sub-cells reach across the plane can differ from its centre
+        near_p, near_e = np.nonzero(np.abs(along) <= reach[None, :] + slack)
+        if len(near_p):
+            ahead = np.einsum("mk,msk->ms", normals[near_p], unit[near_e]) > -slack
+            out[near_p, near_e] = (ahead & unit[near_e].any(axis=2)).any(axis=1)  # (empty sub-cells aside)
+        return out
+
+    def nearest_elements(self, k=24) -> np.ndarray:
+        """(n, k) the k elements nearest each element by direction, itself first (every
+        element sorted once per box): where eq. 1 borrows an element's H from a neighbour."""
+        cached = getattr(self, "_nearest", None)
+        if cached is None:
+            closeness = self.direction @ self.direction.T
+            self._nearest = cached = np.argsort(-closeness, axis=1, kind="stable")
+        return cached[:, :k]
+
+    def _subcell_directions(self, units=False):
         """(sub-cells' moments, channels summed (n, s, 3); per element the sine of the largest
-        angle between its direction and a sub-cell's moment, plus a margin), once per box (and
-        again if its moments are replaced, as the seasonal correction scales them)."""
+        angle between its direction and a sub-cell's moment, plus a margin; with `units`, also
+        the moments' unit directions (0 for an empty sub-cell)), once per box (and again if its
+        moments are replaced, as the seasonal correction scales them)."""
         cached = getattr(self, "_subcell_reach", None)
         if cached is None or cached[0] is not self.subcell_G:
             moments = self.subcell_G.sum(axis=2)
@@ -222,8 +249,9 @@ class ReceivingBox:
             cos = np.where(length > 0.0, cos, 1.0)
             reach = np.sqrt(np.clip(1.0 - cos.min(axis=1) ** 2, 0.0, 1.0)) + 1e-9
             reach = np.where(cos.min(axis=1) < 0.0, 1.0, reach)
-            self._subcell_reach = cached = (self.subcell_G, moments, reach)
-        return cached[1], cached[2]
+            unit = moments / np.maximum(length, 1e-300)[:, :, None]
+            self._subcell_reach = cached = (self.subcell_G, moments, reach, unit)
+        return (cached[1], cached[2], cached[3]) if units else (cached[1], cached[2])
 
     def horizontal_sky_irradiance(self) -> np.ndarray:
         """Eq. 6 per channel: sum_i C_i cos(phi_i) from the zenith, W/m^2 (unoccluded)."""

@@ -6,7 +6,7 @@ tests/test_layout.py fails if it does.
 """
 from __future__ import annotations
 
-from lumiscape.box.illuminance import SEEN_COSINE
+from lumiscape.box.parallelepiped import SEEN_COSINE
 from lumiscape.scene.models import WRAP_MODES
 
 #: View volumes a point can draw (skylight layers and faces, the sun's layer 3): the shaders'

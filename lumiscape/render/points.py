@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lumiscape.box.illuminance import (SEEN_COSINE, disc_wholly_ahead, illuminance_lux, sky_irradiance, sun_irradiance,
+from lumiscape.box.illuminance import (disc_wholly_ahead, illuminance_lux, sky_irradiance, sun_irradiance,
                                       sun_visible_fraction)
 from lumiscape.box.lighting import Illumination
-from lumiscape.box.parallelepiped import lift_offset
+from lumiscape.box.parallelepiped import SEEN_COSINE, lift_offset
 from lumiscape.gpu.occlusion import OcclusionRenderer
 from lumiscape.gpu.occlusion.stats import PassStats
 from lumiscape.render.effects import plan_effects

@@ -28,10 +28,9 @@ def _tilted_normals(rng, n=60):
 
 def test_open_tilted_receivers_get_the_sky_of_their_front_half_space(uniform_box, rng):
     # Under a uniform sky of radiance 1 with a dark ground, a plane of tilt beta receives
-    # pi (1 + cos beta) / 2. The element grid leaves an error (elements whose centre lies behind
-    # the plane are not counted, since the passes cannot see their coverage), but the elements
-    # that the plane cuts must count their front part, not their net moment n . G, whose part
-    # behind the plane is negative: that made every tilted receiver dark.
+    # pi (1 + cos beta) / 2. The elements that the plane cuts must count their front part (to
+    # the sub-cell), not their net moment n . G, whose part behind the plane is negative, nor
+    # only those whose centre lies in front: either made every tilted receiver dark.
     box = uniform_box
     normals, beta = _tilted_normals(rng)
     exact = np.pi * (1 + np.cos(beta)) / 2
@@ -41,8 +40,8 @@ def test_open_tilted_receivers_get_the_sky_of_their_front_half_space(uniform_box
     seen = normals @ box.sample_direction.T > SEEN_COSINE
     error_net = (net * seen[:, :, None]).sum(axis=(1, 2)) / exact - 1
     assert error[0] == pytest.approx(0.0, abs=1e-12)  # horizontal: the box's faces clip at the horizon
-    assert abs(error.mean()) < 1e-3 and np.abs(error).max() < 3e-3
-    assert abs(error.mean()) < 0.6 * abs(error_net.mean())
+    assert abs(error.mean()) < 3e-4 and np.abs(error).max() < 5e-4
+    assert abs(error.mean()) < 0.2 * abs(error_net.mean())
     assert (error >= error_net - 1e-12).all()  # a cut element's front part gives at least its net moment
 
 

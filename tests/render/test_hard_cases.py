@@ -94,6 +94,24 @@ def test_closed_crack_is_exactly_dark(gl):
         assert np.all(lit.E_sky == 0.0) and np.all(lit.E_sun == 0.0)
 
 
+@pytest.mark.parametrize("supersample", [1, 2, 4])
+def test_tilted_receivers_open_exactly_and_enclosed_exactly_dark(gl, supersample):
+    # Tilted planes cut elements, some with their centre behind the plane: such an element
+    # gives its front part's light and takes the H of its nearest drawn neighbour. Open, a
+    # receiver gets exactly the open sky of its normal; inside a closed cube, exactly nothing.
+    from lumiscape.box.illuminance import open_sky_irradiance
+
+    scene = scene_of([cube([-1, -1, 0], [1, 1, 2])])
+    illum = build_illumination(SunPosition(50.0, 180.0), UNIFORM, BoxSettings(), 35.0, 135.0, 6)
+    tilts = np.array([[0.6, 0.0, 0.8], [0.3, -0.5, 0.81], [-0.05, 0.99, 0.1], [0.7, 0.7, -0.1], [0.0, -1.0, 0.0]])
+    tilts /= np.linalg.norm(tilts, axis=1, keepdims=True)
+    far = np.tile([500.0, 500.0, 0.5], (len(tilts), 1))
+    inside = np.tile([0.1, -0.2, 1.0], (len(tilts), 1))
+    for lit in both_methods(gl, scene, illum, np.r_[far, inside], np.r_[tilts, tilts], supersample=supersample).values():
+        assert np.allclose(lit.E_sky[:len(tilts)], open_sky_irradiance(illum.box, tilts), rtol=1e-9, atol=0)
+        assert np.all(lit.E_sky[len(tilts):] == 0.0)
+
+
 def test_edges_corners_t_junctions_and_coplanar_occluders(gl):
     # a ground made of two quads with a T-junction, and a coplanar plate lying on it
     ground = mesh([[-10, -10, 0], [10, -10, 0], [10, 0, 0], [-10, 0, 0], [0, 0, 0], [10, 10, 0], [-10, 10, 0]],

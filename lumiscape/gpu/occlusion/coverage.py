@@ -154,15 +154,18 @@ class ElementMap:
         """H (n, n_sky) of the n points of one batch from its coverage image (see `render_batches`)."""
         gathered = self._block_samples(image, n)  # (n, e, s) uint8
         covered = gathered.sum(axis=2, dtype=np.float32) / 255.0
-        if self.supersample > 1 and np.any(normals):
-            # judge each element by its samples that the shader can draw: above the horizon (in
-            # the skylight passes) and in front of this receiver's plane; these depend on the
-            # normal alone, and the points of a flat surface share one: once per distinct normal
+        planes = bool(np.any(normals))
+        if planes:
+            # the samples that the shader can draw: above the horizon (in the skylight passes)
+            # and in front of this receiver's plane; these depend on the normal alone, and the
+            # points of a flat surface share one: once per distinct normal
             distinct, which = distinct_rows(normals.astype(np.float32))
             front = np.einsum("dk,esk->des", distinct, self.sample_dirs) > FRONT_COSINE
             valid = front & self.sample_above[None] if self.horizon else front
             no_plane = ~distinct.any(axis=1)  # no receiver plane: every sample above the horizon
             valid[no_plane] = self.sample_above[None] if self.horizon else True
+        if self.supersample > 1 and planes:
+            # judge each element by its drawable samples
             samples = np.maximum(valid.sum(axis=2), 1).astype(np.float32)
             samples[:, ~self.sample_above.any(axis=1)] = 1.0
             cover = np.minimum(covered / samples[which], 1.0)  # a sample on the shader's threshold may count
@@ -189,4 +192,43 @@ class ElementMap:
         H[~drawn_sky] = 1.0
         if len(self.sliver):
             H[:, self.sliver] = H[:, self.sliver_donor]
+        if planes:
+            self._borrow_undrawable(H, distinct, which, valid)
         return H
+
+    def _borrow_undrawable(self, H, distinct, which, valid):
+        """An element that may give a receiver light (part of it lies in front of the receiver's
+        plane: `ReceivingBox.front_elements`) but none of whose samples the shader can draw
+        there (its centre or its samples lie behind the plane) takes, in place, the H of the
+        nearest element by direction that has a drawable sample, for the points of each
+        distinct normal; with none to take from, 0 (a receiver whose every drawable sample is
+        covered stays exactly dark)."""
+        mine = self.sky_slot >= 0
+        mine[self.sliver] = False  # (slivers of sky below the horizon have their donors)
+        drawable = valid.any(axis=2) & mine[None, :]
+        lit = self.box.front_elements(distinct)
+        pair_d, pair_e = np.nonzero(lit & ~drawable & mine[None, :])  # (sorted by normal)
+        if not len(pair_d):
+            return
+        # the nearest drawable element among each one's 24 nearest; failing those, among all
+        # (one order per box, so that ties fall alike in every batch)
+        donor, none = np.zeros(len(pair_e), np.int64), np.zeros(len(pair_e), bool)
+        todo = np.arange(len(pair_e))
+        for k in (24, len(self.box.direction)):
+            nearest = self.box.nearest_elements(k)[pair_e[todo]]  # (m, k)
+            ok = drawable[pair_d[todo][:, None], nearest]
+            found = ok.any(axis=1)
+            donor[todo[found]] = nearest[found, ok[found].argmax(axis=1)]
+            todo = todo[~found]
+            if not len(todo):
+                break
+        none[todo] = True
+        # every (point, element) of the pairs: the points of a pair's normal, in turn
+        order = np.argsort(which, kind="stable")
+        starts = np.searchsorted(which[order], np.arange(len(distinct) + 1))
+        per_pair = np.diff(starts)[pair_d]
+        offset = np.arange(int(per_pair.sum())) - np.repeat(np.cumsum(per_pair) - per_pair, per_pair)
+        point = order[np.repeat(starts[pair_d], per_pair) + offset]
+        value = H[point, np.repeat(donor, per_pair)]  # (donors are drawable: none of them changes here)
+        value[np.repeat(none, per_pair)] = 0.0
+        H[point, np.repeat(pair_e, per_pair)] = value
