@@ -47,8 +47,9 @@ from lumiscape.box.spherical import clip_quads_above, polygon_moment, polygon_so
 from lumiscape.sky.atmosphere import SKY_TABLE_SIZE
 
 SIDE_RULES = ("energy", "uniform")
-#: Samples closer than this cosine to a receiver's plane are not counted by eq. 1 (the shader
-#: draws from half of it on, so that float32 rounding never hides a counted sample).
+#: A direction closer than this cosine to a receiver's plane counts as behind it: the sun's
+#: beam (its facing test) and the coverage samples (the shader draws from half of it on,
+#: `FRONT_COSINE`, so that float32 rounding never hides a counted sample).
 SEEN_COSINE = 1e-6
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -179,7 +180,6 @@ class ReceivingBox:
     sun_radius_rad: float
     subcell_G: np.ndarray | None = None
     info: dict = field(default_factory=dict)
-    sample_direction: np.ndarray | None = None
     sun_sample_direction: np.ndarray | None = None
 
     @property
@@ -402,15 +402,6 @@ def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
     )
     centres = layer3.point(cx[si], cy[sj])
     box.sun_sample_direction = centres / np.linalg.norm(centres, axis=1, keepdims=True)
-    # The direction that stands for each element where a receiver plane cuts it (eq. 1): its
-    # centre, or, for an element whose centre lies below the horizon (a sliver of sky), the
-    # centre of the nearest element whose centre is above it.
-    centre_up = box.direction[:, 2] > SEEN_COSINE
-    box.sample_direction = box.direction.copy()
-    low = np.nonzero(~centre_up & box.sky_mask)[0]
-    high = np.nonzero(centre_up)[0]
-    if len(low) and len(high):
-        box.sample_direction[low] = box.direction[high[np.argmax(box.direction[low] @ box.direction[high].T, axis=1)]]
     box.info = {"counts": counts, "elements": int(len(box.C)), "sky_elements": int(box.sky_mask.sum()),
                 "sun_elements": int(len(si))}
     return box

@@ -35,9 +35,9 @@ def test_open_tilted_receivers_get_the_sky_of_their_front_half_space(uniform_box
     normals, beta = _tilted_normals(rng)
     exact = np.pi * (1 + np.cos(beta)) / 2
     error = open_sky_irradiance(box, normals).sum(axis=1) / exact - 1
-    # the net moments, computed here on their own
+    # the net moments of the elements whose centre lies in front, as eq. 1 had them, here on their own
     net = np.maximum(np.einsum("pk,eck->pec", normals, box.G), 0.0)
-    seen = normals @ box.sample_direction.T > SEEN_COSINE
+    seen = normals @ box.direction.T > SEEN_COSINE
     error_net = (net * seen[:, :, None]).sum(axis=(1, 2)) / exact - 1
     assert error[0] == pytest.approx(0.0, abs=1e-12)  # horizontal: the box's faces clip at the horizon
     assert abs(error.mean()) < 3e-4 and np.abs(error).max() < 5e-4
