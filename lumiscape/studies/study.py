@@ -31,6 +31,7 @@ an interrupted study resumes from the steps already written.
 from __future__ import annotations
 
 import datetime as _dt
+import gc
 import hashlib
 import json
 import os
@@ -561,27 +562,44 @@ def connect(workers=None, scheduler=None):
     logging.getLogger("distributed").setLevel(logging.CRITICAL)
     if scheduler:
         address = scheduler_address(scheduler)
-        box = {}
+        box, lock = {}, threading.Lock()
 
         def attempt():
             try:
-                box["client"] = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
+                client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
             except BaseException as exc:  # noqa: BLE001 - reported below, whatever it is
-                box["error"] = exc
+                # the error's type and words, not the error: its traceback holds the half-made
+                # Client, which the garbage collector would close later on whatever thread it
+                # runs, maybe one starting another event loop: distributed's LoopRunner then
+                # deadlocks (seen once in CI). Collected here instead, where no loop is held.
+                box["error"] = (type(exc), " ".join(str(exc).split()))
+                del exc
+                gc.collect()
+                return
+            with lock:
+                if box.get("abandoned"):
+                    client.close()
+                else:
+                    box["client"] = client
 
         # distributed's own timeout covers the TCP connection, not a peer that never answers
         # the handshake: bound the whole attempt from outside.
         thread = threading.Thread(target=attempt, daemon=True, name="lumiscape-connect")
         thread.start()
         thread.join(CONNECT_TIMEOUT_S + 2.0)
-        if thread.is_alive():
+        with lock:
+            box["abandoned"] = thread.is_alive()
+            late = box.pop("client", None) if box["abandoned"] else None
+        if late is not None:
+            late.close()
+        if box["abandoned"]:
             raise InputError(f"--scheduler {scheduler}: no Dask scheduler answered within {CONNECT_TIMEOUT_S:g} s")
         if "error" in box:
-            exc = box["error"]
-            if isinstance(exc, (OSError, TimeoutError)):
-                reason = f"cannot connect ({' '.join(str(exc).split()) or type(exc).__name__})"
+            kind, words = box["error"]
+            if issubclass(kind, (OSError, TimeoutError)):
+                reason = f"cannot connect ({words or kind.__name__})"
             else:  # e.g. an HTTP server: its reply read as a message length (MemoryError)
-                reason = f"not a Dask scheduler ({type(exc).__name__})"
+                reason = f"not a Dask scheduler ({kind.__name__})"
             raise InputError(f"--scheduler {scheduler}: {reason}")
         client = box["client"]
         try:
