@@ -11,9 +11,10 @@ _MIX = np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9, 0xD
 def distinct_rows(rows):
     """(distinct rows (d, k), inverse (n,)) of an (n, k) array of floats or integers, k <= 4:
     ``distinct[inverse] == rows``. What ``np.unique(rows, axis=0, return_inverse=True)`` gives,
-    up to the order of the distinct rows, in a twentieth of its time for a million rows: each row's bits are hashed to one uint64, which numpy sorts as a scalar; should two
-    different rows share a hash, the rows themselves are sorted instead. Floats are compared as
-    numbers: 0.0 and -0.0 may share a row (a product with either is the same zero)."""
+    up to the order of the distinct rows, in a twentieth of its time for a million rows: each
+    row's bits are hashed to one uint64, which numpy sorts as a scalar; should two different
+    rows share a hash, the rows themselves are sorted instead. Floats are compared as numbers:
+    0.0 and -0.0 may share a row (a product with either is the same zero)."""
     rows = np.ascontiguousarray(rows)
     n, k = rows.shape
     if rows.dtype.itemsize < 8 and rows.dtype.kind in "fiu" and n:

@@ -199,15 +199,11 @@ class ReceivingBox:
         weights = np.maximum(np.einsum("pk,eck->pec", normals, self.G), 0.0)
         if self.subcell_G is None or not len(normals):
             return weights
-        moments, reach = self._subcell_directions()
-        # a plane farther from an element's direction than its sub-cells reach cuts none of them
-        near_p, near_e = np.nonzero(np.abs(normals @ self.direction.T) <= reach[None, :])
-        if len(near_p):
-            sub_cos = np.einsum("mk,msk->ms", normals[near_p], moments[near_e])
-            cut = (sub_cos < 0.0).any(axis=1) & (sub_cos > 0.0).any(axis=1)
-            cut_p, cut_e = near_p[cut], near_e[cut]
-            per = np.einsum("mk,msck->msc", normals[cut_p], self.subcell_G[cut_e])
-            weights[cut_p, cut_e] = np.maximum(per, 0.0).sum(axis=1)
+        near_p, near_e, sub_cos = self._near_plane(normals)
+        cut = (sub_cos < 0.0).any(axis=1) & (sub_cos > 0.0).any(axis=1)
+        cut_p, cut_e = near_p[cut], near_e[cut]
+        per = np.einsum("mk,msck->msc", normals[cut_p], self.subcell_G[cut_e])
+        weights[cut_p, cut_e] = np.maximum(per, 0.0).sum(axis=1)
         return weights
 
     def front_elements(self, normals, slack=1e-5) -> np.ndarray:
@@ -218,13 +214,10 @@ class ReceivingBox:
         along = normals @ self.direction.T
         if self.subcell_G is None:
             return along > -slack
-        _, reach, unit = self._subcell_directions(units=True)
         out = along > 0.0
-        # only an element whose sub-cells reach across the plane can differ from its centre
-        near_p, near_e = np.nonzero(np.abs(along) <= reach[None, :] + slack)
-        if len(near_p):
-            ahead = np.einsum("mk,msk->ms", normals[near_p], unit[near_e]) > -slack
-            out[near_p, near_e] = (ahead & unit[near_e].any(axis=2)).any(axis=1)  # (empty sub-cells aside)
+        near_p, near_e, sub_cos = self._near_plane(normals, slack)
+        present = self._subcell_directions()[1][near_e].any(axis=2)  # (empty sub-cells aside)
+        out[near_p, near_e] = ((sub_cos > -slack) & present).any(axis=1)
         return out
 
     def nearest_elements(self, k=24) -> np.ndarray:
@@ -236,22 +229,29 @@ class ReceivingBox:
             self._nearest = cached = np.argsort(-closeness, axis=1, kind="stable")
         return cached[:, :k]
 
-    def _subcell_directions(self, units=False):
-        """(sub-cells' moments, channels summed (n, s, 3); per element the sine of the largest
-        angle between its direction and a sub-cell's moment, plus a margin; with `units`, also
-        the moments' unit directions (0 for an empty sub-cell)), once per box (and again if its
-        moments are replaced, as the seasonal correction scales them)."""
+    def _near_plane(self, normals, slack=0.0):
+        """(receiver, element) pairs whose element's sub-cells may lie on both sides of the
+        receiver's plane, and the cosines of those sub-cells' directions to its normal (m, s):
+        a plane farther from an element's direction than its sub-cells reach cuts none."""
+        reach, unit = self._subcell_directions()
+        near_p, near_e = np.nonzero(np.abs(normals @ self.direction.T) <= reach[None, :] + slack)
+        return near_p, near_e, np.einsum("mk,msk->ms", normals[near_p], unit[near_e])
+
+    def _subcell_directions(self):
+        """(per element the sine of the largest angle between its direction and a sub-cell's
+        moment, plus a margin (n,); the sub-cells' unit directions, the channels' moments
+        summed, 0 for an empty sub-cell (n, s, 3)), once per box (and again if its moments
+        are replaced, as the seasonal correction scales them)."""
         cached = getattr(self, "_subcell_reach", None)
         if cached is None or cached[0] is not self.subcell_G:
             moments = self.subcell_G.sum(axis=2)
             length = np.linalg.norm(moments, axis=2)
-            cos = np.einsum("esk,ek->es", moments, self.direction) / np.maximum(length, 1e-300)
-            cos = np.where(length > 0.0, cos, 1.0)
+            unit = moments / np.maximum(length, 1e-300)[:, :, None]
+            cos = np.where(length > 0.0, np.einsum("esk,ek->es", unit, self.direction), 1.0)
             reach = np.sqrt(np.clip(1.0 - cos.min(axis=1) ** 2, 0.0, 1.0)) + 1e-9
             reach = np.where(cos.min(axis=1) < 0.0, 1.0, reach)
-            unit = moments / np.maximum(length, 1e-300)[:, :, None]
-            self._subcell_reach = cached = (self.subcell_G, moments, reach, unit)
-        return (cached[1], cached[2], cached[3]) if units else (cached[1], cached[2])
+            self._subcell_reach = cached = (self.subcell_G, reach, unit)
+        return cached[1], cached[2]
 
     def horizontal_sky_irradiance(self) -> np.ndarray:
         """Eq. 6 per channel: sum_i C_i cos(phi_i) from the zenith, W/m^2 (unoccluded)."""

@@ -23,9 +23,9 @@ from lumiscape.render.timings import Progress, Timings
 
 #: Points per batch with candidate lists: bounds the per-batch index buffer (a few 100 MB at most).
 PROPOSED_BATCH_POINTS = 4096
-#: With two GL contexts (`two_contexts`), a call is cut into at least this many batches of at
-#: least SMALL_CALL_MIN_POINTS points (measured: 2 and 4 batches took a 96 x 72 default render
-#: from 3.9 s to 3.0 s, 320 x 240 from 18.0 s to 15.1 s; docs/method.md).
+#: A call is cut into at least this many batches of at least SMALL_CALL_MIN_POINTS points, with
+#: one GL context or two (measured, interleaved: the default preset at 96 x 72 from 3.6-4.3 s
+#: to 2.7-3.2 s, at 320 x 240 from 16.5-18.5 s to 14.6-15.0 s; docs/method.md).
 SMALL_CALL_BATCHES = 4
 SMALL_CALL_MIN_POINTS = 64
 

@@ -49,9 +49,10 @@ def open_sky_specular(box, normals, mirror, shininess, chunk=4096):
     distinct, which = distinct_rows(normals)
     order = np.argsort(which, kind="stable")
     bounds = np.searchsorted(which[order], np.arange(len(distinct) + 1))
+    weights = box.cosine_weights(distinct)  # (distinct, e, 3)
     for u in range(len(distinct)):
         members = order[bounds[u]:bounds[u + 1]]
-        cosw = box.cosine_weights(distinct[u][None])[0]  # (e, 3)
+        cosw = weights[u]
         for s in range(0, len(members), chunk):
             part = members[s:s + chunk]
             out[part] = phong_lobe(mirror[part] @ box.direction.T, shininess[part, None]) @ cosw
