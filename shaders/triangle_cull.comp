@@ -14,8 +14,9 @@
 //    `pixel_margin` pixels: none in its bounds, or at most MAX_CENTRES there and each of them
 //    outside one of its edges by more than the margin, or in a direction that the fragment
 //    shader discards (its thresholds loosened by DRAWABLE_SLACK of the tile's longest centre ray).
-// A small real triangle whose every centre in its bounds is surely covered or surely not is
-// neither kept nor dropped: its coverage is stored into the real polygons' target here.
+// A small triangle whose every centre in its bounds is surely covered or surely not is
+// neither kept nor dropped: its coverage is stored here, into its own channel's target (real
+// polygons, or the small-node boxes).
 // The projection is the vertex shader's, in float32; the margin covers its rounding and the
 // rasteriser's sub-pixel snapping. Coverage is a union, so the order of the kept triangles
 // (atomic, arbitrary) does not matter.
@@ -33,13 +34,14 @@ layout(std430, binding = BINDING_KEPT) writeonly buffer Kept { uint kept[]; };  
 layout(std430, binding = BINDING_SURVIVORS) readonly buffer Survivors { Unit survivors[]; };  // from block_cull.comp
 layout(std430, binding = BINDING_DISPATCH) readonly buffer Dispatch { uint dispatch[]; };    // [3]: survivors
 
-// Writing coverage (ours, exact): with `write_coverage`, a small real triangle whose every
-// centre is surely covered or surely not (see below) has its coverage stored here, not drawn.
+// Writing coverage (ours, exact): with `write_coverage`, a small triangle whose every centre
+// is surely covered or surely not (see below) has its coverage stored here, not drawn.
 uniform bool write_coverage;
 uniform float write_margin;    // pixels: "surely" for the edges
 uniform float window_sure[VOLUME_SLOTS];  // "surely" for drawability (a larger multiple of the longest ray)
 uniform vec2 target_size;      // pixels of the coverage target (the records' NDC are its)
 layout(r8, binding = COVERAGE_IMAGE_UNIT) writeonly uniform image2D coverage;  // the real polygons' channel
+layout(r8, binding = BOX_COVERAGE_IMAGE_UNIT) writeonly uniform image2D box_coverage;  // the small-node boxes' channel
 layout(std430, binding = BINDING_WRITTEN) buffer Written { uint written[]; };  // [0]: triangles written
 
 void main() {
@@ -98,11 +100,11 @@ void main() {
             // The coverage can be written here instead of drawn when every centre in the bounds
             // is surely covered or surely not, by the rasteriser and the fragment shader alike:
             // inside all three edges by `write_margin` pixels and drawable by `window_sure`, or
-            // outside one of them by as much. Real polygons only (a proxy's coverage has its own
-            // channel), and depths within a factor 16 (the fragment shader's interpolated
-            // position then stays far closer to the centre's ray than `window_sure`).
+            // outside one of them by as much, and depths within a factor 16 (the fragment
+            // shader's interpolated position then stays far closer to the centre's ray than
+            // `window_sure`).
             float z_min = min(c0.z, min(c1.z, c2.z)), z_max = max(c0.z, max(c1.z, c2.z));
-            bool sure = write_coverage && v0.w < 0.5 && z_max <= WRITE_DEPTH_RATIO * z_min;
+            bool sure = write_coverage && z_max <= WRITE_DEPTH_RATIO * z_min;
             uint inside_mask = 0u;
             uint bit = 1u;
             keep = false;
@@ -131,7 +133,9 @@ void main() {
                     int k = findLSB(inside_mask);
                     inside_mask &= inside_mask - 1u;
                     ivec2 at = first_pixel + ivec2(k % columns, k / columns);
-                    imageStore(coverage, at, vec4(1.0));
+                    // (uniform per triangle, so the branch does not split a SIMD lane's work)
+                    if (v0.w < 0.5) imageStore(coverage, at, vec4(1.0));
+                    else imageStore(box_coverage, at, vec4(1.0));
                 }
                 atomicAdd(written[0], 1u);
                 keep = false;

@@ -279,10 +279,12 @@ def _grazing_soups(box, vols, supersample, rng, tilt):
             "horizon": rng.uniform(-3, 3, (150, 3, 3)) * np.array([1.0, 1.0, 3e-4]), "receiver": receiver}
 
 
-@pytest.mark.parametrize("supersample", [1, 3])
-def test_triangle_culling_keeps_every_covering_triangle(gl, supersample):
+@pytest.mark.parametrize("supersample, proxies", [(1, "none"), (3, "none"), (1, "half"), (3, "all")])
+def test_triangle_culling_keeps_every_covering_triangle(gl, supersample, proxies):
     # Hard cases for triangle culling (occlusion.py): coverage with it equals coverage without
     # it, pixel for pixel (supersample 1: one pixel per element), while it drops most pairs.
+    # With proxies, some or all triangles are small-node boxes' (their own coverage channel):
+    # the proxy-only element count must agree too, and boxes' coverage is written as well.
     rng = np.random.default_rng(supersample)
     illum = illumination(SunPosition(35.0, 160.0))
     box = illum.box
@@ -293,8 +295,13 @@ def test_triangle_culling_keeps_every_covering_triangle(gl, supersample):
     mask = np.ones((3, len(vols)), bool)
     written = {}
     for group, tris in _grazing_soups(box, vols, supersample, rng, tilt).items():
+        # the real triangles first, then the proxies (every other one, or all)
+        as_proxy = np.zeros(len(tris), bool) if proxies == "none" else (
+            np.arange(len(tris)) % 2 == 1 if proxies == "half" else np.ones(len(tris), bool))
+        tris = np.concatenate([tris[~as_proxy], tris[as_proxy]])
         verts = tris.reshape(-1, 3)
         faces = np.arange(len(verts)).reshape(-1, 3)
+        n_real = 3 * int((~as_proxy).sum())
 
         def one_range_per_tile(point_ids, volumes):
             return (np.arange(len(point_ids)), np.zeros(len(point_ids), np.int64), np.full(len(point_ids), faces.size))
@@ -302,8 +309,9 @@ def test_triangle_culling_keeps_every_covering_triangle(gl, supersample):
         for horizon in (True, False):
             results = []
             for cull, write in ((False, False), (True, False), (True, True)):
-                r = OcclusionRenderer(gl, box, verts, faces, vols, supersample, near=1e-6, horizon=horizon,
-                                      index_pool=faces.ravel(), triangle_cull=cull, coverage_write=write)
+                r = OcclusionRenderer(gl, box, verts[:n_real], faces, vols, supersample, near=1e-6, horizon=horizon,
+                                      index_pool=faces.ravel(), triangle_cull=cull, coverage_write=write,
+                                      proxy_vertices=verts[n_real:] if n_real < len(verts) else None)
                 H, S, stats = r.render(eyes, normals, mask, one_range_per_tile)
                 r.release()
                 results.append((H, S, asdict(stats)))
@@ -311,6 +319,9 @@ def test_triangle_culling_keeps_every_covering_triangle(gl, supersample):
             assert np.array_equal(H0, H1) and np.array_equal(S0, S1), (group, horizon)
             # coverage written by the culling pass instead of drawn: the same, pixel for pixel
             assert np.array_equal(H0, H2) and np.array_equal(S0, S2), (group, horizon)
+            assert st0["proxy_only_elements"] == st1["proxy_only_elements"] == st2["proxy_only_elements"]
+            if proxies != "none":
+                assert st0["proxy_only_elements"] > 0, (group, horizon)
             assert (H0 < 1).any() and (H0 == 1).any(), (group, horizon)  # some elements occluded, not all
             assert st0["triangle_culled_triangle_tiles"] == 0
             assert st1["triangle_culled_triangle_tiles"] > 0.3 * st0["triangle_tiles"], (group, horizon)

@@ -30,10 +30,11 @@ must give what the full draw gives. The
 candidate lists of the paper's §4 hold every polygon whose node reaches a volume; on the
 default view about 4% of those pairs survive, and those are the pairs that cost the rasteriser.
 Each coverage channel is written with MAX blending, so that the result, real polygons and
-small-node boxes apart, is a union whatever the order of the triangles. A small real triangle
+small-node boxes apart, is a union whatever the order of the triangles. A small triangle
 whose every pixel centre is surely covered or surely not (COVERAGE_WRITE_MARGIN,
-COVERAGE_WRITE_SLACK) is not drawn at all: the culling pass stores its coverage into the real
-polygons' target itself, exactly what the rasteriser and the fragment shader would leave.
+COVERAGE_WRITE_SLACK) is not drawn at all: the culling pass stores its coverage into its
+channel's target itself (real polygons, or small-node boxes), exactly what the rasteriser and
+the fragment shader would leave.
 
 Overlap (ours; `render_batches`): the CPU work of a batch (its candidate lists, the plans of
 its passes, the open-pixel test between them) runs on worker threads while the main thread
@@ -61,7 +62,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lumiscape.culling.draw_ranges import DrawRanges
-from lumiscape.gpu.constants import (BINDINGS, BLOCK_CULL_GROUP, CLIP_DISTANCES, COMMAND_WORDS, COVERAGE_IMAGE_UNIT, DRAWABLE_SLACK,
+from lumiscape.gpu.constants import (BINDINGS, BLOCK_CULL_GROUP, BOX_COVERAGE_IMAGE_UNIT, CLIP_DISTANCES, COMMAND_WORDS, COVERAGE_IMAGE_UNIT, DRAWABLE_SLACK,
                                      TRIANGLE_CULL_BLOCK, VOLUME_SLOTS)
 from lumiscape.gpu.occlusion.coverage import ElementMap
 from lumiscape.gpu.occlusion.layout import make_layout, memory_budget_bytes
@@ -519,6 +520,8 @@ class OcclusionRenderer:
                               ("WRITTEN", self.cull_written), ("CORNERS", self.cull_corners)):
                 buf.bind_to_storage_buffer(BINDINGS[name])
             target.textures[0].bind_to_image(COVERAGE_IMAGE_UNIT, read=False, write=True)
+            # (with one channel there are no boxes, and nothing is stored through this unit)
+            target.textures[-1].bind_to_image(BOX_COVERAGE_IMAGE_UNIT, read=False, write=True)
             self._set_uniforms(self.cull_blocks_pass, {**self.cull_uniforms, "n_units": len(units)})
             self._set_uniforms(self.cull, {**self.cull_uniforms, **self.write_uniforms,
                                            "target_size": (float(self.fb_width), float(target.height))})
