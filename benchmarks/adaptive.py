@@ -28,6 +28,7 @@ from lumiscape.culling.candidates import CandidateSelector, CullingIndex
 from lumiscape.gpu import create_context
 from lumiscape.output import display_image
 from lumiscape.render.effects import plan_effects
+from lumiscape.render.interpolation import FLOOR_SHARE, RULES
 from lumiscape.render.options import QUALITY_PRESETS, options_from_config
 from lumiscape.render.pipeline import moment_illumination, render
 from lumiscape.render.points import light_points
@@ -60,6 +61,24 @@ def sampled_reference(gl, scene, camera, box_settings, options, sample, seed=7):
     radiance = surface_radiance(vis.albedo[pick], ks, shin, vis.normals[pick], mirror, lit.E_sky, lit.E_sun,
                                 illum.sun.direction, lit.sky_spec)
     return vis.pixels[pick], lit.E_sky.sum(1), (lit.E_sky + lit.E_sun).sum(1), radiance, illum.horizontal_global()
+
+
+def resolved_detail(dense, tolerance, floor):
+    """Share of the pairs of side-by-side pixels on one facet (same object, normals within
+    0.26 deg, no depth jump) whose per-pixel E_sky differs by more than `tolerance` of the
+    larger (or of `floor`, W/m^2): how much of the view's skylight changes faster than the
+    rule lets it interpolate, at this resolution. Where that detail is resolved, the share
+    halves with each doubling of the resolution; where it is not, it stays, and the points the
+    rule needs grow with the pixels."""
+    g = dense.geometry
+    e, obj, depth = dense.E_sky, g["object_id"], g["Z"]
+    n = np.stack([g["N.X"], g["N.Y"], g["N.Z"]], axis=-1)
+    p = np.stack([g["P.X"], g["P.Y"], g["P.Z"]], axis=-1)
+    a, b = (slice(None), slice(0, -1)), (slice(None), slice(1, None))
+    pair = (obj[a] > 0) & (obj[a] == obj[b]) & (np.einsum("...k,...k", n[a], n[b]) > 0.99999)
+    pair &= np.linalg.norm(p[a] - p[b], axis=-1) < 0.02 * depth[a]
+    big = np.maximum(np.maximum(e[a], e[b]), floor)
+    return float(np.mean(np.abs(e[a] - e[b])[pair] > tolerance * big[pair])) if pair.any() else float("nan")
 
 
 def errors(adaptive, pixels, ref_sky, ref_total, ref_radiance, horizontal):
@@ -112,6 +131,8 @@ def main():
             how = "every pixel"
             err = errors(adaptive, visible, dense.E_sky.ravel()[visible], (dense.E_sky + dense.E_sun).ravel()[visible],
                          dense.radiance.reshape(-1, 3)[visible], adaptive.illumination.horizontal_global())
+            err["detail"] = resolved_detail(dense, RULES[adaptive_options.interpolation][1],
+                                            FLOOR_SHARE * adaptive.illumination.box.horizontal_sky_irradiance().sum())
         else:
             t_dense = None
             t0 = time.perf_counter()
@@ -126,16 +147,23 @@ def main():
         rows.append([f"{width} x {height}", f"{t_adaptive:.1f}", "" if t_dense is None else f"{t_dense:.1f}",
                      f"{counts['points']:,}", f"{counts['sky_points']:,} ({share:.0%})",
                      f"{err['E_sky_rms']:.2%} / {err['E_sky_p99']:.2%}", f"{err['E_total_rms']:.2%} / {err['E_total_p99']:.2%}",
-                     f"{err['levels_p99']:.0f} / {err['levels_max']}", how])
+                     f"{err['levels_p99']:.0f} / {err['levels_max']}",
+                     f"{err['detail']:.1%}" if "detail" in err else "", how])
         print(" | ".join(rows[-1]), flush=True)
     (w0, h0), (w1, h1) = sizes[0], sizes[-1]
     t_small, t_large = data[f"{w0}x{h0}"]["seconds"], data[f"{w1}x{h1}"]["seconds"]
     exponent = float(np.log(t_large / t_small) / np.log(w1 * h1 / (w0 * h0))) if len(sizes) > 1 else float("nan")
+    p_small, p_large = data[f"{w0}x{h0}"]["sky_points"], data[f"{w1}x{h1}"]["sky_points"]
+    point_exponent = float(np.log(p_large / p_small) / np.log(w1 * h1 / (w0 * h0))) if len(sizes) > 1 else float("nan")
     table = markdown(["image", "adaptive s", "every pixel s", "visible points", "skylight points",
-                      "E_sky RMS / p99", "E_total RMS / p99", "8-bit p99 / max", "reference"], rows)
-    table += f"\n\ntime exponent against pixels, {w0} x {h0} to {w1} x {h1}: {exponent:.2f}"
+                      "E_sky RMS / p99", "E_total RMS / p99", "8-bit p99 / max", "pairs beyond the tolerance",
+                      "reference"], rows)
+    table += (f"\n\ntime exponent against pixels, {w0} x {h0} to {w1} x {h1}: {exponent:.2f}; skylight points' "
+              f"exponent: {point_exponent:.2f}. 'Pairs beyond the tolerance': side-by-side pixels on one facet "
+              "whose per-pixel E_sky differs by more than the rule's tolerance (whole per-pixel references only)")
     print(table)
     save(f"adaptive_{args.quality}", table, {"quality": args.quality, "sizes": data, "time_exponent": exponent,
+                                              "sky_point_exponent": point_exponent,
                                               "point_stride": adaptive_options.point_stride,
                                               "rule": adaptive_options.interpolation})
 

@@ -29,6 +29,11 @@ An interpolated ratio lies on a bilinear surface through computed points that ag
 other, or with the probes between them, within the tolerance: where the skylight is as smooth as
 those samples show, its error is at most the tolerance of the local value.
 
+With ``render.point_lattice = n`` above 1 (the draft preset's 2), points are placed only on
+every n-th pixel row and column: the rule above runs on that coarser image of the same
+G-buffer, and the pixels between take the lattice pixels of their own surface
+(`lattice_skylight`), adding the skylight's change within one lattice step to the error.
+
 The sun is never interpolated: every visible pixel gets its own sun term, from a layer-3 pass
 or from the candidate culling's proof that nothing can touch its sun disc or that the disc is
 wholly hidden (`culling.CandidateSelector.classify_sun`); shadow edges and penumbrae are therefore
@@ -423,6 +428,85 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     visible = np.nonzero(geometry.point >= 0)[0]
     visible = visible[np.argsort(geometry.point[visible])]
     counts["interpolated_points"] = int((filled & ~known)[visible].sum())
+    return ratio[visible] * open_values[geometry.point[visible]], counts
+
+
+def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, open_values, floor):
+    """Skylight at every visible pixel from adaptive points on every `lattice`-th pixel row and
+    column only (``render.point_lattice``; the draft preset's 2): `adaptive_skylight` runs on
+    that coarser image of the same G-buffer (rows and columns 0, lattice, 2 lattice, ...; cells
+    of stride / lattice steps; footprints scaled by lattice), and each pixel between takes the
+    lattice pixels around it that lie on its own surface (`PixelGeometry.compatible`),
+    bilinearly weighted; past the last lattice row or column, the last two, extrapolated
+    linearly, and only where all of them lie on its surface. A pixel is computed instead where
+    none does (a surface narrower than the lattice), or where it is guarded
+    (`PixelGeometry.edges`: a contact, a depth jump) and lacks a lattice pixel of its surface on
+    each side along an axis it lies between, or lies past the last one: values are never
+    carried toward such a border from one side.
+
+    What this adds to the rule's own error is the skylight's change within one lattice step:
+    a pixel between lattice pixels is not judged by the rule's tolerance (that would compute
+    most pixels of every steep but steady gradient), and skylight that dips between lattice rows
+    without a contact or edge there to show it is missed. benchmarks/accuracy.py measures what
+    it costs the draft preset. The sun is still computed at every pixel. Arguments and result as
+    `adaptive_skylight`.
+    """
+    if lattice <= 1:
+        return adaptive_skylight(geometry, rows, stride, rule, sky, open_values, floor)
+    cols = geometry.cols
+    angle = RULES[rule][0]
+    lattice_rows, lattice_cols = np.arange(0, rows, lattice), np.arange(0, cols, lattice)
+    on_lattice = (lattice_rows[:, None] * cols + lattice_cols[None, :]).ravel()
+    coarse = PixelGeometry(geometry.point[on_lattice], geometry.obj[on_lattice], geometry.position[on_lattice],
+                           geometry.normal[on_lattice], len(lattice_cols), geometry.footprint[on_lattice] * lattice,
+                           geometry.depth[on_lattice])
+    coarse_values, counts = adaptive_skylight(coarse, len(lattice_rows), max(stride // lattice, 1), rule, sky,
+                                              open_values, floor)
+    ratio = np.zeros((len(geometry.point), open_values.shape[1]))
+    known = np.zeros(len(geometry.point), bool)
+    seen = np.nonzero(coarse.point >= 0)[0]
+    seen = seen[np.argsort(coarse.point[seen])]
+    ratio[on_lattice[seen]] = _ratio(coarse_values, open_values[coarse.point[seen]])
+    known[on_lattice[seen]] = True
+    # the pixels between: the four lattice pixels around each; past the last lattice row (or
+    # column) the last two, extrapolated linearly (t in [1, 2): the weights go negative)
+    _, guarded = geometry.edges(angle)
+    pix = np.nonzero((geometry.point >= 0) & ~known)[0]
+    r, c = np.divmod(pix, cols)
+
+    def axis(k, last):
+        k0 = (k // lattice) * lattice
+        past = k0 + lattice > last
+        lo = np.where(past, np.maximum(k0 - lattice, 0), k0)
+        hi = np.where(past, k0, k0 + lattice)
+        t = np.where(hi > lo, (k - lo) / lattice, 0.0)
+        return lo, hi, t[:, None], past & (k > k0)
+
+    r_lo, r_hi, ty, past_r = axis(r, lattice_rows[-1])
+    c_lo, c_hi, tx, past_c = axis(c, lattice_cols[-1])
+    corners = np.stack([r_lo * cols + c_lo, r_lo * cols + c_hi, r_hi * cols + c_lo, r_hi * cols + c_hi], axis=1)
+    wt = np.hstack([(1 - ty) * (1 - tx), (1 - ty) * tx, ty * (1 - tx), ty * tx])
+    weighs = wt != 0
+    same = geometry.compatible(pix, corners, angle) & known[corners] & weighs
+    inner_r, inner_c = (r % lattice != 0) & ~past_r, (c % lattice != 0) & ~past_c
+    spans = (~inner_r | ((same[:, 0] | same[:, 1]) & (same[:, 2] | same[:, 3])))
+    spans &= (~inner_c | ((same[:, 0] | same[:, 2]) & (same[:, 1] | same[:, 3])))
+    extrapolated = past_r | past_c
+    usable = np.where(extrapolated, ~guarded[pix] & np.all(same == weighs, axis=1),
+                      (spans | ~guarded[pix]) & same.any(axis=1))
+    w = np.where(same, wt, 0.0)[usable]
+    w /= w.sum(axis=1, keepdims=True)  # (extrapolated: every weighing corner is used, they sum to 1)
+    ratio[pix[usable]] = np.einsum("nc,ncq->nq", w, ratio[corners[usable]])
+    between = pix[~usable]
+    if len(between):
+        points = geometry.point[between]
+        ratio[between] = _ratio(sky(points), open_values[points])
+        counts["sky_point_calls"] += 1
+    counts["sky_points"] += int(len(between))
+    counts["sky_points_between_lattice"] = int(len(between))
+    visible = np.nonzero(geometry.point >= 0)[0]
+    visible = visible[np.argsort(geometry.point[visible])]
+    counts["interpolated_points"] = int(len(visible) - counts["sky_points"])
     return ratio[visible] * open_values, counts
 
 

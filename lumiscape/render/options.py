@@ -26,7 +26,9 @@ class RenderOptions:
     coarsest cell side in pixels (1 = every visible pixel is a calculation point, as in the
     paper and Table 1) and the refinement rule, `strict` or `loose`. This dataclass's default
     is one point per pixel; scene files, `options_from_config` and the command line default to
-    DEFAULT_POINT_STRIDE.
+    DEFAULT_POINT_STRIDE. point_lattice: skylight points only on every n-th pixel row and
+    column, the pixels between taking those on their own surface (1 = any pixel; the draft
+    preset's 2; `interpolation.lattice_skylight`).
     cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
     near_first: near-first coverage culling in the skylight passes (ours, not the paper's; exact:
     `occlusion.DrawRanges`); near_distance: metres from a point beyond which candidates wait for
@@ -53,6 +55,7 @@ class RenderOptions:
     cplane_spacing: float = 0.0
     forced_effects: dict = field(default_factory=dict)
     point_stride: int = 1
+    point_lattice: int = 1
     interpolation: str = "strict"
     small_node_factor: float = 1.0
     near_first: bool = True
@@ -69,7 +72,7 @@ DEFAULT_POINT_STRIDE = 8
 #: `--quality NAME` applies one, and scene values and `--set` override it.
 QUALITY_PRESETS = {
     "draft": {"N1": 5, "Nc": 1, "N2": 3, "N3": 5, "supersample": 1, "small_node_factor": 32.0,
-              "point_stride": DEFAULT_POINT_STRIDE, "interpolation": "loose", "sky_table": 65},
+              "point_stride": DEFAULT_POINT_STRIDE, "point_lattice": 2, "interpolation": "loose", "sky_table": 65},
     "default": {"N1": 11, "Nc": 3, "N2": 9, "N3": 9, "supersample": 2,
                 "point_stride": DEFAULT_POINT_STRIDE, "interpolation": "strict"},
     "accurate": {"N1": 15, "Nc": 5, "N2": 11, "N3": 15, "supersample": 4, "point_stride": 1},
@@ -112,6 +115,7 @@ def options_from_config(cfg: dict, method=None):
         cplane_spacing=require_range("render.cplane_spacing", cfg.get("cplane_spacing", 0.0), 0.0, 1e6),
         forced_effects=parse_forced(cfg),
         point_stride=require_range("render.point_stride", cfg.get("point_stride", DEFAULT_POINT_STRIDE), 1, 32, integer=True),
+        point_lattice=require_range("render.point_lattice", cfg.get("point_lattice", 1), 1, 4, integer=True),
         interpolation=_choice(cfg, "interpolation", "strict", INTERPOLATION_RULES),
         small_node_factor=require_range("render.small_node_factor", cfg.get("small_node_factor", 1.0), 1.0, 1e4),
         near_first=_flag(cfg, "near_first", True),

@@ -253,7 +253,7 @@ def _adaptive_lighting(vis, camera, scene, illum, options, plan, lighting, mirro
     """PointLighting of every visible point with adaptive skylight points
     (`interpolation.adaptive_skylight`) and the sun at every point. Returns (PointLighting,
     the candidate selector of the sun's call)."""
-    from lumiscape.render.interpolation import FLOOR_SHARE, PixelGeometry, adaptive_skylight
+    from lumiscape.render.interpolation import FLOOR_SHARE, PixelGeometry, lattice_skylight
 
     everywhere = np.arange(len(vis.points))
     sun, candidates = lighting(everywhere, passes=("direct_light",))
@@ -276,8 +276,8 @@ def _adaptive_lighting(vis, camera, scene, illum, options, plan, lighting, mirro
 
     # (the refinement's own bookkeeping falls in "other"; its passes book their rows)
     floor = FLOOR_SHARE * np.tile(box.horizontal_sky_irradiance(), open_values.shape[1] // 3)
-    values, adaptive_counts = adaptive_skylight(geometry, camera.height, options.point_stride,
-                                                options.interpolation, sky, open_values, floor)
+    values, adaptive_counts = lattice_skylight(geometry, camera.height, options.point_lattice, options.point_stride,
+                                               options.interpolation, sky, open_values, floor)
     counts = dict(sun.counts)
     for part in calls:
         for key, value in part.items():

@@ -26,7 +26,7 @@ VALID = {
     "render": {"N1": 5, "Nc": 1, "N2": 3, "N3": 3, "box_half_width": 1.0, "side_rule": "energy", "subcells": 2, "sky_table": 65,
                "supersample": 1, "method": "proposed", "limb_darkening": False, "exposure": 1.0, "ground_albedo": 0.2,
                "behind_surface": True, "small_node": True, "cplanes": True, "cplane_spacing": 0.0, "framebuffer_size": 1024,
-               "effects": {"specular": True}, "point_stride": 1, "interpolation": "strict", "small_node_factor": 1.0,
+               "effects": {"specular": True}, "point_stride": 1, "point_lattice": 1, "interpolation": "strict", "small_node_factor": 1.0,
                "near_first": True, "near_distance": 0.0, "triangle_cull": True, "overlap": True,
                "sample_weights": True},
     "generate": {"kind": "landscape", "polygons": 300, "seed": 1, "extent": 50.0},

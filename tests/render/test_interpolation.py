@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from lumiscape.box.parallelepiped import BoxSettings
-from lumiscape.render.interpolation import RULES, Cells, PixelGeometry, adaptive_skylight, initial_cells
+from lumiscape.render.interpolation import RULES, Cells, PixelGeometry, adaptive_skylight, initial_cells, lattice_skylight
 from lumiscape.render.options import RenderOptions
 from lumiscape.render.pipeline import render
 from lumiscape.scene.camera import Camera
@@ -49,9 +49,9 @@ def _plane_image(rows, cols, objects=None, normals=None):
     return PixelGeometry(point, obj, position, normal, cols, np.ones(rows * cols), np.full(rows * cols, 100.0))
 
 
-def _run(geometry, rows, field, stride=8, rule="strict"):
-    """adaptive_skylight with the exact `field` (n,) as the 'passes'; returns (values, the point
-    indices that were computed, counts)."""
+def _run(geometry, rows, field, stride=8, rule="strict", lattice=None):
+    """adaptive_skylight (with `lattice`, lattice_skylight) with the exact `field` (n,) as the
+    'passes'; returns (values, the point indices that were computed, counts)."""
     computed = []
 
     def sky(points):
@@ -62,7 +62,10 @@ def _run(geometry, rows, field, stride=8, rule="strict"):
     # an open sky that differs per point (as eq. 1 does with the normal): what is interpolated
     # is the ratio to it
     open_values = np.repeat((90.0 + 20.0 * np.sin(np.arange(len(field))))[:, None], 3, axis=1)
-    values, counts = adaptive_skylight(geometry, rows, stride, rule, sky, open_values, np.full(3, 1.0))
+    if lattice is None:
+        values, counts = adaptive_skylight(geometry, rows, stride, rule, sky, open_values, np.full(3, 1.0))
+    else:
+        values, counts = lattice_skylight(geometry, rows, lattice, stride, rule, sky, open_values, np.full(3, 1.0))
     done = np.concatenate(computed) if computed else np.zeros(0, int)
     assert len(np.unique(done)) == len(done), "a point computed twice"
     return values[:, 0] * 100.0 / open_values[:, 0], done, counts
@@ -117,6 +120,60 @@ def test_object_edges_split_cells_and_a_touching_edge_is_computed():
     computed[done] = True
     assert computed.reshape(rows, cols)[:, 8:10].all()  # contact pixels on both sides
     assert counts["contact_points"] == 2 * rows
+
+
+@pytest.mark.parametrize("lattice", [2, 3])
+def test_a_lattice_computes_only_its_own_pixels_where_the_field_is_smooth(lattice):
+    """point_lattice: on a plane with a linear field (rows and columns not multiples of the
+    lattice, so that the last ones lie past the last lattice row and column), only lattice
+    pixels are computed, and every pixel between is interpolated exactly."""
+    rows, cols = 34, 47
+    g = _plane_image(rows, cols)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    field = 20.0 + 0.3 * r + 0.2 * c
+    values, done, counts = _run(g, rows, field, lattice=lattice)
+    assert np.allclose(values, field, rtol=1e-12)
+    dr, dc = np.divmod(done, cols)
+    assert np.all(dr % lattice == 0) and np.all(dc % lattice == 0)
+    assert counts["sky_points_between_lattice"] == 0
+    assert counts["sky_points"] == len(done) and counts["interpolated_points"] == rows * cols - len(done)
+    plain, _, _ = _run(g, rows, field)
+    assert np.allclose(plain, field, rtol=1e-12)
+
+
+def test_a_lattice_computes_what_it_cannot_see():
+    """point_lattice 2: a stripe of another object one pixel wide between lattice columns (no
+    lattice pixel on its surface) and a ramp's foot between lattice columns (contact pixels
+    with their surface on one side only): each of their pixels is computed, and exact; a dip
+    along a row between lattice rows, with no edge to show it, is missed (the documented blind
+    spot)."""
+    rows, cols = 40, 40
+    objects = np.zeros((rows, cols), int)
+    objects[:, 31] = 2  # a one-pixel stripe on an odd column
+    objects[:, 9:20] = 1  # a ramp rising from column 9 (the contact: columns 8 and 9)
+    slope = np.radians(30.0)
+    normals = np.zeros((rows, cols, 3))
+    normals[..., 2] = 1.0
+    normals[:, 9:20] = [-np.sin(slope), 0.0, np.cos(slope)]
+    g = _plane_image(rows, cols, objects, normals)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    g.position[:, 2] = np.where((c >= 9) & (c < 20), np.tan(slope) * (c - 8.5), 0.0)
+    g.position[objects.ravel() == 2, 2] = 0.0
+    field = np.where(objects.ravel() == 1, 60.0 - 0.1 * r, 30.0 + 0.05 * c)
+    field = np.where(objects.ravel() == 2, 10.0, field)
+    field = np.where((objects.ravel() == 0) & (c >= 20) & (r == 25), 24.0, field)
+    values, done, counts = _run(g, rows, field, lattice=2)
+    computed = np.zeros(rows * cols, bool)
+    computed[done] = True
+    grid = computed.reshape(rows, cols)
+    assert grid[:, 31].all() and grid[:, 9].all()  # (column 8, a lattice column, runs along the contact)
+    exact = (r != 25) | (c < 20)
+    assert np.allclose(values[exact], field[exact], rtol=1e-12)
+    # the blind spot: a dip between lattice rows 24 and 26, which agree
+    ground = np.r_[21:31, 32:cols]  # (column 31 is the stripe)
+    assert not grid[25, ground].any() and np.allclose(values.reshape(rows, cols)[25, ground], 30.0 + 0.05 * ground)
+    assert counts["sky_points_between_lattice"] >= 2 * rows
+    assert counts["sky_points"] == len(done) and counts["interpolated_points"] == rows * cols - len(done)
 
 
 def test_a_convex_edge_is_no_contact():
@@ -221,10 +278,13 @@ def test_edges_of_a_one_column_image():
 
 
 @pytest.mark.gl
-def test_adaptive_render_against_every_pixel(gl):
+@pytest.mark.parametrize("lattice, rms, worst, share", [(1, 0.01, 0.2, 0.6), (2, 0.01, 0.25, 0.15)])
+def test_adaptive_render_against_every_pixel(gl, lattice, rms, worst, share):
     """A building on the ground: the sun is computed at every pixel (bit for bit the dense
     render's), and the skylight is within 1% RMS of every pixel computed (no pixel off by a
-    fifth), with fewer skylight points."""
+    fifth), with fewer skylight points; on a lattice of 2 (the draft preset's) also within 1%
+    RMS (no pixel off by a quarter), with fewer still (measured: 18% and 10% of the points,
+    0.22% and 0.57% RMS, worst 1.9% and 15%)."""
     cfg = {"site": {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T10:00:00+09:00"},
            "atmosphere": {"P": 0.75},
            "object": [{"primitive": "plane", "size": [80, 80]}, {"primitive": "box", "size": [6, 6, 8], "translate": [0, 0, 4]},
@@ -232,14 +292,14 @@ def test_adaptive_render_against_every_pixel(gl):
     scene = build_scene(cfg, Path("/tmp/adaptive.toml"))
     cam = Camera.from_config({"position": [-30.0, -40.0, 20.0], "look_at": [0, 0, 2.0], "width": 64, "height": 48})
     dense = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False))
-    adaptive = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False, point_stride=8))
+    adaptive = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False, point_stride=8, point_lattice=lattice))
     c = adaptive.stats["counts"]
-    assert 0 < c["sky_points"] < 0.6 * c["points"]
+    assert 0 < c["sky_points"] < share * c["points"]
     assert np.array_equal(adaptive.sun_fraction, dense.sun_fraction)
     assert np.array_equal(adaptive.E_sun, dense.E_sun)
     seen = dense.E_sky > 0
     rel = np.abs(adaptive.E_sky - dense.E_sky)[seen] / dense.E_sky[seen]
-    assert np.sqrt(np.mean(rel ** 2)) < 0.01 and rel.max() < 0.2
+    assert np.sqrt(np.mean(rel ** 2)) < rms and rel.max() < worst
 
 
 def test_closed_points_are_never_interpolated_with_lit_ones():
