@@ -438,11 +438,12 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     of stride / lattice steps; footprints scaled by lattice), and each pixel between takes the
     lattice pixels around it that lie on its own surface (`PixelGeometry.compatible`),
     bilinearly weighted; past the last lattice row or column, the last two, extrapolated
-    linearly, and only where all of them lie on its surface. A pixel is computed instead where
-    none does (a surface narrower than the lattice), or where it is guarded
-    (`PixelGeometry.edges`: a contact, a depth jump) and lacks a lattice pixel of its surface on
-    each side along an axis it lies between, or lies past the last one: values are never
-    carried toward such a border from one side.
+    linearly, and only where all of them lie on its surface (past the only one, never). A
+    pixel is computed instead where none does (a surface narrower than the lattice), or where
+    it is guarded (`PixelGeometry.edges`: a contact, a depth jump) and lacks a lattice pixel of
+    its surface on each side along an axis it lies between, or lies past the last one: values
+    are never carried toward such a border from one side. The counts are the coarse image's
+    (edge cells, contact points, each phase's points) plus ``sky_points_between_lattice``.
 
     What this adds to the rule's own error is the skylight's change within one lattice step:
     a pixel between lattice pixels is not judged by the rule's tolerance (that would compute
@@ -480,10 +481,11 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
         lo = np.where(past, np.maximum(k0 - lattice, 0), k0)
         hi = np.where(past, k0, k0 + lattice)
         t = np.where(hi > lo, (k - lo) / lattice, 0.0)
-        return lo, hi, t[:, None], past & (k > k0)
+        # (alone: past the only lattice row or column, with nothing to extrapolate from)
+        return lo, hi, t[:, None], past & (k > k0), (hi == lo) & (k > k0)
 
-    r_lo, r_hi, ty, past_r = axis(r, lattice_rows[-1])
-    c_lo, c_hi, tx, past_c = axis(c, lattice_cols[-1])
+    r_lo, r_hi, ty, past_r, alone_r = axis(r, lattice_rows[-1])
+    c_lo, c_hi, tx, past_c, alone_c = axis(c, lattice_cols[-1])
     corners = np.stack([r_lo * cols + c_lo, r_lo * cols + c_hi, r_hi * cols + c_lo, r_hi * cols + c_hi], axis=1)
     wt = np.hstack([(1 - ty) * (1 - tx), (1 - ty) * tx, ty * (1 - tx), ty * tx])
     weighs = wt != 0
@@ -493,7 +495,7 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     spans &= (~inner_c | ((same[:, 0] | same[:, 2]) & (same[:, 1] | same[:, 3])))
     extrapolated = past_r | past_c
     usable = np.where(extrapolated, ~guarded[pix] & np.all(same == weighs, axis=1),
-                      (spans | ~guarded[pix]) & same.any(axis=1))
+                      (spans | ~guarded[pix]) & same.any(axis=1)) & ~alone_r & ~alone_c
     w = np.where(same, wt, 0.0)[usable]
     w /= w.sum(axis=1, keepdims=True)  # (extrapolated: every weighing corner is used, they sum to 1)
     ratio[pix[usable]] = np.einsum("nc,ncq->nq", w, ratio[corners[usable]])

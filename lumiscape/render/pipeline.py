@@ -251,7 +251,8 @@ def render_path(gl, scene, cameras, box_settings, options, quiet=True):
 
 def _adaptive_lighting(vis, camera, scene, illum, options, plan, lighting, mirror, shininess, timings):
     """PointLighting of every visible point with adaptive skylight points
-    (`interpolation.adaptive_skylight`) and the sun at every point. Returns (PointLighting,
+    (`interpolation.lattice_skylight`, which is `adaptive_skylight` on a lattice of 1) and the
+    sun at every point. Returns (PointLighting,
     the candidate selector of the sun's call)."""
     from lumiscape.render.interpolation import FLOOR_SHARE, PixelGeometry, lattice_skylight
 

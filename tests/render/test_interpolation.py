@@ -141,6 +141,18 @@ def test_a_lattice_computes_only_its_own_pixels_where_the_field_is_smooth(lattic
     assert np.allclose(plain, field, rtol=1e-12)
 
 
+@pytest.mark.parametrize("rows, cols, lattice", [(2, 5, 2), (4, 9, 4), (7, 3, 3), (1, 9, 2)])
+def test_a_lattice_of_one_row_or_column_extrapolates_nothing(rows, cols, lattice):
+    """An image at most `lattice` pixels tall or wide has one lattice row or column: the pixels
+    past it have nothing to extrapolate from, so they are computed, not copied (exact)."""
+    g = _plane_image(rows, cols)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    field = 20.0 + 0.3 * r + 0.2 * c
+    values, done, counts = _run(g, rows, field, lattice=lattice)
+    assert np.allclose(values, field, rtol=1e-12)
+    assert counts["sky_points"] == len(done) and counts["interpolated_points"] == rows * cols - len(done)
+
+
 def test_a_lattice_computes_what_it_cannot_see():
     """point_lattice 2: a stripe of another object one pixel wide between lattice columns (no
     lattice pixel on its surface) and a ramp's foot between lattice columns (contact pixels
