@@ -133,7 +133,7 @@ void main() {
                     int k = findLSB(inside_mask);
                     inside_mask &= inside_mask - 1u;
                     ivec2 at = first_pixel + ivec2(k % columns, k / columns);
-                    // (uniform per triangle, so the branch does not split a SIMD lane's work)
+                    // (each channel its own target: a box's coverage never counts as real)
                     if (v0.w < 0.5) imageStore(coverage, at, vec4(1.0));
                     else imageStore(box_coverage, at, vec4(1.0));
                 }

@@ -206,6 +206,12 @@ class PixelGeometry:
             ok[sel] = good
         return ok, empty
 
+    def visible_in_point_order(self) -> np.ndarray:
+        """Flat indices of the visible pixels, ordered by their point index (the order of the
+        values that `adaptive_skylight` returns)."""
+        visible = np.nonzero(self.point >= 0)[0]
+        return visible[np.argsort(self.point[visible])]
+
     @staticmethod
     def step_limit(span, p0, angle_deg):
         """Largest offset (m) from a tangent plane that is not a step, for points `span` metres
@@ -410,9 +416,7 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         # darken toward a wall that no pixel shows, and one side cannot tell)
         inner_r = ((dr[None] > 0) & (dr[None] < (edges.r1 - edges.r0)[sel][:, None]))[todo]
         inner_c = ((dc[None] > 0) & (dc[None] < (edges.c1 - edges.c0)[sel][:, None]))[todo]
-        spans = (~inner_r | ((same[:, 0] | same[:, 1]) & (same[:, 2] | same[:, 3])))
-        spans &= (~inner_c | ((same[:, 0] | same[:, 2]) & (same[:, 1] | same[:, 3])))
-        spans |= ~guarded[pix]
+        spans = _on_both_sides(same, inner_r, inner_c) | ~guarded[pix]
         usable = spans & (same.sum(axis=1) >= 2) & spread_ok(ratio[cidx], same, open_values[geometry.point[pix]])
         w = np.where(same, wt, 0.0)
         usable &= w.sum(axis=1) > 0
@@ -425,8 +429,7 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     # interpolation stand saves 4% of the points and costs a quarter more error)
     compute(np.concatenate(pending) if pending else np.zeros(0, np.int64), "at_edges")
     # (every visible pixel lies in a cell: a corner, interpolated, or computed above)
-    visible = np.nonzero(geometry.point >= 0)[0]
-    visible = visible[np.argsort(geometry.point[visible])]
+    visible = geometry.visible_in_point_order()
     counts["interpolated_points"] = int((filled & ~known)[visible].sum())
     return ratio[visible] * open_values[geometry.point[visible]], counts
 
@@ -465,8 +468,7 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
                                               open_values, floor)
     ratio = np.zeros((len(geometry.point), open_values.shape[1]))
     known = np.zeros(len(geometry.point), bool)
-    seen = np.nonzero(coarse.point >= 0)[0]
-    seen = seen[np.argsort(coarse.point[seen])]
+    seen = coarse.visible_in_point_order()
     ratio[on_lattice[seen]] = _ratio(coarse_values, open_values[coarse.point[seen]])
     known[on_lattice[seen]] = True
     # the pixels between: the four lattice pixels around each; past the last lattice row (or
@@ -491,11 +493,10 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     weighs = wt != 0
     same = geometry.compatible(pix, corners, angle) & known[corners] & weighs
     inner_r, inner_c = (r % lattice != 0) & ~past_r, (c % lattice != 0) & ~past_c
-    spans = (~inner_r | ((same[:, 0] | same[:, 1]) & (same[:, 2] | same[:, 3])))
-    spans &= (~inner_c | ((same[:, 0] | same[:, 2]) & (same[:, 1] | same[:, 3])))
     extrapolated = past_r | past_c
     usable = np.where(extrapolated, ~guarded[pix] & np.all(same == weighs, axis=1),
-                      (spans | ~guarded[pix]) & same.any(axis=1)) & ~alone_r & ~alone_c
+                      (_on_both_sides(same, inner_r, inner_c) | ~guarded[pix]) & same.any(axis=1))
+    usable &= ~alone_r & ~alone_c
     w = np.where(same, wt, 0.0)[usable]
     w /= w.sum(axis=1, keepdims=True)  # (extrapolated: every weighing corner is used, they sum to 1)
     ratio[pix[usable]] = np.einsum("nc,ncq->nq", w, ratio[corners[usable]])
@@ -506,10 +507,17 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
         counts["sky_point_calls"] += 1
     counts["sky_points"] += int(len(between))
     counts["sky_points_between_lattice"] = int(len(between))
-    visible = np.nonzero(geometry.point >= 0)[0]
-    visible = visible[np.argsort(geometry.point[visible])]
+    visible = geometry.visible_in_point_order()
     counts["interpolated_points"] = int(len(visible) - counts["sky_points"])
     return ratio[visible] * open_values, counts
+
+
+def _on_both_sides(same, inner_r, inner_c) -> np.ndarray:
+    """(m,) bool: for pixels (m,) with corners (m, 4) in `Cells.corners` order, of which `same`
+    lie on the pixel's surface: along each axis the pixel lies strictly between its corners on
+    (inner_r, inner_c), a corner of its surface on each side."""
+    ok = ~inner_r | ((same[:, 0] | same[:, 1]) & (same[:, 2] | same[:, 3]))
+    return ok & (~inner_c | ((same[:, 0] | same[:, 2]) & (same[:, 1] | same[:, 3])))
 
 
 def _mixes_closed(corner_ratio, weight_mask) -> np.ndarray:
