@@ -21,9 +21,12 @@ own normal would receive with nothing occluded (eq. 1 with every H_i = 1), per c
    the tolerance, the children are interpolated (a steady gradient passes at any size), else each
    child goes on, down to one pixel step. A cell next to a guarded border must agree at its
    corners, not only at its probes. Each level's new points are computed in one call.
-3. Edge cells: a pixel takes the corners on its own surface, at least two that agree; on a
-   guarded border only corners on both sides of it along each axis it is strictly inside
-   (interpolation, never extrapolation); any other pixel is computed.
+3. Edge cells, judged from their corners once the first call has computed them: a pixel takes
+   the corners on its own surface, at least two that agree; on a guarded border only corners on
+   both sides of it along each axis it is strictly inside (interpolation, never extrapolation);
+   any other pixel is computed, in the same call as the first level's probes (a call fewer:
+   each call's first batch waits for its candidate lists). Where a uniform cell's
+   interpolation reaches a pixel on a side it shares with an edge cell, the uniform cell's wins.
 
 An interpolated ratio lies on a bilinear surface through computed points that agree with each
 other, or with the probes between them, within the tolerance: where the skylight is as smooth as
@@ -328,17 +331,21 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     counts = {"sky_points": 0, "sky_point_calls": 0, "interpolated_points": 0, "edge_cells": 0,
               "sky_points_first": 0, "sky_points_refined": 0, "sky_points_at_edges": 0}
 
-    def compute(flat, phase):
-        flat = np.unique(flat)
-        flat = flat[(geometry.point[flat] >= 0) & ~known[flat]]
+    def compute(*phases):
+        """Compute, in one call, the pixels of each (flat pixel indices, phase name) not known yet."""
+        parts = []
+        for flat, phase in phases:
+            flat = np.unique(flat)
+            flat = flat[(geometry.point[flat] >= 0) & ~known[flat]]
+            known[flat] = True
+            counts["sky_points"] += int(len(flat))
+            counts[f"sky_points_{phase}"] += int(len(flat))
+            parts.append(flat)
+        flat = np.concatenate(parts)
         if not len(flat):
             return
         pts = geometry.point[flat]
-        value, free = sky(pts), open_values[pts]
-        ratio[flat] = _ratio(value, free)
-        known[flat] = True
-        counts["sky_points"] += int(len(flat))
-        counts[f"sky_points_{phase}"] += int(len(flat))
+        ratio[flat] = _ratio(sky(pts), open_values[pts])
         counts["sky_point_calls"] += 1
 
     def spread_ok(corner_ratio, weight_mask, free_scale):
@@ -355,53 +362,12 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     cells, edges = geometric_leaves(geometry, initial_cells(rows, cols, stride), angle)
     contact, guarded = geometry.edges(angle)
     counts["edge_cells"], counts["contact_points"] = int(len(edges)), int(contact.sum())
-    compute(np.r_[cells.corners(cols).ravel(), edges.corners(cols).ravel(), np.nonzero(contact)[0]], "first")
+    compute((np.r_[cells.corners(cols).ravel(), edges.corners(cols).ravel(), np.nonzero(contact)[0]], "first"))
     filled = np.zeros(n_pix, bool)
-
-    def fill(done):
-        """Interpolate the pixels of `done` that are not computed, from their own corners."""
-        for sel, flat, dr, dc in _cell_pixels(done, cols):
-            todo = ~known[flat]
-            wt = bilinear_weights(done.take(sel), dr, dc)[todo]
-            cidx = np.broadcast_to(done.take(sel).corners(cols)[:, None, :], flat.shape + (4,))[todo]
-            target = flat[todo]
-            ratio[target] = np.einsum("nc,ncq->nq", wt, ratio[cidx])
-            filled[target] = True
-
-    # uniform cells (step 2): a cell whose corners agree is interpolated; one whose corners differ
-    # is split, and the children's new corners test the parent's bilinear surface: where they
-    # all lie on it within the tolerance the children are interpolated, else they go on
-    while len(cells):
-        corner = cells.corners(cols)
-        compute(corner.ravel(), "refined")
-        scale = open_values[geometry.point[corner[:, 0]]]
-        flat_cells = spread_ok(ratio[corner], np.ones(corner.shape, bool), scale)
-        fill(cells.take(flat_cells))
-        rest = cells.take(~flat_cells)
-        rest = rest.take(rest.splittable())
-        children, parent = rest.split(with_parent=True)
-        child_corner = children.corners(cols)
-        compute(child_corner.ravel(), "refined")
-        # each child's corners on its parent's bilinear surface (m children, 4 corners each)
-        weights = bilinear_weights(rest.take(parent), child_corner // cols - rest.r0[parent][:, None],
-                                   child_corner % cols - rest.c0[parent][:, None])
-        parent_corner = rest.corners(cols)[parent]
-        predicted = np.einsum("mkc,mcq->mkq", weights, ratio[parent_corner])
-        actual = ratio[child_corner]
-        child_scale = open_values[geometry.point[parent_corner[:, 0]]][:, None, :]
-        deviation = (np.abs(predicted - actual) * child_scale)[..., :DECISIVE]
-        on_surface = np.all(deviation <= tolerance * np.maximum((np.abs(actual) * child_scale)[..., :DECISIVE],
-                                                                floor[:DECISIVE]), axis=(1, 2))
-        if closed_apart:
-            on_surface &= ~_mixes_closed(np.concatenate([ratio[parent_corner], actual], axis=1),
-                                         np.ones((len(actual), 8), bool))
-        linear = np.bincount(parent, weights=~on_surface, minlength=len(rest)) == 0
-        # (a cell on a guarded border must be flat: the skylight may bend there, toward a wall
-        # or an edge that no pixel shows, between the probes)
-        linear &= ~_touches(rest, cols, guarded)
-        fill(children.take(linear[parent]))
-        cells = children.take(~linear[parent])
-    # edge cells: a pixel takes the corners on its own surface (at least two, agreeing), or is computed
+    # edge cells (step 3), judged from their corners, which the first call computed: a pixel takes
+    # the corners on its own surface (at least two, agreeing), or is computed along with the
+    # uniform cells' first probes (one call fewer); the uniform cells' interpolation below, where
+    # it reaches a pixel on a side shared with an edge cell, overwrites this one
     pending = []
     for sel, flat, dr, dc in _cell_pixels(edges, cols):
         corner = np.broadcast_to(edges.take(sel).corners(cols)[:, None, :], flat.shape + (4,))
@@ -427,7 +393,54 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     # (a pixel on the side of two edge cells is computed if either cannot interpolate it: the
     # cautious answer wins, whatever the order of the cells; measured, letting the other cell's
     # interpolation stand saves 4% of the points and costs a quarter more error)
-    compute(np.concatenate(pending) if pending else np.zeros(0, np.int64), "at_edges")
+    at_edges = (np.concatenate(pending) if pending else np.zeros(0, np.int64), "at_edges")
+
+    def fill(done):
+        """Interpolate the pixels of `done` that are not computed, from their own corners."""
+        for sel, flat, dr, dc in _cell_pixels(done, cols):
+            todo = ~known[flat]
+            wt = bilinear_weights(done.take(sel), dr, dc)[todo]
+            cidx = np.broadcast_to(done.take(sel).corners(cols)[:, None, :], flat.shape + (4,))[todo]
+            target = flat[todo]
+            ratio[target] = np.einsum("nc,ncq->nq", wt, ratio[cidx])
+            filled[target] = True
+
+    # uniform cells (step 2): a cell whose corners agree is interpolated; one whose corners differ
+    # is split, and the children's new corners test the parent's bilinear surface: where they
+    # all lie on it within the tolerance the children are interpolated, else they go on
+    while len(cells):
+        corner = cells.corners(cols)
+        compute((corner.ravel(), "refined"))  # (the first level's were computed first)
+        scale = open_values[geometry.point[corner[:, 0]]]
+        flat_cells = spread_ok(ratio[corner], np.ones(corner.shape, bool), scale)
+        fill(cells.take(flat_cells))
+        rest = cells.take(~flat_cells)
+        rest = rest.take(rest.splittable())
+        children, parent = rest.split(with_parent=True)
+        child_corner = children.corners(cols)
+        compute((child_corner.ravel(), "refined"), *([at_edges] if at_edges else []))
+        at_edges = None
+        # each child's corners on its parent's bilinear surface (m children, 4 corners each)
+        weights = bilinear_weights(rest.take(parent), child_corner // cols - rest.r0[parent][:, None],
+                                   child_corner % cols - rest.c0[parent][:, None])
+        parent_corner = rest.corners(cols)[parent]
+        predicted = np.einsum("mkc,mcq->mkq", weights, ratio[parent_corner])
+        actual = ratio[child_corner]
+        child_scale = open_values[geometry.point[parent_corner[:, 0]]][:, None, :]
+        deviation = (np.abs(predicted - actual) * child_scale)[..., :DECISIVE]
+        on_surface = np.all(deviation <= tolerance * np.maximum((np.abs(actual) * child_scale)[..., :DECISIVE],
+                                                                floor[:DECISIVE]), axis=(1, 2))
+        if closed_apart:
+            on_surface &= ~_mixes_closed(np.concatenate([ratio[parent_corner], actual], axis=1),
+                                         np.ones((len(actual), 8), bool))
+        linear = np.bincount(parent, weights=~on_surface, minlength=len(rest)) == 0
+        # (a cell on a guarded border must be flat: the skylight may bend there, toward a wall
+        # or an edge that no pixel shows, between the probes)
+        linear &= ~_touches(rest, cols, guarded)
+        fill(children.take(linear[parent]))
+        cells = children.take(~linear[parent])
+    if at_edges:  # (no uniform cell was split)
+        compute(at_edges)
     # (every visible pixel lies in a cell: a corner, interpolated, or computed above)
     visible = geometry.visible_in_point_order()
     counts["interpolated_points"] = int((filled & ~known)[visible].sum())
@@ -445,7 +458,9 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     pixel is computed instead where none does (a surface narrower than the lattice), or where
     it is guarded (`PixelGeometry.edges`: a contact, a depth jump) and lacks a lattice pixel of
     its surface on each side along an axis it lies between, or lies past the last one: values
-    are never carried toward such a border from one side. The counts are the coarse image's
+    are never carried toward such a border from one side. Which pixels between are computed
+    follows from the G-buffer alone, so they are computed in the coarse image's first call. The
+    counts are the coarse image's
     (edge cells, contact points, each phase's points) plus ``sky_points_between_lattice``.
 
     What this adds to the rule's own error is the skylight's change within one lattice step:
@@ -464,12 +479,9 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     coarse = PixelGeometry(geometry.point[on_lattice], geometry.obj[on_lattice], geometry.position[on_lattice],
                            geometry.normal[on_lattice], len(lattice_cols), geometry.footprint[on_lattice] * lattice,
                            geometry.depth[on_lattice])
-    coarse_values, counts = adaptive_skylight(coarse, len(lattice_rows), max(stride // lattice, 1), rule, sky,
-                                              open_values, floor)
     ratio = np.zeros((len(geometry.point), open_values.shape[1]))
     known = np.zeros(len(geometry.point), bool)
     seen = coarse.visible_in_point_order()
-    ratio[on_lattice[seen]] = _ratio(coarse_values, open_values[coarse.point[seen]])
     known[on_lattice[seen]] = True
     # the pixels between: the four lattice pixels around each; past the last lattice row (or
     # column) the last two, extrapolated linearly (t in [1, 2): the weights go negative)
@@ -497,14 +509,31 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     usable = np.where(extrapolated, ~guarded[pix] & np.all(same == weighs, axis=1),
                       (_on_both_sides(same, inner_r, inner_c) | ~guarded[pix]) & same.any(axis=1))
     usable &= ~alone_r & ~alone_c
+    between = pix[~usable]
+    # which pixels between are computed follows from the G-buffer alone, so they ride along
+    # with the coarse image's first call (one call fewer: each call's first batch waits for
+    # its candidate lists)
+    between_points = geometry.point[between]
+    between_values = []
+
+    def sky_and_between(points):
+        if between_values or not len(between_points):
+            return sky(points)
+        values = sky(np.concatenate([points, between_points]))
+        between_values.append(values[len(points):])
+        return values[:len(points)]
+
+    coarse_values, counts = adaptive_skylight(coarse, len(lattice_rows), max(stride // lattice, 1), rule,
+                                              sky_and_between, open_values, floor)
+    ratio[on_lattice[seen]] = _ratio(coarse_values, open_values[coarse.point[seen]])
     w = np.where(same, wt, 0.0)[usable]
     w /= w.sum(axis=1, keepdims=True)  # (extrapolated: every weighing corner is used, they sum to 1)
     ratio[pix[usable]] = np.einsum("nc,ncq->nq", w, ratio[corners[usable]])
-    between = pix[~usable]
     if len(between):
-        points = geometry.point[between]
-        ratio[between] = _ratio(sky(points), open_values[points])
-        counts["sky_point_calls"] += 1
+        if not between_values:  # (no lattice pixel was computed: nothing to ride along with)
+            between_values.append(sky(between_points))
+            counts["sky_point_calls"] += 1
+        ratio[between] = _ratio(between_values[0], open_values[between_points])
     counts["sky_points"] += int(len(between))
     counts["sky_points_between_lattice"] = int(len(between))
     visible = geometry.visible_in_point_order()

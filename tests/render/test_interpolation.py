@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from lumiscape.box.parallelepiped import BoxSettings
-from lumiscape.render.interpolation import RULES, Cells, PixelGeometry, adaptive_skylight, initial_cells, lattice_skylight
+from lumiscape.render.interpolation import (RULES, Cells, PixelGeometry, adaptive_skylight, geometric_leaves, initial_cells,
+                                           lattice_skylight)
 from lumiscape.render.options import RenderOptions
 from lumiscape.render.pipeline import render
 from lumiscape.scene.camera import Camera
@@ -49,10 +50,11 @@ def _plane_image(rows, cols, objects=None, normals=None):
     return PixelGeometry(point, obj, position, normal, cols, np.ones(rows * cols), np.full(rows * cols, 100.0))
 
 
-def _run(geometry, rows, field, stride=8, rule="strict", lattice=None):
+def _run(geometry, rows, field, stride=8, rule="strict", lattice=None, calls=None):
     """adaptive_skylight (with `lattice`, lattice_skylight) with the exact `field` (n,) as the
-    'passes'; returns (values, the point indices that were computed, counts)."""
-    computed = []
+    'passes'; returns (values, the point indices that were computed, counts); `calls`, a list,
+    receives the points of each call of the passes."""
+    computed = [] if calls is None else calls
 
     def sky(points):
         assert np.min(points, initial=0) >= 0, "a background pixel reached the passes"
@@ -186,6 +188,48 @@ def test_a_lattice_computes_what_it_cannot_see():
     assert not grid[25, ground].any() and np.allclose(values.reshape(rows, cols)[25, ground], 30.0 + 0.05 * ground)
     assert counts["sky_points_between_lattice"] >= 2 * rows
     assert counts["sky_points"] == len(done) and counts["interpolated_points"] == rows * cols - len(done)
+
+
+def test_points_known_from_the_g_buffer_alone_ride_along_with_the_first_calls():
+    """Each call of the passes waits for its first batch's candidate lists, so the points
+    whose need follows from the G-buffer alone join a call that is made anyway: the pixels
+    between lattice pixels that are computed join the coarse image's first call, and the edge
+    cells' computed pixels the first level's probes (the call after the first). The stripe and
+    ramp of the test above, on a field that also needs refining: a call per level and no more."""
+    rows, cols = 40, 40
+    objects = np.zeros((rows, cols), int)
+    objects[:, 31] = 2
+    objects[:, 9:20] = 1
+    slope = np.radians(30.0)
+    normals = np.zeros((rows, cols, 3))
+    normals[..., 2] = 1.0
+    normals[:, 9:20] = [-np.sin(slope), 0.0, np.cos(slope)]
+    g = _plane_image(rows, cols, objects, normals)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    g.position[:, 2] = np.where((c >= 9) & (c < 20), np.tan(slope) * (c - 8.5), 0.0)
+    g.position[objects.ravel() == 2, 2] = 0.0
+    # a kinked dip on the ground beside the stripe: refined in several levels, and the edge
+    # cells around the stripe see their ground corners disagree
+    field = np.where(objects.ravel() == 1, 60.0 - 0.1 * r, 50.0 - 30.0 * np.exp(-np.abs(c - 29.3) / 3.0))
+    field = np.where(objects.ravel() == 2, 10.0, field)
+    for lattice in (None, 2):
+        calls = []
+        values, done, counts = _run(g, rows, field, lattice=lattice, calls=calls)
+        assert counts["sky_point_calls"] == len(calls)
+        if lattice:
+            off = done[(done // cols % lattice != 0) | (done % cols % lattice != 0)]
+            assert len(off) == counts["sky_points_between_lattice"] > 0
+            assert np.isin(off, calls[0]).all()
+        else:
+            # the calls: the first, then one per level of refinement, none for the edge cells alone
+            assert counts["sky_points_at_edges"] > 0
+            _, edges = geometric_leaves(g, initial_cells(rows, cols, 8), RULES["strict"][0])
+            in_edge_cells = _pixels(edges, cols)
+            assert all(not set(k.tolist()) <= in_edge_cells for k in calls[1:])
+        first_only = counts["sky_points_first"] + (counts.get("sky_points_between_lattice", 0) if lattice else 0)
+        assert len(calls[0]) == first_only
+        assert len(calls[1]) >= counts["sky_points_at_edges"]
+        assert sum(len(k) for k in calls) == counts["sky_points"] == len(done)
 
 
 def test_a_convex_edge_is_no_contact():
