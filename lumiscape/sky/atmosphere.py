@@ -132,26 +132,32 @@ class OpticalDepthTable:
         self.air = (np.exp(-alt / params.rayleigh_scale_height_m) * ds).sum(-1)
         self.aerosol = (np.exp(-alt / params.aerosol_scale_height_m) * ds).sum(-1)
         self.n_h, self.n_mu = n_h, n_mu
+        self._flat = (self.air.ravel(), self.aerosol.ravel())
 
     def lookup(self, altitude_m, mu):
         """Column densities (air, aerosol) in m for arrays of altitude (m) and zenith cosine.
 
         Returns inf where the ray hits the ground (the Earth's shadow).
         """
-        h = np.clip(np.asarray(altitude_m, dtype=float), 0.0, ATMOSPHERE_HEIGHT_M)
-        mu = np.asarray(mu, dtype=float)
+        h, mu = np.broadcast_arrays(np.clip(np.asarray(altitude_m, dtype=float), 0.0, ATMOSPHERE_HEIGHT_M),
+                                    np.asarray(mu, dtype=float))
         r = GROUND_RADIUS_M + h
         mu_h = _horizon_mu(r)
         ground = mu < mu_h
         fx = np.sqrt(h / ATMOSPHERE_HEIGHT_M) * (self.n_h - 1)
         fy = np.sqrt(np.clip((mu - mu_h) / (1.0 - mu_h), 0.0, 1.0)) * (self.n_mu - 1)
-        ix = np.clip(np.floor(fx).astype(int), 0, self.n_h - 2)
-        iy = np.clip(np.floor(fy).astype(int), 0, self.n_mu - 2)
+        # (fx, fy >= 0: truncation is the floor; flat one-dimensional takes are what make this
+        # fast: it runs for every sample of every view ray)
+        ix = np.minimum(fx.astype(np.intp), self.n_h - 2)
+        iy = np.minimum(fy.astype(np.intp), self.n_mu - 2)
         tx, ty = fx - ix, fy - iy
+        w00, w10, w01, w11 = (1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty
+        i00 = ix * self.n_mu + iy
+        i10, i01 = i00 + self.n_mu, i00 + 1
+        i11 = i10 + 1
         out = []
-        for table in (self.air, self.aerosol):
-            v = ((1 - tx) * (1 - ty) * table[ix, iy] + tx * (1 - ty) * table[ix + 1, iy]
-                 + (1 - tx) * ty * table[ix, iy + 1] + tx * ty * table[ix + 1, iy + 1])
+        for flat in self._flat:
+            v = w00 * flat.take(i00) + w10 * flat.take(i10) + w01 * flat.take(i01) + w11 * flat.take(i11)
             out.append(np.where(ground, np.inf, v))
         return out[0], out[1]
 
@@ -196,8 +202,10 @@ class SingleScatteringSky:
         air, aerosol = np.asarray(air, float), np.asarray(aerosol, float)
         shadow = np.isinf(air) | np.isinf(aerosol)
         air, aerosol = np.where(shadow, 0.0, air), np.where(shadow, 0.0, aerosol)
-        t = np.exp(-(np.multiply.outer(air, p.beta_rayleigh) + np.multiply.outer(aerosol, p.beta_mie_extinction)))
-        return np.where(shadow[..., None], 0.0, t)
+        beta = np.array([p.beta_rayleigh, p.beta_mie_extinction], dtype=float)  # (2, 3) per m
+        t = np.exp(-(np.stack([air, aerosol], axis=-1) @ beta))
+        t[shadow] = 0.0
+        return t
 
     def direct_normal(self) -> np.ndarray:
         """Direct normal spectral irradiance at the ground, eq. 5: I'_DS = E0 exp(-t), W/m^2."""
@@ -244,9 +252,9 @@ class SingleScatteringSky:
         cos_gamma = d @ sun
         phase_r = rayleigh_phase(cos_gamma)[:, None]
         phase_m = cornette_shanks_phase(cos_gamma, p.aerosol_asymmetry)[:, None]
-        weight_r = (rho_air * ds)[..., None] * transmit
-        weight_m = (rho_aer * ds)[..., None] * transmit
-        radiance = (p.beta_rayleigh * phase_r * weight_r.sum(1) + p.beta_mie * phase_m * weight_m.sum(1))
+        weight_r = np.einsum("nk,nkc->nc", rho_air * ds, transmit)
+        weight_m = np.einsum("nk,nkc->nc", rho_aer * ds, transmit)
+        radiance = p.beta_rayleigh * phase_r * weight_r + p.beta_mie * phase_m * weight_m
         radiance *= self.extraterrestrial
         radiance[~above] = 0.0
         return radiance
