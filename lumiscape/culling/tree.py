@@ -25,7 +25,7 @@ class SceneTree:
         tri_v = scene.vertices[scene.triangles] - origin  # (T, 3, 3)
         self.tri_vertices = tri_v
         T = len(tri_v)
-        centroid = tri_v.mean(axis=1)
+        centroid = (tri_v[:, 0] + tri_v[:, 1] + tri_v[:, 2]) / 3.0  # (numpy reduces a short middle axis slowly)
         nodes_parent, nodes_level = [-1], [0]
         leaf_ranges = {}
         order = []
@@ -95,13 +95,15 @@ class SceneTree:
         # bounding boxes bottom-up: leaves from their polygons, inner nodes from their children
         lo = np.full((N, 3), np.inf)
         hi = np.full((N, 3), -np.inf)
-        leaves = np.nonzero(self.leaf_start >= 0)[0]
+        leaves = np.nonzero(self.leaf_count > 0)[0]
         if T:
-            tri_lo, tri_hi = tri_v.min(axis=1), tri_v.max(axis=1)
-            owner = np.repeat(leaves, self.leaf_count[leaves])
-            tris = np.concatenate([self.tri_order[self.leaf_start[n]:self.leaf_start[n] + self.leaf_count[n]] for n in leaves])
-            np.minimum.at(lo, owner, tri_lo[tris])
-            np.maximum.at(hi, owner, tri_hi[tris])
+            # a leaf's polygons are one run of `tri_order`: reduce each run at its start
+            leaves = leaves[np.argsort(self.leaf_start[leaves])]
+            # (corner by corner: numpy reduces a short middle axis slowly)
+            a, b, c = (tri_v[self.tri_order, k] for k in range(3))
+            starts = self.leaf_start[leaves]
+            lo[leaves] = np.minimum.reduceat(np.minimum(np.minimum(a, b), c), starts, axis=0)
+            hi[leaves] = np.maximum.reduceat(np.maximum(np.maximum(a, b), c), starts, axis=0)
         for lev in range(int(self.level.max()), 0, -1):
             sel = np.nonzero(self.level == lev)[0]
             np.minimum.at(lo, self.parent[sel], lo[sel])
@@ -117,8 +119,8 @@ class SceneTree:
         `tri_order` (the centre of its box, half its diagonal), for quick conservative tests
         before exact ones. Made on first use; `refit` drops it."""
         if getattr(self, "_leaf_spheres", None) is None:
-            tri = self.tri_vertices[self.tri_order]
-            lo, hi = tri.min(axis=1), tri.max(axis=1)
+            a, b, c = (self.tri_vertices[self.tri_order, k] for k in range(3))
+            lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
             self._leaf_spheres = (0.5 * (lo + hi), 0.5 * np.linalg.norm(hi - lo, axis=1))
         return self._leaf_spheres
 
