@@ -155,24 +155,33 @@ def test_a_lattice_of_one_row_or_column_extrapolates_nothing(rows, cols, lattice
     assert counts["sky_points"] == len(done) and counts["interpolated_points"] == rows * cols - len(done)
 
 
+def _stripe_and_ramp():
+    """(rows, cols, PixelGeometry, objects (rows, cols)): a 40 x 40 ground with a one-pixel
+    stripe of another object on column 31 (odd: between lattice columns) and a ramp rising from
+    column 9 to 19 at 30 deg (the contact: columns 8 and 9)."""
+    rows, cols = 40, 40
+    objects = np.zeros((rows, cols), int)
+    objects[:, 31] = 2
+    objects[:, 9:20] = 1
+    slope = np.radians(30.0)
+    normals = np.zeros((rows, cols, 3))
+    normals[..., 2] = 1.0
+    normals[:, 9:20] = [-np.sin(slope), 0.0, np.cos(slope)]
+    g = _plane_image(rows, cols, objects, normals)
+    c = np.arange(rows * cols) % cols
+    g.position[:, 2] = np.where((c >= 9) & (c < 20), np.tan(slope) * (c - 8.5), 0.0)
+    g.position[objects.ravel() == 2, 2] = 0.0
+    return rows, cols, g, objects
+
+
 def test_a_lattice_computes_what_it_cannot_see():
     """point_lattice 2: a stripe of another object one pixel wide between lattice columns (no
     lattice pixel on its surface) and a ramp's foot between lattice columns (contact pixels
     with their surface on one side only): each of their pixels is computed, and exact; a dip
     along a row between lattice rows, with no edge to show it, is missed (the documented blind
     spot)."""
-    rows, cols = 40, 40
-    objects = np.zeros((rows, cols), int)
-    objects[:, 31] = 2  # a one-pixel stripe on an odd column
-    objects[:, 9:20] = 1  # a ramp rising from column 9 (the contact: columns 8 and 9)
-    slope = np.radians(30.0)
-    normals = np.zeros((rows, cols, 3))
-    normals[..., 2] = 1.0
-    normals[:, 9:20] = [-np.sin(slope), 0.0, np.cos(slope)]
-    g = _plane_image(rows, cols, objects, normals)
+    rows, cols, g, objects = _stripe_and_ramp()
     r, c = np.divmod(np.arange(rows * cols), cols)
-    g.position[:, 2] = np.where((c >= 9) & (c < 20), np.tan(slope) * (c - 8.5), 0.0)
-    g.position[objects.ravel() == 2, 2] = 0.0
     field = np.where(objects.ravel() == 1, 60.0 - 0.1 * r, 30.0 + 0.05 * c)
     field = np.where(objects.ravel() == 2, 10.0, field)
     field = np.where((objects.ravel() == 0) & (c >= 20) & (r == 25), 24.0, field)
@@ -196,18 +205,8 @@ def test_points_known_from_the_g_buffer_alone_ride_along_with_the_first_calls():
     between lattice pixels that are computed join the coarse image's first call, and the edge
     cells' computed pixels the first level's probes (the call after the first). The stripe and
     ramp of the test above, on a field that also needs refining: a call per level and no more."""
-    rows, cols = 40, 40
-    objects = np.zeros((rows, cols), int)
-    objects[:, 31] = 2
-    objects[:, 9:20] = 1
-    slope = np.radians(30.0)
-    normals = np.zeros((rows, cols, 3))
-    normals[..., 2] = 1.0
-    normals[:, 9:20] = [-np.sin(slope), 0.0, np.cos(slope)]
-    g = _plane_image(rows, cols, objects, normals)
+    rows, cols, g, objects = _stripe_and_ramp()
     r, c = np.divmod(np.arange(rows * cols), cols)
-    g.position[:, 2] = np.where((c >= 9) & (c < 20), np.tan(slope) * (c - 8.5), 0.0)
-    g.position[objects.ravel() == 2, 2] = 0.0
     # a kinked dip on the ground beside the stripe: refined in several levels, and the edge
     # cells around the stripe see their ground corners disagree
     field = np.where(objects.ravel() == 1, 60.0 - 0.1 * r, 50.0 - 30.0 * np.exp(-np.abs(c - 29.3) / 3.0))
