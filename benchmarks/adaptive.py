@@ -17,7 +17,7 @@ error is printed): RMS and 99th percentile of the relative error of E_sky and of
 and the 99th percentile and largest difference in 8-bit levels of the displayed image. The time
 exponent is the slope of log time against log pixels between the smallest and the largest size.
 
-    python benchmarks/adaptive.py [--sizes 320x240,640x480,1920x1080] [--quality default]
+    python benchmarks/adaptive.py [--sizes 320x240,640x480,1920x1080] [--quality default] [--set render.KEY=VALUE]
 """
 import time
 
@@ -36,7 +36,7 @@ from lumiscape.render.shading import reflect, surface_radiance
 from lumiscape.render.timings import Timings
 from lumiscape.render.visible import extract_visible_surfaces
 from lumiscape.scene.camera import Camera
-from lumiscape.scene.loader import load_scene
+from lumiscape.scene.loader import load_scene, parse_override
 
 DARK_SHARE = 0.01
 
@@ -107,11 +107,14 @@ def main():
     ap.add_argument("--full-max", type=int, default=640 * 480,
                     help="largest image (pixels) whose per-pixel reference is a whole render")
     ap.add_argument("--sample", type=int, default=20000, help="reference pixels above --full-max")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="render.KEY=VALUE",
+                    help="a render setting on top of the preset (the per-pixel reference takes it too)")
     args = ap.parse_args()
     gl = create_context(args.gl)
-    scene = load_scene(ROOT / "scenes" / "default.toml")
+    scene = load_scene(ROOT / "scenes" / "default.toml", args.overrides)
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
-    cfg = {**scene.section("render"), **QUALITY_PRESETS[args.quality]}
+    overrides = {key: value for section, key, value in map(parse_override, args.overrides) if section == "render"}
+    cfg = {**scene.section("render"), **QUALITY_PRESETS[args.quality], **overrides}
     box_settings, adaptive_options = options_from_config(cfg)
     _, dense_options = options_from_config({**cfg, "point_stride": 1})
     print(f"{args.quality} preset: point_stride {adaptive_options.point_stride}, rule {adaptive_options.interpolation}; "
@@ -162,10 +165,12 @@ def main():
               f"exponent: {point_exponent:.2f}. 'Pairs beyond the tolerance': side-by-side pixels on one facet "
               "whose per-pixel E_sky differs by more than the rule's tolerance (whole per-pixel references only)")
     print(table)
-    save(f"adaptive_{args.quality}", table, {"quality": args.quality, "sizes": data, "time_exponent": exponent,
+    suffix = "".join(f"_{k}{v}" for k, v in sorted(overrides.items()))
+    save(f"adaptive_{args.quality}{suffix}", table, {"quality": args.quality, "sizes": data, "time_exponent": exponent,
                                               "sky_point_exponent": point_exponent,
                                               "point_stride": adaptive_options.point_stride,
-                                              "rule": adaptive_options.interpolation})
+                                              "rule": adaptive_options.interpolation,
+                                                                  "overrides": overrides})
 
 
 if __name__ == "__main__":

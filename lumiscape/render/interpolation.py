@@ -439,7 +439,7 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         linear &= ~_touches(rest, cols, guarded)
         fill(children.take(linear[parent]))
         cells = children.take(~linear[parent])
-    if at_edges:  # (no uniform cell was split)
+    if at_edges:  # (no uniform cells at all: the loop above never ran)
         compute(at_edges)
     # (every visible pixel lies in a cell: a corner, interpolated, or computed above)
     visible = geometry.visible_in_point_order()
