@@ -43,3 +43,10 @@ def distinct_rows(rows):
         distinct, inverse = np.unique(rows, axis=0, return_inverse=True)
         return distinct, inverse.ravel()
     return distinct, inverse
+
+
+def triangle_bounds(corners):
+    """(lo, hi) (n, 3): each triangle's axis-aligned bounds from its corners (n, 3, 3), taken
+    corner by corner (numpy reduces a short middle axis several times more slowly; exact)."""
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from lumiscape.arrays import triangle_bounds
+
 #: Objects of more polygons than this get spatial patch nodes (median splits) above them.
 LEAF_TRIANGLES = 32
 #: Subtrees of at most this many polygons are drawn whole once they pass the node tests: one
@@ -99,11 +101,10 @@ class SceneTree:
         if T:
             # a leaf's polygons are one run of `tri_order`: reduce each run at its start
             leaves = leaves[np.argsort(self.leaf_start[leaves])]
-            # (corner by corner: numpy reduces a short middle axis slowly)
-            a, b, c = (tri_v[self.tri_order, k] for k in range(3))
+            tri_lo, tri_hi = triangle_bounds(tri_v[self.tri_order])
             starts = self.leaf_start[leaves]
-            lo[leaves] = np.minimum.reduceat(np.minimum(np.minimum(a, b), c), starts, axis=0)
-            hi[leaves] = np.maximum.reduceat(np.maximum(np.maximum(a, b), c), starts, axis=0)
+            lo[leaves] = np.minimum.reduceat(tri_lo, starts, axis=0)
+            hi[leaves] = np.maximum.reduceat(tri_hi, starts, axis=0)
         for lev in range(int(self.level.max()), 0, -1):
             sel = np.nonzero(self.level == lev)[0]
             np.minimum.at(lo, self.parent[sel], lo[sel])
@@ -119,8 +120,7 @@ class SceneTree:
         `tri_order` (the centre of its box, half its diagonal), for quick conservative tests
         before exact ones. Made on first use; `refit` drops it."""
         if getattr(self, "_leaf_spheres", None) is None:
-            a, b, c = (self.tri_vertices[self.tri_order, k] for k in range(3))
-            lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+            lo, hi = triangle_bounds(self.tri_vertices[self.tri_order])
             self._leaf_spheres = (0.5 * (lo + hi), 0.5 * np.linalg.norm(hi - lo, axis=1))
         return self._leaf_spheres
 

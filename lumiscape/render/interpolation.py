@@ -460,8 +460,8 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     its surface on each side along an axis it lies between, or lies past the last one: values
     are never carried toward such a border from one side. Which pixels between are computed
     follows from the G-buffer alone, so they are computed in the coarse image's first call. The
-    counts are the coarse image's
-    (edge cells, contact points, each phase's points) plus ``sky_points_between_lattice``.
+    counts are the coarse image's (edge cells, contact points, each phase's points) plus
+    ``sky_points_between_lattice``.
 
     What this adds to the rule's own error is the skylight's change within one lattice step:
     a pixel between lattice pixels is not judged by the rule's tolerance (that would compute

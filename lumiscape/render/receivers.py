@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lumiscape.arrays import triangle_bounds
 from lumiscape.render.interpolation import PixelGeometry
 
 #: The axis rays of the test (axis, sign).
@@ -51,7 +52,7 @@ def behind_every_axis_surface(vertices, triangles, points, max_pairs=2_000_000) 
     if len(points) == 0 or len(triangles) == 0:
         return ~inside
     corners = np.asarray(vertices, float)[np.asarray(triangles)]
-    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    lo, hi = triangle_bounds(corners)
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     for axis in (0, 1, 2):
         todo = np.nonzero(inside)[0]

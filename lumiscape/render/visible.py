@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lumiscape.arrays import triangle_bounds
 from lumiscape.errors import InputError, notice
 from lumiscape.gpu.constants import NO_TEXTURE, VISIBLE_BINDINGS
 from lumiscape.gpu.shaders import program
@@ -86,8 +87,7 @@ def nearest_triangle_distance(vertices_rel, triangles) -> float:
     and the nearest vertex bounds the minimum from above, so only the triangles whose box is
     nearer than that vertex need their plane."""
     corners = vertices_rel[triangles]                               # (n, 3, 3)
-    p0, p1, p2 = corners[:, 0], corners[:, 1], corners[:, 2]  # (numpy reduces a short middle axis slowly)
-    lo, hi = np.minimum(np.minimum(p0, p1), p2), np.maximum(np.maximum(p0, p1), p2)
+    lo, hi = triangle_bounds(corners)
     box_distance = np.linalg.norm(np.maximum(np.maximum(lo, -hi), 0.0), axis=1)
     bound = float(np.sqrt((vertices_rel[np.unique(triangles)] ** 2).sum(axis=1).min()))
     near = np.nonzero(box_distance <= bound)[0]
