@@ -1,20 +1,34 @@
 """The sky's remaining bias (issue: cost that follows detail, item 4): eq. 1 with each coverage
 sample counted equally against each sample weighted by its own share of the element's light
-(`render.sample_weights`), both against an independent ray-cast reference.
+(`render.sample_weights`), both against an independent ray-cast reference, over several
+moments of the scene's day.
 
 Receivers on the default scene, placed by geometry alone: a grid over the ground and roofs
-(`studies.maps.surfaces_from_above`), and points 0.3 m in front of every wall of the
-buildings' footprints at their foot. Each receiver's reference is `lumiscape.reference.sky_reference`
-(Embree ray casting, stratified cosine-weighted samples to 0.1% standard error) over the same
-corrected sky radiance, at the same lifted point. Receivers are grouped by how open they are
-(the reference's E_sky over the open-sky value of their normal): open (at least 99%), partly
-open (85-99%), and walls' feet and canyons (under 85%). Printed per group and setting: the mean
-relative error (the bias), its standard error, RMS and the skylight passes' time (both settings
-run side by side, three times, the fastest kept; a third setting with eq. 2's small-node boxes
-off tells how much of what is left is theirs). Targets: |bias| at most 0.1% on open ground and 0.3%
-at the foot of walls at the default grid.
+(`studies.maps.surfaces_from_above`), and points before the walls of the buildings' footprints
+at their foot (`--feet` a wall, at random places along it and 0.15-2 m from it). The reference is
+`lumiscape.reference.SkyVisibility`: one Embree cast per receiver of a fixed stratified set of
+directions (`--side`^2), from which every moment's corrected sky radiance gives its E_sky at
+the same lifted point; `--check K` also compares it with the converged `sky_reference` at K
+receivers (the scene's own moment).
 
-    python benchmarks/sky_bias.py [--grid 24] [--reuse] [--gl egl]
+Why several moments: a receiver's error at the default grid is mostly where its occluders'
+edges fall among the 2 x 2 coverage samples of an element (about 5% RMS at walls' feet), a
+pattern fixed by the sun-facing box's orientation; over the day the box turns with the sun, so
+each receiver's errors at different hours are nearly independent draws of that pattern, while a
+bias of the method stays. Each receiver's error is averaged over the moments first; the
+standard error of a group's bias is that of those averages.
+
+Receivers are grouped by how open they are (the reference's E_sky over the open-sky value of
+their normal, averaged over the moments): open (at least 99%), partly open (85-99%), walls'
+feet and canyons (5-85%), and nearly closed (under 5%: slots between buildings, whose error is
+counted as a share of their open sky, since a relative error of a few W/m^2 means little). Printed per group and setting: the bias (the mean relative
+error), its standard error, the reference's own share of that error, RMS, the bias at each
+moment, and the skylight passes' time summed over the moments (settings run side by side, in
+turn). Targets: |bias| at most 0.1% on open ground and 0.3% at the foot of walls at the
+default grid.
+
+    python benchmarks/sky_bias.py [--grid 24] [--feet 3] [--hours 9,10.5,12,13.5,15]
+        [--side 256] [--check 0] [--presets default,accurate] [--settings all|weights] [--reuse] [--gl egl]
 """
 import argparse
 import time
@@ -24,18 +38,22 @@ import numpy as np
 from _common import RESULTS, ROOT, markdown, save
 
 
-def receivers(scene, grid):
+def receivers(scene, grid, feet, seed=11):
     """(points, normals, at a wall's foot (bool)) world metres: the ground/roof grid and the
-    walls' feet, each on the surface found from above."""
+    walls' feet, each on the surface found from above. `feet` points before each wall of at
+    least 2 m, at random places along it and random distances from it, 0.15-2 m (log-uniform):
+    at one fixed distance every receiver would see its wall's top at nearly the same elevation,
+    the same place among the coverage samples at one moment, and their errors would not average."""
     from lumiscape.studies.maps import building_footprints, surfaces_from_above
 
+    rng = np.random.default_rng(seed)
     lo, hi = scene.bounds
     half = 0.4 * float(min(hi[0] - lo[0], hi[1] - lo[1]))
     cx, cy = 0.5 * (lo[:2] + hi[:2])
     xs = np.linspace(cx - half, cx + half, grid)
     X, Y = np.meshgrid(xs, xs + 0.37)  # off the scene's round coordinates
     xy = [np.column_stack([X.ravel(), Y.ravel()])]
-    feet = []
+    wall_points = []
     for outline in building_footprints(scene, (cx - half, cx + half, cy - half, cy + half)):
         ring = np.asarray(outline, float)
         centre = ring.mean(axis=0)
@@ -44,11 +62,11 @@ def receivers(scene, grid):
             if np.linalg.norm(edge) < 2.0:
                 continue
             out = np.array([edge[1], -edge[0]]) / np.linalg.norm(edge)
-            mid = 0.5 * (a + b)
-            if out @ (mid - centre) < 0:
+            if out @ (0.5 * (a + b) - centre) < 0:
                 out = -out
-            feet.append(mid + 0.3 * out)
-    xy.append(np.asarray(feet).reshape(-1, 2))
+            along, off = rng.uniform(0.05, 0.95, feet), np.exp(rng.uniform(np.log(0.15), np.log(2.0), feet))
+            wall_points.extend(a + t * edge + d * out for t, d in zip(along, off))
+    xy.append(np.asarray(wall_points).reshape(-1, 2))
     xy = np.concatenate(xy)
     z, nrm, hit = surfaces_from_above(scene.vertices, scene.triangles, xy)
     at_foot = np.r_[np.zeros(grid * grid, bool), np.ones(len(xy) - grid * grid, bool)]
@@ -56,11 +74,41 @@ def receivers(scene, grid):
     return np.column_stack([xy, z])[keep], nrm[keep], at_foot[keep]
 
 
+def moments(scene, hours):
+    """The scene's day at local clock `hours` (its own time first when it is among them)."""
+    base = scene.time
+    out = [base.replace(hour=int(h), minute=int(round(60 * (h % 1))), second=0, microsecond=0) for h in hours]
+    return sorted(out, key=lambda m: m != base)
+
+
+def sky_visibility(caster, origins, normals, side, reuse):
+    """The reference's one cast (cached under benchmarks/results with --reuse)."""
+    from lumiscape.reference import SkyVisibility
+
+    cached = RESULTS / "sky_bias_visibility.npz"
+    if reuse and cached.exists():
+        data = np.load(cached)
+        if int(data["side"]) == side and np.array_equal(data["points"], origins) and np.array_equal(data["normals"], normals):
+            return SkyVisibility(caster, origins, normals, side=side, visible=data["visible"]), 0.0
+    t0 = time.perf_counter()
+    vis = SkyVisibility(caster, origins, normals, side=side)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    np.savez(cached, side=side, points=origins, normals=normals, visible=vis.visible)
+    return vis, time.perf_counter() - t0
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--grid", type=int, default=24, help="grid points per side over the ground (default 24)")
+    ap.add_argument("--feet", type=int, default=3, help="receivers along each wall's foot (default 3)")
+    ap.add_argument("--hours", default="9,10.5,12,13.5,15", help="local clock hours of the scene's day")
+    ap.add_argument("--side", type=int, default=256, help="the reference's directions: side^2 (default 256)")
+    ap.add_argument("--check", type=int, default=0, help="compare the reference with sky_reference at this many receivers")
+    ap.add_argument("--presets", default="default,accurate")
+    ap.add_argument("--settings", choices=("all", "weights"), default="all",
+                    help="all: equal samples, per-sample weights, and small nodes drawn as they are; weights: the default alone")
     ap.add_argument("--gl", default=None)
-    ap.add_argument("--reuse", action="store_true", help="reuse the references of an earlier run at the same receivers")
+    ap.add_argument("--reuse", action="store_true", help="reuse the reference's cast of an earlier run at the same receivers")
     args = ap.parse_args()
 
     from dataclasses import replace
@@ -77,61 +125,88 @@ def main():
     from lumiscape.scene.loader import load_scene
 
     scene = load_scene(ROOT / "scenes" / "default.toml")
-    pts, nrm, at_foot = receivers(scene, args.grid)
+    pts, nrm, at_foot = receivers(scene, args.grid, args.feet)
     caster = RayCaster(scene.vertices[scene.triangles])
-    lift = lift_offset(scene.radius)
+    origins = pts + lift_offset(scene.radius) * nrm
+    when = moments(scene, [float(h) for h in args.hours.split(",")])
+    vis, t_ref = sky_visibility(caster, origins, nrm, args.side, args.reuse)
+    print(f"reference: {len(pts)} receivers ({int(at_foot.sum())} at walls' feet) x {args.side ** 2} directions "
+          f"cast in {t_ref:.1f} s ({caster.backend}); moments {', '.join(m.strftime('%H:%M') for m in when)}", flush=True)
+    data = {"receivers": int(len(pts)), "walls_feet": int(at_foot.sum()), "directions": args.side ** 2,
+            "moments": [m.isoformat() for m in when], "reference_seconds": t_ref}
+    rows = []
+
+    if args.check:
+        box, _ = options_from_config(QUALITY_PRESETS["default"])
+        illum = moment_illumination(scene, box, when[0])
+        pick = np.linspace(0, len(pts) - 1, args.check).astype(int)
+        E, err = vis.irradiance(illum.sky_radiance)
+        conv = np.array([sky_reference(caster, illum.sky_radiance, origins[k], nrm[k], rel_tol=1e-3, seed=k).value.sum()
+                         for k in pick])
+        open_sky = open_sky_irradiance(illum.box, nrm[pick]).sum(axis=1)
+        lit = conv >= 0.05 * open_sky  # (nearly closed ones: the difference as a share of the open sky)
+        diff = np.where(lit, E[pick].sum(axis=1) / conv - 1.0, (E[pick].sum(axis=1) - conv) / open_sky)
+        data["check"] = {"n": int(len(pick)), "mean": float(diff.mean()), "std_error": float(diff.std(ddof=1) / np.sqrt(len(pick))),
+                         "rms": float(np.sqrt(np.mean(diff ** 2))),
+                         "sub_grid_error_rms": float(np.sqrt(np.mean((err[pick] / np.where(lit, conv, open_sky)) ** 2)))}
+        print(f"check against sky_reference (0.1% each) at {len(pick)} receivers: mean {100 * diff.mean():+.3f}% "
+              f"({100 * data['check']['std_error']:.3f}), RMS {100 * data['check']['rms']:.3f}%; the sub-grids' error "
+              f"estimate {100 * data['check']['sub_grid_error_rms']:.3f}% RMS (relative; under 5% open, of the open sky)",
+              flush=True)
+
+    settings = {"equal samples (before)": {"sample_weights": False}, "per-sample weights": {},
+                "per-sample weights, small nodes drawn as they are": {"small_node": False}}
+    if args.settings == "weights":
+        settings = {"per-sample weights": {}}
     gl = create_context(args.gl)
-    rows, data = [], {"receivers": int(len(pts)), "walls_feet": int(at_foot.sum())}
-    reference, t_ref = None, 0.0
-    for preset in ("default", "accurate"):
-        box, options = options_from_config(QUALITY_PRESETS[preset])
-        illum = moment_illumination(scene, box)
-        if reference is None:  # once: the presets' skies differ only in their scale (`sky_scale`)
-            t0 = time.perf_counter()
-            cached = RESULTS / "sky_bias_reference.npz"
-            if args.reuse and cached.exists() and np.array_equal(np.load(cached)["points"], pts):
-                reference = (1.0, np.load(cached)["E_sky"])
-            else:
-                reference = (illum.sky_scale, np.array([
-                    sky_reference(caster, illum.sky_radiance, p + lift * n, n, rel_tol=1e-3, seed=k).value.sum()
-                    for k, (p, n) in enumerate(zip(pts, nrm))]))
-                RESULTS.mkdir(parents=True, exist_ok=True)
-                np.savez(cached, points=pts, E_sky=reference[1] / illum.sky_scale)
-                reference = (1.0, reference[1] / illum.sky_scale)
-            t_ref = time.perf_counter() - t0
-        ref = reference[1] * illum.sky_scale / reference[0]
-        openness = ref / open_sky_irradiance(illum.box, nrm).sum(axis=1)
-        groups = {"open (>= 99%)": openness >= 0.99, "partly open (85-99%)": (openness >= 0.85) & (openness < 0.99),
-                  "walls' feet and canyons (< 85%)": openness < 0.85}
-        results, seconds = {}, {}
-        settings = {"equal samples (before)": {"sample_weights": False}, "per-sample weights": {},
-                    "per-sample weights, small nodes drawn as they are": {"small_node": False}}
-        for rnd in range(3):  # side by side, three times: the fastest run of each counts
-            for label, change in (settings.items() if rnd % 2 == 0 else reversed(settings.items())):
+    for preset in args.presets.split(","):
+        box_settings, options = options_from_config(QUALITY_PRESETS[preset])
+        rel = {label: np.zeros((len(when), len(pts))) for label in settings}
+        seconds = dict.fromkeys(settings, 0.0)
+        openness, ref_rel_err = np.zeros(len(pts)), np.zeros((len(when), len(pts)))
+        for m, moment in enumerate(when):
+            illum = moment_illumination(scene, box_settings, moment)
+            E, err = vis.irradiance(illum.sky_radiance)
+            ref = E.sum(axis=1)
+            openness += ref / open_sky_irradiance(illum.box, nrm).sum(axis=1) / len(when)
+            ref_rel_err[m] = err / np.maximum(ref, 1e-300)
+            for label, change in (settings.items() if m % 2 == 0 else reversed(settings.items())):
                 opts = replace(options, **change)
                 t0 = time.perf_counter()
                 cand = CandidateSelector(scene, illum.box, opts, pts, nrm, None)
                 lit = light_points(gl, scene, illum, pts, nrm, opts, Timings(), candidates=cand, passes=("skylight",))
-                dt = time.perf_counter() - t0
-                seconds[label] = min(seconds.get(label, np.inf), dt)
-                results[label] = lit.E_sky.sum(axis=1)
+                seconds[label] += time.perf_counter() - t0
+                rel[label][m] = lit.E_sky.sum(axis=1) / ref - 1.0
+            print(f"{preset} {moment.strftime('%H:%M')}: sun at {illum.sun.altitude_deg:.1f} deg altitude, "
+                  f"{illum.sun.azimuth_deg:.1f} deg azimuth", flush=True)
+        np.savez(RESULTS / f"sky_bias_{preset}.npz", points=pts, normals=nrm, at_foot=at_foot, openness=openness,
+                 reference_rel_error=ref_rel_err, **{label: rel[label] for label in settings})
+        groups = {"open (>= 99%)": openness >= 0.99, "partly open (85-99%)": (openness >= 0.85) & (openness < 0.99),
+                  "walls' feet and canyons (5-85%)": (openness >= 0.05) & (openness < 0.85),
+                  "nearly closed (< 5%), error in % of the open sky": openness < 0.05}
         for label in settings:
-            rel = results[label] / ref - 1.0
             for name, sel in groups.items():
-                if not sel.any():
+                n = int(sel.sum())
+                if n < 2:
                     continue
-                r = rel[sel]
-                rows.append([preset, label, name, int(sel.sum()), f"{100 * r.mean():+.3f}%",
-                             f"{100 * r.std(ddof=1) / np.sqrt(max(len(r), 2)):.3f}%" if len(r) > 1 else "-",
-                             f"{100 * np.sqrt(np.mean(r ** 2)):.3f}%", f"{seconds[label]:.2f}"])
+                # nearly closed receivers: a relative error of a few W/m^2 means little; their
+                # error is counted as a share of their open sky instead
+                scale = openness[sel] if name.startswith("nearly") else 1.0
+                errors = rel[label][:, sel] * scale
+                r = errors.mean(axis=0)  # each receiver's error over the moments first
+                se = r.std(ddof=1) / np.sqrt(n)
+                se_ref = np.sqrt(np.sum((np.mean(ref_rel_err[:, sel], axis=0) * scale) ** 2)) / n  # (an upper bound)
+                each = errors.mean(axis=1)
+                rows.append([preset, label, name, n, f"{100 * r.mean():+.3f}%", f"{100 * se:.3f}%", f"{100 * se_ref:.3f}%",
+                             f"{100 * np.sqrt(np.mean(errors ** 2)):.2f}%",
+                             " ".join(f"{100 * b:+.2f}" for b in each), f"{seconds[label]:.1f}"])
                 data[f"{preset}/{label}/{name}"] = {
-                    "n": int(sel.sum()), "bias": float(r.mean()), "rms": float(np.sqrt(np.mean(r ** 2))),
+                    "n": n, "bias": float(r.mean()), "std_error": float(se), "reference_std_error": float(se_ref),
+                    "rms": float(np.sqrt(np.mean(errors ** 2))), "bias_by_moment": each.tolist(),
                     "seconds": seconds[label]}
-        print(f"{preset}: references for {len(pts)} receivers in {t_ref:.1f} s ({caster.backend}); "
-              f"{int(at_foot.sum())} at walls' feet", flush=True)
     gl.release()
-    md = markdown(["preset", "eq. 1 samples", "receivers", "n", "bias (mean rel. error)", "its std. error", "RMS",
-                   "skylight passes (s)"], rows)
+    md = markdown(["preset", "eq. 1 samples", "receivers", "n", "bias (mean rel. error)", "its std. error",
+                   "reference's share", "RMS", "bias at each moment (%)", "skylight passes (s)"], rows)
     print(md)
     save("sky_bias", md, data)
 

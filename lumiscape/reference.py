@@ -244,3 +244,73 @@ def edge_distance_px(rays, tri, vertices, triangles, position, fov_deg, height):
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
         out = np.minimum(out, np.abs(np.einsum("ij,ij->i", rays, n)))
     return out / (2 * np.tan(np.radians(fov_deg) / 2) / height)
+
+
+class SkyVisibility:
+    """What each receiver sees of one fixed, stratified set of directions above the horizon,
+    cast once: the skylight of any sky at the same receivers follows without casting again (a
+    sky changes the radiance, not what is hidden). For references over many moments.
+
+    Directions are uniform in solid angle over the upper hemisphere: cos(zenith) and azimuth
+    stratified on a side x side grid, jittered. There are `sets` independent jitters, and
+    receiver r takes set r % sets, so that the quadrature's own error is not one error common
+    to all receivers. With L(d) the radiance (W m^-2 sr^-1) and V_r(d) the visibility,
+
+        E_r = 2 pi / N  sum_k  L(d_k) V_r(d_k) max(0, n_r . d_k)        (W/m^2 per channel)
+
+    The error estimate of each E_r is the spread of the four interleaved sub-grids (cells with
+    even and odd row and column) over 2: each is itself a stratified estimate on a coarser
+    grid, so this overstates the full grid's error.
+
+    points (n, 3) world metres, the rays' origins (already lifted off their surfaces); normals
+    (n, 3) unit. visible: the packed bits of an earlier cast of the same points, normals, side,
+    sets and seed (`visible`), to skip the cast.
+    """
+
+    def __init__(self, caster, points, normals, side=256, sets=4, seed=0, visible=None):
+        self.points = np.asarray(points, float)
+        self.normals = np.asarray(normals, float)
+        self.side, self.sets = int(side), int(sets)
+        rng = np.random.default_rng(seed)
+        i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
+        i, j = i.ravel(), j.ravel()
+        self.parity = (i % 2) * 2 + j % 2  # the four interleaved sub-grids
+        self.directions = np.empty((self.sets, side * side, 3))
+        for s in range(self.sets):
+            z = (i + rng.random(len(i))) / side
+            phi = 2 * np.pi * (j + rng.random(len(j))) / side
+            r = np.sqrt(np.maximum(0.0, 1 - z * z))
+            self.directions[s] = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+        self.which = np.arange(len(self.points)) % self.sets
+        if visible is not None:
+            self.visible = np.asarray(visible, np.uint8).reshape(len(self.points), (side * side + 7) // 8)
+            return
+        self.visible = np.zeros((len(self.points), (side * side + 7) // 8), np.uint8)  # bits
+        for r, (p, n) in enumerate(zip(self.points, self.normals)):
+            d = self.directions[self.which[r]]
+            front = d @ n > 0.0  # (directions behind the receiver's plane give nothing)
+            vis = np.zeros(len(d), bool)
+            vis[front] = ~caster.occluded(p, d[front])
+            self.visible[r] = np.packbits(vis)
+
+    def irradiance(self, radiance):
+        """(E (n, 3) W/m^2, standard error (n,) W/m^2 broadband) under `radiance`, a function
+        of world unit directions (m, 3) giving (m, 3) W m^-2 sr^-1."""
+        n_dir = self.side * self.side
+        E = np.zeros((len(self.points), 3))
+        err = np.zeros(len(self.points))
+        for s in range(self.sets):
+            rows = np.nonzero(self.which == s)[0]
+            if not len(rows):
+                continue
+            d = self.directions[s]
+            L = np.asarray(radiance(d), float)
+            for start in range(0, len(rows), 256):
+                sel = rows[start:start + 256]
+                vis = np.unpackbits(self.visible[sel], axis=1, count=n_dir).astype(float)
+                w = vis * np.maximum(0.0, self.normals[sel] @ d.T)  # (m, N)
+                E[sel] = 2 * np.pi / n_dir * (w @ L)
+                quarter = np.stack([(w[:, self.parity == q] @ L[self.parity == q]).sum(axis=1)
+                                    for q in range(4)], axis=1) * (2 * np.pi / (n_dir / 4))
+                err[sel] = quarter.std(axis=1, ddof=1) / 2
+        return E, err
