@@ -124,6 +124,43 @@ def test_object_edges_split_cells_and_a_touching_edge_is_computed():
     assert counts["contact_points"] == 2 * rows
 
 
+def test_a_uniform_cell_is_interpolated_from_its_own_corners_up_to_its_sides():
+    """A small object next to a coarse uniform cell's side: the edge cells around it interpolate
+    that side's pixels too, between their own (nearer) corners, but the uniform cell's
+    interpolation wins there, so that its values run on, without a seam, from its inside to its
+    sides. A gentle curved field (within the strict rule's tolerance: every uniform cell is
+    filled at once) makes the two interpolations differ."""
+    rows, cols = 40, 40
+    objects = np.zeros((rows, cols), int)
+    objects[17:19, 19:21] = 1  # below the side on row 16 of the uniform cell rows 8-16, cols 16-24
+    g = _plane_image(rows, cols, objects)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    field = 50.0 + 0.3 * np.cos(2 * np.pi * c / 16) + 0.3 * np.cos(2 * np.pi * r / 16)
+    values, done, _ = _run(g, rows, field)
+    computed = np.zeros(rows * cols, bool)
+    computed[done] = True
+    uniform, edges = geometric_leaves(g, initial_cells(rows, cols, 8), RULES["strict"][0])
+
+    def cover(cells):  # (cells, pixels) bool: the pixels of each cell, sides included
+        return ((r[None] >= cells.r0[:, None]) & (r[None] <= cells.r1[:, None])
+                & (c[None] >= cells.c0[:, None]) & (c[None] <= cells.c1[:, None]))
+
+    in_uniform, in_edge = cover(uniform), cover(edges).any(axis=0)
+    # pixels of one uniform cell that only edge cells share (two uniform cells of different
+    # sizes may meet on a side too; then the later one's interpolation stands)
+    side = in_edge & (in_uniform.sum(axis=0) == 1) & ~computed
+    shared = 0
+    for k in np.nonzero(in_uniform[:, side].any(axis=1))[0]:
+        pix = np.nonzero(in_uniform[k] & side)[0]
+        r0, c0, r1, c1 = uniform.r0[k], uniform.c0[k], uniform.r1[k], uniform.c1[k]
+        ty, tx = (r[pix] - r0) / (r1 - r0), (c[pix] - c0) / (c1 - c0)
+        f = field[[r0 * cols + c0, r0 * cols + c1, r1 * cols + c0, r1 * cols + c1]]
+        bilinear = (1 - ty) * (1 - tx) * f[0] + (1 - ty) * tx * f[1] + ty * (1 - tx) * f[2] + ty * tx * f[3]
+        assert np.allclose(values[pix], bilinear, rtol=0, atol=1e-9)
+        shared += len(pix)
+    assert shared >= 2  # (the case is there: side pixels that both kinds of cell interpolate)
+
+
 @pytest.mark.parametrize("lattice", [2, 3])
 def test_a_lattice_computes_only_its_own_pixels_where_the_field_is_smooth(lattice):
     """point_lattice: on a plane with a linear field (rows and columns not multiples of the
