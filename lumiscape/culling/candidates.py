@@ -447,8 +447,11 @@ class CandidateSelector:
                     gap = np.maximum(g_lo[d][g] - c, 0.0) + np.maximum(c - g_hi[d][g], 0.0)
                     l_or += gap * gap
                 np.sqrt(l_or, out=l_or)
-            band = (np.zeros(len(nodes), np.int8) if band_edges is None else
-                   np.searchsorted(band_edges, l_or - 0.5 * self.diagonal[nodes], side="right").astype(np.int8))
+            band = np.zeros(len(nodes), np.int8)
+            if band_edges is not None:  # (the edges that the node's nearest reach passes; few)
+                reach = l_or - 0.5 * self.diagonal[nodes]
+                for edge in band_edges:
+                    band += reach >= edge
             if small_node:
                 threshold = self.options.small_node_factor * self.corner_element_solid_angle[g_vol[g]]
                 replace = ((threshold > small_node_bound(self.diagonal[nodes], l_or))
@@ -465,8 +468,9 @@ class CandidateSelector:
             ig, inodes = g[~leaf], nodes[~leaf]
             cnt = tree.child_count[inodes]
             g = np.repeat(ig, cnt)
-            offs = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-            nodes = tree.child_ids[np.repeat(tree.child_start[inodes], cnt) + offs]
+            # each node's children: child_ids[child_start + 0 .. count - 1], in one repeat
+            base = tree.child_start[inodes] - (np.cumsum(cnt) - cnt)
+            nodes = tree.child_ids[np.repeat(base, cnt) + np.arange(len(g))]
         return tuple(np.concatenate(parts) if parts else np.zeros(0, np.int8 if k in (2, 5) else np.int64)
                      for k, parts in enumerate(out))
 
