@@ -21,10 +21,12 @@ standard error of a group's bias is that of those averages.
 Receivers are grouped by how open they are (the reference's E_sky over the open-sky value of
 their normal, averaged over the moments): open (at least 99%), partly open (85-99%), walls'
 feet and canyons (5-85%), and nearly closed (under 5%: slots between buildings, whose error is
-counted as a share of their open sky, since a relative error of a few W/m^2 means little). Printed per group and setting: the bias (the mean relative
-error), its standard error, the reference's own share of that error, RMS, the bias at each
-moment, and the skylight passes' time summed over the moments (settings run side by side, in
-turn). Targets: |bias| at most 0.1% on open ground and 0.3% at the foot of walls at the
+counted as a share of their open sky at each moment, since a relative error of a few W/m^2
+means little). Printed per group and setting: the bias (the mean relative error), its standard
+error, the reference's share of that error (from the cast's own error estimate, conservative
+on average), RMS, the bias at each moment in order and the largest of their standard errors,
+and the skylight passes' time summed over the moments (after an untimed warm-up; settings run
+side by side, in turn). Targets: |bias| at most 0.1% on open ground and 0.3% at the foot of walls at the
 default grid.
 
     python benchmarks/sky_bias.py [--grid 24] [--feet 3] [--hours 9,10.5,12,13.5,15]
@@ -75,25 +77,31 @@ def receivers(scene, grid, feet, seed=11):
 
 
 def moments(scene, hours):
-    """The scene's day at local clock `hours` (its own time first when it is among them)."""
-    base = scene.time
-    out = [base.replace(hour=int(h), minute=int(round(60 * (h % 1))), second=0, microsecond=0) for h in hours]
-    return sorted(out, key=lambda m: m != base)
+    """The scene's day at local clock `hours`, in order."""
+    import datetime as dt
+
+    midnight = scene.time.replace(hour=0, minute=0, second=0, microsecond=0)
+    return sorted(midnight + dt.timedelta(minutes=round(60 * float(h))) for h in hours)
 
 
 def sky_visibility(caster, origins, normals, side, reuse):
-    """The reference's one cast (cached under benchmarks/results with --reuse)."""
+    """The reference's one cast (cached under benchmarks/results; with --reuse, taken from
+    there when the geometry, receivers and directions are the same)."""
+    import hashlib
+
     from lumiscape.reference import SkyVisibility
 
+    key = hashlib.sha256(np.ascontiguousarray(caster.triangles).tobytes()).hexdigest()
+    key += f"/side {side}, sets 4, seed 0"  # (SkyVisibility's defaults, which make the directions)
     cached = RESULTS / "sky_bias_visibility.npz"
     if reuse and cached.exists():
         data = np.load(cached)
-        if int(data["side"]) == side and np.array_equal(data["points"], origins) and np.array_equal(data["normals"], normals):
+        if str(data["key"]) == key and np.array_equal(data["points"], origins) and np.array_equal(data["normals"], normals):
             return SkyVisibility(caster, origins, normals, side=side, visible=data["visible"]), 0.0
     t0 = time.perf_counter()
     vis = SkyVisibility(caster, origins, normals, side=side)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    np.savez(cached, side=side, points=origins, normals=normals, visible=vis.visible)
+    np.savez(cached, key=key, points=origins, normals=normals, visible=vis.visible)
     return vis, time.perf_counter() - t0
 
 
@@ -138,7 +146,7 @@ def main():
 
     if args.check:
         box, _ = options_from_config(QUALITY_PRESETS["default"])
-        illum = moment_illumination(scene, box, when[0])
+        illum = moment_illumination(scene, box)  # the scene's own moment
         pick = np.linspace(0, len(pts) - 1, args.check).astype(int)
         E, err = vis.irradiance(illum.sky_radiance)
         conv = np.array([sky_reference(caster, illum.sky_radiance, origins[k], nrm[k], rel_tol=1e-3, seed=k).value.sum()
@@ -163,12 +171,16 @@ def main():
         box_settings, options = options_from_config(QUALITY_PRESETS[preset])
         rel = {label: np.zeros((len(when), len(pts))) for label in settings}
         seconds = dict.fromkeys(settings, 0.0)
-        openness, ref_rel_err = np.zeros(len(pts)), np.zeros((len(when), len(pts)))
+        open_share, ref_rel_err = np.zeros((len(when), len(pts))), np.zeros((len(when), len(pts)))
+        warm = slice(0, 64)  # an untimed pass first: the first timed setting must not pay GL's start-up
+        illum = moment_illumination(scene, box_settings, when[0])
+        light_points(gl, scene, illum, pts[warm], nrm[warm], options, Timings(),
+                     candidates=CandidateSelector(scene, illum.box, options, pts[warm], nrm[warm], None), passes=("skylight",))
         for m, moment in enumerate(when):
             illum = moment_illumination(scene, box_settings, moment)
             E, err = vis.irradiance(illum.sky_radiance)
             ref = E.sum(axis=1)
-            openness += ref / open_sky_irradiance(illum.box, nrm).sum(axis=1) / len(when)
+            open_share[m] = ref / open_sky_irradiance(illum.box, nrm).sum(axis=1)
             ref_rel_err[m] = err / np.maximum(ref, 1e-300)
             for label, change in (settings.items() if m % 2 == 0 else reversed(settings.items())):
                 opts = replace(options, **change)
@@ -179,6 +191,7 @@ def main():
                 rel[label][m] = lit.E_sky.sum(axis=1) / ref - 1.0
             print(f"{preset} {moment.strftime('%H:%M')}: sun at {illum.sun.altitude_deg:.1f} deg altitude, "
                   f"{illum.sun.azimuth_deg:.1f} deg azimuth", flush=True)
+        openness = open_share.mean(axis=0)
         np.savez(RESULTS / f"sky_bias_{preset}.npz", points=pts, normals=nrm, at_foot=at_foot, openness=openness,
                  reference_rel_error=ref_rel_err, **{label: rel[label] for label in settings})
         groups = {"open (>= 99%)": openness >= 0.99, "partly open (85-99%)": (openness >= 0.85) & (openness < 0.99),
@@ -191,22 +204,26 @@ def main():
                     continue
                 # nearly closed receivers: a relative error of a few W/m^2 means little; their
                 # error is counted as a share of their open sky instead
-                scale = openness[sel] if name.startswith("nearly") else 1.0
+                scale = open_share[:, sel] if name.startswith("nearly") else 1.0  # (per moment)
                 errors = rel[label][:, sel] * scale
                 r = errors.mean(axis=0)  # each receiver's error over the moments first
                 se = r.std(ddof=1) / np.sqrt(n)
-                se_ref = np.sqrt(np.sum((np.mean(ref_rel_err[:, sel], axis=0) * scale) ** 2)) / n  # (an upper bound)
+                # (the sub-grids' error: conservative on average, see SkyVisibility)
+                se_ref = np.sqrt(np.sum(np.mean(ref_rel_err[:, sel] * scale, axis=0) ** 2)) / n
                 each = errors.mean(axis=1)
+                each_se = errors.std(axis=1, ddof=1) / np.sqrt(n)
                 rows.append([preset, label, name, n, f"{100 * r.mean():+.3f}%", f"{100 * se:.3f}%", f"{100 * se_ref:.3f}%",
                              f"{100 * np.sqrt(np.mean(errors ** 2)):.2f}%",
-                             " ".join(f"{100 * b:+.2f}" for b in each), f"{seconds[label]:.1f}"])
+                             " ".join(f"{100 * b:+.2f}" for b in each), f"{100 * each_se.max():.3f}%",
+                             f"{seconds[label]:.1f}"])
                 data[f"{preset}/{label}/{name}"] = {
                     "n": n, "bias": float(r.mean()), "std_error": float(se), "reference_std_error": float(se_ref),
-                    "rms": float(np.sqrt(np.mean(errors ** 2))), "bias_by_moment": each.tolist(),
+                    "rms": float(np.sqrt(np.mean(errors ** 2))), "bias_by_moment": each.tolist(), "std_error_by_moment": each_se.tolist(),
                     "seconds": seconds[label]}
     gl.release()
     md = markdown(["preset", "eq. 1 samples", "receivers", "n", "bias (mean rel. error)", "its std. error",
-                   "reference's share", "RMS", "bias at each moment (%)", "skylight passes (s)"], rows)
+                   "reference's share (conservative)", "RMS", "bias at each moment, in order (%)",
+                   "its std. error (largest)", "skylight passes (s)"], rows)
     print(md)
     save("sky_bias", md, data)
 

@@ -259,8 +259,11 @@ class SkyVisibility:
         E_r = 2 pi / N  sum_k  L(d_k) V_r(d_k) max(0, n_r . d_k)        (W/m^2 per channel)
 
     The error estimate of each E_r is the spread of the four interleaved sub-grids (cells with
-    even and odd row and column) over 2: each is itself a stratified estimate on a coarser
-    grid, so this overstates the full grid's error.
+    even and odd row and column) over 2. Each sub-grid always takes the same corner of every
+    2 x 2 block of cells, so besides the full grid's own error their spread holds the offsets
+    between those corners: the estimate is conservative on average (against the converged
+    `sky_reference` on the default scene, 0.75% RMS estimated for 0.17% found), but with three
+    degrees of freedom it is no bound for any one receiver.
 
     points (n, 3) world metres, the rays' origins (already lifted off their surfaces); normals
     (n, 3) unit. visible: the packed bits of an earlier cast of the same points, normals, side,

@@ -86,7 +86,7 @@ def test_one_cast_of_sky_visibility_gives_every_sky_its_analytic_value():
     E, err = vis.irradiance(uniform.radiance)
     exact = np.r_[np.pi * w / np.sqrt(w * w + 4 * h * h), np.pi * (1 + np.cos(beta)) / 2]
     assert E.sum(axis=1) == pytest.approx(exact, rel=2e-3)
-    assert np.all(np.abs(E.sum(axis=1) - exact) <= 4 * err + 1e-12)
+    assert np.all(err > 0) and np.all(np.abs(E.sum(axis=1) - exact) <= 4 * err)  # (a loose estimate: see SkyVisibility)
     E_over, _ = vis.irradiance(overcast.radiance)
     assert E_over[1].sum() == pytest.approx(7 * np.pi / 9, rel=2e-3)
     # the cast's bits, kept, give the same values without casting again
