@@ -91,15 +91,16 @@ def sky_visibility(caster, origins, normals, side, reuse):
 
     from lumiscape.reference import SkyVisibility
 
+    sets, seed = 4, 0  # (with side, what makes the directions)
     key = hashlib.sha256(np.ascontiguousarray(caster.triangles).tobytes()).hexdigest()
-    key += f"/side {side}, sets 4, seed 0"  # (SkyVisibility's defaults, which make the directions)
+    key += f"/side {side}, sets {sets}, seed {seed}, directions by reference._stratified"
     cached = RESULTS / "sky_bias_visibility.npz"
     if reuse and cached.exists():
         data = np.load(cached)
         if str(data["key"]) == key and np.array_equal(data["points"], origins) and np.array_equal(data["normals"], normals):
-            return SkyVisibility(caster, origins, normals, side=side, visible=data["visible"]), 0.0
+            return SkyVisibility(caster, origins, normals, side=side, sets=sets, seed=seed, visible=data["visible"]), 0.0
     t0 = time.perf_counter()
-    vis = SkyVisibility(caster, origins, normals, side=side)
+    vis = SkyVisibility(caster, origins, normals, side=side, sets=sets, seed=seed)
     RESULTS.mkdir(parents=True, exist_ok=True)
     np.savez(cached, key=key, points=origins, normals=normals, visible=vis.visible)
     return vis, time.perf_counter() - t0

@@ -275,13 +275,13 @@ class SkyVisibility:
         self.normals = np.asarray(normals, float)
         self.side, self.sets = int(side), int(sets)
         rng = np.random.default_rng(seed)
-        i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
-        i, j = i.ravel(), j.ravel()
-        self.parity = (i % 2) * 2 + j % 2  # the four interleaved sub-grids
+        i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")  # (`_stratified`'s cells)
+        parity = (i.ravel() % 2) * 2 + j.ravel() % 2
+        self.quarters = [np.nonzero(parity == q)[0] for q in range(4)]  # the four interleaved sub-grids
         self.directions = np.empty((self.sets, side * side, 3))
         for s in range(self.sets):
-            z = (i + rng.random(len(i))) / side
-            phi = 2 * np.pi * (j + rng.random(len(j))) / side
+            z, u = _stratified(side, rng)
+            phi = 2 * np.pi * u
             r = np.sqrt(np.maximum(0.0, 1 - z * z))
             self.directions[s] = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
         self.which = np.arange(len(self.points)) % self.sets
@@ -313,7 +313,6 @@ class SkyVisibility:
                 vis = np.unpackbits(self.visible[sel], axis=1, count=n_dir).astype(float)
                 w = vis * np.maximum(0.0, self.normals[sel] @ d.T)  # (m, N)
                 E[sel] = 2 * np.pi / n_dir * (w @ L)
-                quarter = np.stack([(w[:, self.parity == q] @ L[self.parity == q]).sum(axis=1)
-                                    for q in range(4)], axis=1) * (2 * np.pi / (n_dir / 4))
+                quarter = np.stack([(w[:, q] @ L[q]).sum(axis=1) for q in self.quarters], axis=1) * (2 * np.pi / (n_dir / 4))
                 err[sel] = quarter.std(axis=1, ddof=1) / 2
         return E, err
