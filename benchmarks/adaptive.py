@@ -167,10 +167,9 @@ def main():
     print(table)
     suffix = "".join(f"_{k}{v}" for k, v in sorted(overrides.items()))
     save(f"adaptive_{args.quality}{suffix}", table, {"quality": args.quality, "sizes": data, "time_exponent": exponent,
-                                              "sky_point_exponent": point_exponent,
-                                              "point_stride": adaptive_options.point_stride,
-                                              "rule": adaptive_options.interpolation,
-                                                                  "overrides": overrides})
+                                                     "sky_point_exponent": point_exponent,
+                                                     "point_stride": adaptive_options.point_stride,
+                                                     "rule": adaptive_options.interpolation, "overrides": overrides})
 
 
 if __name__ == "__main__":
