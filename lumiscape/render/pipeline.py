@@ -21,6 +21,7 @@ from lumiscape.render.timings import TIMING_ROWS, Timings
 from lumiscape.render.visible import extract_visible_surfaces
 from lumiscape.scene.camera import Camera
 from lumiscape.sky.sun import solar_position
+from lumiscape.threads import single_blas_thread
 
 
 
@@ -111,6 +112,7 @@ def provenance(scene, illum: Illumination, camera: Camera, options) -> dict:
     }
 
 
+@single_blas_thread
 def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: RenderOptions, quiet=True,
            illumination=None, timings=None, culling_index=None) -> RenderResult:
     """Render one image of `scene` from `camera` (paper §3, §6). culling_index: a shared

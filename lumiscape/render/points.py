@@ -20,6 +20,7 @@ from lumiscape.gpu.occlusion.stats import PassStats
 from lumiscape.render.effects import plan_effects
 from lumiscape.render.shading import sky_specular
 from lumiscape.render.timings import Progress, Timings
+from lumiscape.threads import single_blas_thread
 
 #: Points per batch with candidate lists: bounds the per-batch index buffer (a few 100 MB at most).
 PROPOSED_BATCH_POINTS = 4096
@@ -50,6 +51,7 @@ class PointLighting:
         return illuminance_lux(self.E_sky.sum(1), self.E_sun.sum(1))
 
 
+@single_blas_thread
 def light_points(gl, scene, illum: Illumination, points, normals, options, timings: Timings,
                  mirror=None, shininess=None, quiet=True, candidates=None, plan=None, progress=None,
                  passes=("skylight", "direct_light")) -> PointLighting:
@@ -343,6 +345,7 @@ def two_contexts(renderer, make_renderer, second, eyes, normals, mask, draw, sta
                 pass
 
 
+@single_blas_thread
 def sky_element_visibility(gl, scene, illum: Illumination, points, normals, options, timings: Timings,
                            candidates=None, progress=None, quiet=True) -> np.ndarray:
     """(p, n) float32 H_i of eq. 1 (paper §2.1): the unoccluded share of each of the box's sky
@@ -361,6 +364,7 @@ def sky_element_visibility(gl, scene, illum: Illumination, points, normals, opti
     return H
 
 
+@single_blas_thread
 def sun_visible_fractions(gl, scene, illum: Illumination, points, normals, options, timings: Timings,
                           candidates=None) -> np.ndarray:
     """(p,) the sun disc's visible share at world points with unit normals (layer-3 passes of
