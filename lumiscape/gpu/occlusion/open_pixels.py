@@ -46,7 +46,8 @@ def ranges_meet_open_pixels(elements, near, image, ranges, sel, pi, slot, eyes, 
         h, w = dirs.shape[:2]
         # drawable: the shader can write there (margins: doubtful pixels count as drawable)
         nrm = normals[pi[t]]
-        open_ = np.einsum("tk,hwk->thw", nrm, dirs) > -1e-4
+        # (a matrix product: einsum's own loop took 15 times as long here)
+        open_ = (nrm @ dirs.reshape(-1, 3).T).reshape(len(t), h, w) > -1e-4
         open_ |= ~nrm.any(axis=1)[:, None, None]
         if elements.horizon:
             open_ &= (dirs[..., 2] > -1e-4)[None]
