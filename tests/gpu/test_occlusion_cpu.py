@@ -154,3 +154,15 @@ def test_scheduler_runs_batches_in_order_with_lists_ahead(overlap):
 
     with pytest.raises(ZeroDivisionError):
         list(run_batches(3, failing, None, overlap=overlap))
+
+
+@pytest.mark.parametrize("k", [0, 1, 4, 9, 258])
+def test_coverage_sample_sums_are_exact_for_any_sample_count(k):
+    from lumiscape.gpu.occlusion.coverage import _sample_sums
+
+    rng = np.random.default_rng(k)
+    samples = rng.choice(np.array([0, 1, 128, 254, 255], np.uint8), size=(7, 5, k))
+    samples[0] = 255  # every sample covered: the largest sum (past uint16 at k = 258)
+    sums = _sample_sums(samples)
+    assert sums.dtype == np.float32 and sums.shape == (7, 5)
+    assert np.array_equal(sums, samples.astype(np.int64).sum(axis=2).astype(np.float32))

@@ -153,7 +153,7 @@ class ElementMap:
     def sky_coverage(self, image, n, normals, tile_mask):
         """H (n, n_sky) of the n points of one batch from its coverage image (see `render_batches`)."""
         gathered = self._block_samples(image, n)  # (n, e, s) uint8
-        covered = gathered.sum(axis=2, dtype=np.float32) / 255.0
+        covered = _sample_sums(gathered) / np.float32(255.0)
         planes = bool(np.any(normals))
         if planes:
             # the samples that the shader can draw: above the horizon (in the skylight passes)
@@ -232,3 +232,17 @@ class ElementMap:
         value = H[point, np.repeat(donor, per_pair)]  # (donors are drawable: none of them changes here)
         value[np.repeat(none, per_pair)] = 0.0
         H[point, np.repeat(pair_e, per_pair)] = value
+
+
+def _sample_sums(samples) -> np.ndarray:
+    """(..., ) float32: the sums of uint8 coverage samples (..., k) over their last axis, exactly
+    (integers far below 2^24). Added slice by slice in uint16 (or int32 past 257 samples): numpy
+    reduces a short last axis slowly, a few times slower for the 4 to 9 samples of an element."""
+    k = samples.shape[-1]
+    if k == 0:
+        return np.zeros(samples.shape[:-1], np.float32)
+    total = samples[..., 0].astype(np.uint16 if 255 * k < 1 << 16 else np.int32)
+    for j in range(1, k):
+        total += samples[..., j]
+    return total.astype(np.float32)
+
