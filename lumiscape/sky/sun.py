@@ -1,7 +1,9 @@
 """Sun position and disc (paper §2.2 (c), §5; world frame, degrees).
 
 The solar position comes from NREL's Solar Position Algorithm (Reda & Andreas 2004) as
-implemented by pvlib (`pvlib.solarposition.get_solarposition`, method ``nrel_numpy``).
+implemented by pvlib: its SPA module, loaded on its own (`_spa`), called as
+`pvlib.solarposition.get_solarposition` (method ``nrel_numpy``) calls it, with the same numbers
+to the bit (tests/sky/test_sun.py).
 We use the *true* (geometric, unrefracted) elevation: the sky model is a single-scattering
 model on a spherical Earth without refraction, so the geometric direction is the consistent one.
 
@@ -11,6 +13,7 @@ from north, clockwise (east = 90 deg). `direction` is a unit vector toward the s
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,35 +77,84 @@ def direction_from_angles(altitude_deg, azimuth_deg) -> np.ndarray:
     return np.stack([np.cos(alt) * np.sin(az), np.cos(alt) * np.cos(az), np.sin(alt)], axis=-1)
 
 
+#: What pvlib.solarposition.get_solarposition (method ``nrel_numpy``) and
+#: nrel_earthsun_distance pass to SPA when given only the site's elevation: pvlib's default
+#: delta T (TT - UT) of 67 s; 12 deg C, SPA's refraction at the horizon (0.5667 deg) and the
+#: pressure of the standard atmosphere at that elevation (pvlib.atmosphere.alt2pres), which
+#: change only the refracted ("apparent") elevation, not the true one used here.
+_SPA_DELTA_T_S = 67.0
+_SPA_TEMPERATURE_C = 12.0
+_SPA_REFRACTION_DEG = 0.5667
+_SPA_THREADS = 4
+
+
+@functools.cache
+def _spa():
+    """NREL's SPA as pvlib implements it: the module ``pvlib/spa.py``, loaded by itself.
+
+    ``import pvlib`` runs all of pvlib's package, scipy.integrate and pandas among it: 2.5 s of
+    every run's start on this machine, against 1 ms for SPA's module, which needs only numpy.
+    The module is pvlib's own installed file, so the numbers are pvlib's (the tests compare
+    them with ``pvlib.solarposition.get_solarposition``). Where that file cannot be loaded on
+    its own (a pvlib that has moved or reorganised it), pvlib's package provides it."""
+    import importlib.util
+    import os
+
+    try:
+        spec = importlib.util.find_spec("pvlib")
+        path = os.path.join(list(spec.submodule_search_locations)[0], "spa.py")
+        module_spec = importlib.util.spec_from_file_location("lumiscape._pvlib_spa", path)
+        module = importlib.util.module_from_spec(module_spec)
+        module_spec.loader.exec_module(module)
+        for name in ("solar_position", "earthsun_distance"):
+            getattr(module, name)
+        return module
+    except Exception:  # (any failure: the package import below is the reference path)
+        from pvlib import spa
+
+        return spa
+
+
+def _spa_positions(latitude, longitude, times, elevation):
+    """(true elevation, azimuth, earth-sun distance): (n,) degrees, degrees, au, of aware
+    datetimes, computed as ``get_solarposition(..., method="nrel_numpy")`` and
+    ``nrel_earthsun_distance`` compute them: POSIX seconds from each time's nanoseconds
+    (pandas' resolution; datetimes hold microseconds)."""
+    spa = _spa()
+    # (a naive time is UTC, as pandas and pvlib take it)
+    utc = [t.replace(tzinfo=_dt.timezone.utc) if t.tzinfo is None else t.astimezone(_dt.timezone.utc) for t in times]
+    epoch = _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)
+    nanoseconds = np.array([(u - epoch) // _dt.timedelta(microseconds=1) * 1000 for u in utc], dtype=np.int64)
+    unixtime = nanoseconds / np.int64(1_000_000_000)
+    delta_t = _SPA_DELTA_T_S
+    pressure_pa = 100 * ((44331.514 - elevation) / 11880.516) ** (1 / 0.1902632)
+    position = spa.solar_position(unixtime, latitude, longitude, elevation, pressure_pa / 100, _SPA_TEMPERATURE_C,
+                                  delta_t, _SPA_REFRACTION_DEG, _SPA_THREADS)
+    distance = spa.earthsun_distance(unixtime, delta_t, _SPA_THREADS)
+    return np.atleast_1d(position[3]), np.atleast_1d(position[4]), np.atleast_1d(distance)
+
+
 def solar_position(latitude, longitude, time, elevation=0.0, timezone=None) -> SunPosition:
-    """Sun position by NREL SPA (pvlib) for a site and an aware local time.
+    """Sun position by NREL SPA (pvlib's) for a site and an aware local time.
 
     latitude, longitude: degrees (north, east positive); elevation: metres.
     time: ISO 8601 string with offset, or aware datetime; `timezone` names an IANA zone for
     a naive time.
     """
-    import pandas as pd
-    import pvlib
-
     lat, lon, elev = validate_site(latitude, longitude, elevation)
     moment = parse_time(time, timezone)
-    index = pd.DatetimeIndex([pd.Timestamp(moment)])
-    spa = pvlib.solarposition.get_solarposition(index, lat, lon, altitude=elev, method="nrel_numpy")
-    distance = float(pvlib.solarposition.nrel_earthsun_distance(index).iloc[0])
-    return SunPosition(float(spa["elevation"].iloc[0]), float(spa["azimuth"].iloc[0]) % 360.0, distance)
+    altitude, azimuth, distance = _spa_positions(lat, lon, [moment], elev)
+    return SunPosition(float(altitude[0]), float(azimuth[0]) % 360.0, float(distance[0]))
 
 
 def solar_positions(latitude, longitude, times, elevation=0.0):
     """Vectorised `solar_position` over a sequence of aware datetimes; returns a list."""
-    import pandas as pd
-    import pvlib
-
     lat, lon, elev = validate_site(latitude, longitude, elevation)
-    index = pd.DatetimeIndex([pd.Timestamp(t) for t in times])
-    spa = pvlib.solarposition.get_solarposition(index, lat, lon, altitude=elev, method="nrel_numpy")
-    dist = pvlib.solarposition.nrel_earthsun_distance(index).to_numpy()
-    return [SunPosition(float(e), float(a) % 360.0, float(r))
-            for e, a, r in zip(spa["elevation"].to_numpy(), spa["azimuth"].to_numpy(), dist)]
+    times = list(times)
+    if not times:
+        return []
+    altitude, azimuth, distance = _spa_positions(lat, lon, times, elev)
+    return [SunPosition(float(e), float(a) % 360.0, float(r)) for e, a, r in zip(altitude, azimuth, distance)]
 
 
 def time_of_altitude(latitude, longitude, date, altitude_deg, timezone_offset, elevation=0.0,

@@ -69,3 +69,33 @@ def test_from_direction_roundtrip():
     s = SunPosition(23.0, 250.0)
     back = SunPosition.from_direction(s.direction)
     assert back.altitude_deg == pytest.approx(23.0) and back.azimuth_deg == pytest.approx(250.0)
+
+
+def test_spa_positions_are_pvlibs_own_to_the_bit():
+    """The sun comes from pvlib's SPA module loaded alone (no pvlib package import): the same
+    numbers as pvlib's public get_solarposition (nrel_numpy) and nrel_earthsun_distance, for
+    sites north and south, a high one, zones with and without daylight saving, microseconds,
+    and several moments at once."""
+    import datetime as dt
+    import sys
+    from zoneinfo import ZoneInfo
+
+    import pandas as pd
+    import pvlib
+
+    from lumiscape.sky.sun import _spa, solar_positions
+
+    assert _spa().__name__ == "lumiscape._pvlib_spa" and "lumiscape._pvlib_spa" not in sys.modules
+    cases = [((35.68, 139.77, 40.0), [dt.datetime(2026, 1, 21, 12, tzinfo=ZoneInfo("Asia/Tokyo"))]),
+             ((-33.87, 151.21, 0.0), [dt.datetime(2026, 12, 21, 6, 30, 15, 123456, tzinfo=ZoneInfo("Australia/Sydney")),
+                                      dt.datetime(2026, 6, 21, 17, 5, tzinfo=ZoneInfo("Australia/Sydney"))]),
+             ((46.55, 7.98, 3454.0), [dt.datetime(2026, 3, 29, h, 59, 59, tzinfo=ZoneInfo("Europe/Zurich")) for h in range(0, 24, 3)]),
+             ((64.15, -21.94, 10.0), [dt.datetime(2026, 7, 1, 0, 0, tzinfo=dt.timezone(dt.timedelta(hours=-2, minutes=-30)))])]
+    for (lat, lon, elev), times in cases:
+        ours = solar_positions(lat, lon, times, elev)
+        index = pd.DatetimeIndex([pd.Timestamp(t) for t in times])
+        spa = pvlib.solarposition.get_solarposition(index, lat, lon, altitude=elev, method="nrel_numpy")
+        distance = pvlib.solarposition.nrel_earthsun_distance(index).to_numpy()
+        assert [p.altitude_deg for p in ours] == spa["elevation"].tolist()
+        assert [p.azimuth_deg for p in ours] == (spa["azimuth"] % 360.0).tolist()
+        assert [p.distance_au for p in ours] == distance.tolist()
