@@ -142,18 +142,17 @@ class DrawGeometry:
     def scratch(self, name, nbytes):
         """The context's work buffer `name` of triangle culling (its culling units, their
         survivors, the kept index list), at least `nbytes` long: one for every renderer of this
-        geometry, since a render makes a renderer per call and pass family and each used to grow
-        its own (15 allocations, 470 MB and 0.86 s of a 320 x 240 render). A renderer fills
-        and draws it within one call on the context's own thread, so the renderers never
-        overlap in it. Grown to twice its size, or a quarter more than asked, when it must grow
-        (calls vary: a 320 x 240 render asks for a larger one 11 times with a quarter more
-        alone); a renderer that finds it replaced rebuilds its vertex arrays over it."""
+        geometry, since a render makes a renderer per call and pass family, a study one per sun
+        position, and each used to grow its own (at 320 x 240, 15 allocations of 473 MB in all,
+        0.86 s; shared, 11 of 296 MB, 0.40 s). A renderer fills and draws it within one call on
+        the context's own thread, so renderers never overlap in it. It is held while the
+        context keeps the geometry (`GEOMETRIES_KEPT`), grown by a quarter more than asked when
+        it must grow; a renderer that finds it replaced rebuilds its vertex arrays over it."""
         buffer = self.scratch_buffers.get(name)
         if buffer is None or buffer.size < nbytes:
-            size = max(int(nbytes * 1.25) + 64, 2 * buffer.size if buffer is not None else 0)
             if buffer is not None:
                 buffer.release()
-            buffer = self.ctx.buffer(reserve=size)
+            buffer = self.ctx.buffer(reserve=int(nbytes * 1.25) + 64)
             self.scratch_buffers[name] = buffer
         return buffer
 
