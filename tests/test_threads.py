@@ -74,3 +74,39 @@ def test_the_render_entry_points_run_with_one_blas_thread(monkeypatch):
         assert all(n == 2 for n in _blas_threads())
     assert len(seen) == len(calls)
     assert all(n == 1 for threads in seen for n in threads)
+
+
+def test_overlapping_calls_on_two_threads_keep_one_thread_until_the_last_leaves():
+    """A enters, B enters, A leaves (B still runs: still one thread), B leaves: the old count."""
+    import threading
+
+    a_in, b_in, a_out, b_go = (threading.Event() for _ in range(4))
+    seen = {}
+
+    @single_blas_thread
+    def first():
+        a_in.set()
+        b_in.wait(10)
+
+    @single_blas_thread
+    def second():
+        b_in.set()
+        a_out.wait(10)
+        seen["after first left"] = _blas_threads()
+        b_go.wait(10)
+
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        before = _blas_threads()
+        ta = threading.Thread(target=first)
+        ta.start()
+        a_in.wait(10)
+        tb = threading.Thread(target=second)
+        tb.start()
+        ta.join(10)
+        a_out.set()
+        seen["main, inside"] = _blas_threads()
+        b_go.set()
+        tb.join(10)
+        after = _blas_threads()
+    assert all(n == 1 for n in seen["after first left"] + seen["main, inside"])
+    assert after == before

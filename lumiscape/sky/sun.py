@@ -100,38 +100,47 @@ def _spa():
     import importlib.util
     import os
 
+    numba = os.environ.get("PVLIB_USE_NUMBA")
     try:
         spec = importlib.util.find_spec("pvlib")
         path = os.path.join(list(spec.submodule_search_locations)[0], "spa.py")
         module_spec = importlib.util.spec_from_file_location("lumiscape._pvlib_spa", path)
         module = importlib.util.module_from_spec(module_spec)
+        # numpy, as method "nrel_numpy" has it (pvlib reloads its module without numba for it)
+        os.environ["PVLIB_USE_NUMBA"] = "0"
         module_spec.loader.exec_module(module)
         for name in ("solar_position", "earthsun_distance"):
             getattr(module, name)
         return module
-    except Exception:  # (any failure: the package import below is the reference path)
-        from pvlib import spa
+    except Exception:  # (any failure: pvlib's own import of its module is the reference path)
+        from pvlib.solarposition import _spa_python_import
 
-        return spa
+        return _spa_python_import("numpy")
+    finally:
+        if numba is None:
+            os.environ.pop("PVLIB_USE_NUMBA", None)
+        else:
+            os.environ["PVLIB_USE_NUMBA"] = numba
 
 
 def _spa_positions(latitude, longitude, times, elevation):
-    """(true elevation, azimuth, earth-sun distance): (n,) degrees, degrees, au, of aware
-    datetimes, computed as ``get_solarposition(..., method="nrel_numpy")`` and
-    ``nrel_earthsun_distance`` compute them: POSIX seconds from each time's nanoseconds
-    (pandas' resolution; datetimes hold microseconds)."""
+    """(true elevation, azimuth, earth-sun distance, equation of time): (n,) degrees, degrees,
+    au, minutes, of aware datetimes, computed as ``get_solarposition(..., method="nrel_numpy")``
+    and ``nrel_earthsun_distance`` compute them. POSIX seconds are a time's microseconds over
+    1e6, as pvlib computes them from pandas 3's microsecond indexes (pandas 2 held nanoseconds,
+    and its rounding moved the sun by up to 1.2e-7 deg at fractional seconds)."""
     spa = _spa()
     # (a naive time is UTC, as pandas and pvlib take it)
     utc = [t.replace(tzinfo=_dt.timezone.utc) if t.tzinfo is None else t.astimezone(_dt.timezone.utc) for t in times]
     epoch = _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)
-    nanoseconds = np.array([(u - epoch) // _dt.timedelta(microseconds=1) * 1000 for u in utc], dtype=np.int64)
-    unixtime = nanoseconds / np.int64(1_000_000_000)
+    microseconds = np.array([(u - epoch) // _dt.timedelta(microseconds=1) for u in utc], dtype=np.int64)
+    unixtime = microseconds / np.int64(1_000_000)
     delta_t = _SPA_DELTA_T_S
     pressure_pa = 100 * ((44331.514 - elevation) / 11880.516) ** (1 / 0.1902632)
     position = spa.solar_position(unixtime, latitude, longitude, elevation, pressure_pa / 100, _SPA_TEMPERATURE_C,
                                   delta_t, _SPA_REFRACTION_DEG, _SPA_THREADS)
     distance = spa.earthsun_distance(unixtime, delta_t, _SPA_THREADS)
-    return np.atleast_1d(position[3]), np.atleast_1d(position[4]), np.atleast_1d(distance)
+    return np.atleast_1d(position[3]), np.atleast_1d(position[4]), np.atleast_1d(distance), np.atleast_1d(position[5])
 
 
 def solar_position(latitude, longitude, time, elevation=0.0, timezone=None) -> SunPosition:
@@ -143,7 +152,7 @@ def solar_position(latitude, longitude, time, elevation=0.0, timezone=None) -> S
     """
     lat, lon, elev = validate_site(latitude, longitude, elevation)
     moment = parse_time(time, timezone)
-    altitude, azimuth, distance = _spa_positions(lat, lon, [moment], elev)
+    altitude, azimuth, distance, _ = _spa_positions(lat, lon, [moment], elev)
     return SunPosition(float(altitude[0]), float(azimuth[0]) % 360.0, float(distance[0]))
 
 
@@ -153,8 +162,15 @@ def solar_positions(latitude, longitude, times, elevation=0.0):
     times = list(times)
     if not times:
         return []
-    altitude, azimuth, distance = _spa_positions(lat, lon, times, elev)
+    altitude, azimuth, distance, _ = _spa_positions(lat, lon, times, elev)
     return [SunPosition(float(e), float(a) % 360.0, float(r)) for e, a, r in zip(altitude, azimuth, distance)]
+
+
+def equation_of_time_minutes(latitude, longitude, moment) -> float:
+    """Apparent minus mean solar time at the aware datetime `moment`, minutes (NREL SPA, as
+    pvlib's get_solarposition gives it)."""
+    lat, lon, _ = validate_site(latitude, longitude, 0.0)
+    return float(_spa_positions(lat, lon, [moment], 0.0)[3][0])
 
 
 def time_of_altitude(latitude, longitude, date, altitude_deg, timezone_offset, elevation=0.0,

@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from lumiscape.errors import InputError, notice
+from lumiscape.sky.sun import equation_of_time_minutes
 
 #: The sky factor's task key in results and the cache (not a time).
 SKY_FACTOR_STEP = "sky_factor"
@@ -91,16 +92,6 @@ def parse_clock(text, name) -> float:
     if not (0 <= m < 60 and 0 <= s < 60 and 0.0 <= hours <= 24.0):
         raise InputError(f"{name} {text!r}: must lie between 00:00 and 24:00")
     return hours
-
-
-def equation_of_time_minutes(latitude, longitude, moment) -> float:
-    """Apparent minus mean solar time at `moment`, minutes (NREL SPA via pvlib)."""
-    import pandas as pd
-    import pvlib
-
-    spa = pvlib.solarposition.get_solarposition(pd.DatetimeIndex([pd.Timestamp(moment)]), latitude, longitude,
-                                                method="nrel_numpy")
-    return float(spa["equation_of_time"].iloc[0])
 
 
 def solar_to_clock(date, solar_hours, latitude, longitude, tz) -> _dt.datetime:

@@ -379,3 +379,45 @@ def test_written_coverage_respects_the_receiver_plane_at_its_brink(gl, supersamp
     (H0, S0, _), (H1, S1, st1) = results
     assert np.array_equal(H0, H1) and np.array_equal(S0, S1)
     assert (H0 < 1).any() and st1["written_triangle_tiles"] > 0
+
+
+def test_culling_renderers_of_one_context_share_their_work_buffers_safely(gl):
+    """Triangle culling's work buffers belong to the context's geometry (`DrawGeometry.scratch`):
+    a renderer that draws after another one of the same context grew (and released) them
+    must give what a renderer of its own gives, also when its own instance records grow first."""
+    rng = np.random.default_rng(11)
+    illum = illumination(SunPosition(35.0, 160.0))
+    box = illum.box
+    vols = list(box.sky_volumes)
+    tris = rng.uniform(-6, 6, (400, 3, 3)) + np.array([0.0, 0.0, 3.0])
+    verts = tris.reshape(-1, 3)
+    faces = np.arange(len(verts)).reshape(-1, 3)
+
+    def case(n):
+        eyes = rng.uniform(-2, 2, (n, 3)) * np.array([1.0, 1.0, 0.2])
+        return eyes, np.tile([0.0, 0.0, 1.0], (n, 1)), np.ones((n, len(vols)), bool)
+
+    def one_range_per_tile(point_ids, volumes):
+        return (np.arange(len(point_ids)), np.zeros(len(point_ids), np.int64), np.full(len(point_ids), faces.size))
+
+    def renderer():
+        return OcclusionRenderer(gl, box, verts, faces, vols, 2, near=1e-6, index_pool=faces.ravel(), triangle_cull=True)
+
+    small, large = case(2), case(400)
+    a, b = renderer(), renderer()  # (this geometry is new to the context: its buffers start small)
+    assert a.geometry is b.geometry
+    H_small = a.render(*small, one_range_per_tile)[0]
+    kept_before = a.geometry.scratch_buffers["kept"]
+    H_large_b = b.render(*large, one_range_per_tile)[0]  # grows the shared kept list
+    assert a.geometry.scratch_buffers["kept"] is not kept_before
+    H_large_a = a.render(*large, one_range_per_tile)[0]  # a's records grow before it draws
+    a.release()
+    b.release()
+    alone = {}
+    for name, c in (("small", small), ("large", large)):
+        r = renderer()
+        alone[name] = r.render(*c, one_range_per_tile)[0]
+        r.release()
+    assert np.array_equal(H_small, alone["small"])
+    assert np.array_equal(H_large_b, alone["large"]) and np.array_equal(H_large_a, alone["large"])
+    assert (alone["large"] < 1).any() and (alone["large"] == 1).any()

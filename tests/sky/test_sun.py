@@ -73,9 +73,11 @@ def test_from_direction_roundtrip():
 
 def test_spa_positions_are_pvlibs_own_to_the_bit():
     """The sun comes from pvlib's SPA module loaded alone (no pvlib package import): the same
-    numbers as pvlib's public get_solarposition (nrel_numpy) and nrel_earthsun_distance, for
-    sites north and south, a high one, zones with and without daylight saving, microseconds,
-    and several moments at once."""
+    numbers as pvlib's public get_solarposition (nrel_numpy), nrel_earthsun_distance and its
+    equation of time, for sites north and south, a high one, zones with and without daylight
+    saving, random times to the microsecond, several moments at once. (To the bit with pandas
+    3's microsecond indexes; pandas 2's nanoseconds round the POSIX time differently, by up to
+    1.2e-7 deg in the sun's place.)"""
     import datetime as dt
     import sys
     from zoneinfo import ZoneInfo
@@ -83,19 +85,28 @@ def test_spa_positions_are_pvlibs_own_to_the_bit():
     import pandas as pd
     import pvlib
 
-    from lumiscape.sky.sun import _spa, solar_positions
+    from lumiscape.sky.sun import _spa, equation_of_time_minutes, solar_positions
 
     assert _spa().__name__ == "lumiscape._pvlib_spa" and "lumiscape._pvlib_spa" not in sys.modules
+    rng = np.random.default_rng(5)
+    year = dt.datetime(2026, 1, 1, tzinfo=ZoneInfo("Europe/Zurich"))
     cases = [((35.68, 139.77, 40.0), [dt.datetime(2026, 1, 21, 12, tzinfo=ZoneInfo("Asia/Tokyo"))]),
              ((-33.87, 151.21, 0.0), [dt.datetime(2026, 12, 21, 6, 30, 15, 123456, tzinfo=ZoneInfo("Australia/Sydney")),
                                       dt.datetime(2026, 6, 21, 17, 5, tzinfo=ZoneInfo("Australia/Sydney"))]),
-             ((46.55, 7.98, 3454.0), [dt.datetime(2026, 3, 29, h, 59, 59, tzinfo=ZoneInfo("Europe/Zurich")) for h in range(0, 24, 3)]),
+             ((46.55, 7.98, 3454.0), [year + dt.timedelta(seconds=float(x)) for x in rng.uniform(0, 365 * 86400, 300)]),
              ((64.15, -21.94, 10.0), [dt.datetime(2026, 7, 1, 0, 0, tzinfo=dt.timezone(dt.timedelta(hours=-2, minutes=-30)))])]
     for (lat, lon, elev), times in cases:
         ours = solar_positions(lat, lon, times, elev)
         index = pd.DatetimeIndex([pd.Timestamp(t) for t in times])
+        exact = str(index.dtype).startswith("datetime64[us")
         spa = pvlib.solarposition.get_solarposition(index, lat, lon, altitude=elev, method="nrel_numpy")
         distance = pvlib.solarposition.nrel_earthsun_distance(index).to_numpy()
-        assert [p.altitude_deg for p in ours] == spa["elevation"].tolist()
-        assert [p.azimuth_deg for p in ours] == (spa["azimuth"] % 360.0).tolist()
-        assert [p.distance_au for p in ours] == distance.tolist()
+        got = np.array([[p.altitude_deg, p.azimuth_deg, p.distance_au] for p in ours])
+        want = np.column_stack([spa["elevation"], spa["azimuth"] % 360.0, distance])
+        eot = [equation_of_time_minutes(lat, lon, t) for t in times[:20]]
+        if exact:
+            assert np.array_equal(got, want)
+            assert eot == spa["equation_of_time"].tolist()[:20]
+        else:
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
+            np.testing.assert_allclose(eot, spa["equation_of_time"].to_numpy()[:20], rtol=0, atol=1e-6)

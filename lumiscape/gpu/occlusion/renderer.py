@@ -139,7 +139,7 @@ class DrawGeometry:
             self.cull_block_boxes = self.ctx.buffer(boxes.tobytes())
         return self.cull_corners, self.cull_block_boxes
 
-    def scratch(self, name, nbytes):
+    def scratch(self, name, nbytes, dynamic=False):
         """The context's work buffer `name` of triangle culling (its culling units, their
         survivors, the kept index list), at least `nbytes` long: one for every renderer of this
         geometry, since a render makes a renderer per call and pass family, a study one per sun
@@ -147,12 +147,13 @@ class DrawGeometry:
         0.86 s; shared, 11 of 296 MB, 0.40 s). A renderer fills and draws it within one call on
         the context's own thread, so renderers never overlap in it. It is held while the
         context keeps the geometry (`GEOMETRIES_KEPT`), grown by a quarter more than asked when
-        it must grow; a renderer that finds it replaced rebuilds its vertex arrays over it."""
+        it must grow; a renderer that finds it replaced rebuilds its vertex arrays over it, and
+        builds every new one over the current one (`OcclusionRenderer._make_cull_vao`)."""
         buffer = self.scratch_buffers.get(name)
         if buffer is None or buffer.size < nbytes:
             if buffer is not None:
                 buffer.release()
-            buffer = self.ctx.buffer(reserve=int(nbytes * 1.25) + 64)
+            buffer = self.ctx.buffer(reserve=int(nbytes * 1.25) + 64, dynamic=dynamic)
             self.scratch_buffers[name] = buffer
         return buffer
 
@@ -314,7 +315,7 @@ class OcclusionRenderer:
         self.write_uniforms = {"write_coverage": self.coverage_write, "write_margin": COVERAGE_WRITE_MARGIN,
                                "window_sure": (COVERAGE_WRITE_SLACK * longest).astype("f4").tobytes()}
         self.cull_corners, self.cull_block_boxes = self.geometry.cull_buffers()
-        self.cull_units = self.geometry.scratch("units", 16 * BLOCK_CULL_GROUP)
+        self.cull_units = self.geometry.scratch("units", 16 * BLOCK_CULL_GROUP, dynamic=True)
         self.cull_survivors = self.geometry.scratch("survivors", 16 * BLOCK_CULL_GROUP)
         self.cull_dispatch = self.ctx.buffer(reserve=20, dynamic=True)
         self.cull_indirect = self.ctx.buffer(reserve=4 * COMMAND_WORDS * BLOCK_CULL_GROUP, dynamic=True)
@@ -335,7 +336,10 @@ class OcclusionRenderer:
         """`target`'s vertex array over the culling pass's output index list."""
         if target.cull_vao is not None:
             target.cull_vao.release()
-        target.cull_vao = self._vertex_array(target, self.cull_kept)
+        # the geometry's kept list as it is now: another renderer of the context may have grown
+        # (and released) the one this renderer saw last
+        target.cull_kept = self.geometry.scratch("kept", 0)
+        target.cull_vao = self._vertex_array(target, target.cull_kept)
 
     def _make_cull_vaos(self):
         for target in self._targets:
@@ -527,13 +531,12 @@ class OcclusionRenderer:
         drawn = written = 0
         for units, indirect, total in plan["calls"]:
             _ensure(self, ("cull_indirect", indirect), ("cull_dispatch", np.array([0, 1, 1, 0, 0], dtype="u4")))
-            self.cull_units = self.geometry.scratch("units", units.nbytes)
+            self.cull_units = self.geometry.scratch("units", units.nbytes, dynamic=True)
             self.cull_units.write(units.tobytes())
             self.cull_survivors = self.geometry.scratch("survivors", units.nbytes)
-            kept = self.geometry.scratch("kept", 12 * total)
-            if kept is not self.cull_kept:  # (grown, by this renderer or another of the context)
-                self.cull_kept = kept
-                self._make_cull_vaos()
+            self.cull_kept = self.geometry.scratch("kept", 12 * total)
+            if target.cull_kept is not self.cull_kept:  # (grown, by this renderer or another of the context)
+                self._make_cull_vao(target)
             self.cull_written.write(np.zeros(1, dtype="u4").tobytes())
             # the bindings the two culling shaders declare (constants.BINDINGS)
             for name, buf in (("POOL", self.ibo), ("RECORDS", target.instance), ("UNITS", self.cull_units),
@@ -653,6 +656,7 @@ class _Target:
         self.fbo, self.textures, self.height = None, [], 0
         self.instance = ctx.buffer(reserve=16 * 12, dynamic=True)
         self.vao = self.cull_vao = None
+        self.cull_kept = None  # the kept index list that cull_vao reads
 
     def release(self):
         for obj in (self.vao, self.cull_vao, self.instance, self.fbo, *self.textures):
