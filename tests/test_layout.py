@@ -5,9 +5,9 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "lumiscape"
-#: The stages in the order data flows through them (the top-level modules errors, arrays and
-#: reference serve every stage; output writes what the render stage made).
-STAGES = ["errors", "arrays", "reference", "scene", "sky", "box", "culling", "gpu", "render", "output", "studies", "cli"]
+#: The stages in the order data flows through them (the top-level modules errors, arrays,
+#: threads and reference serve every stage; output writes what the render stage made).
+STAGES = ["errors", "arrays", "threads", "reference", "scene", "sky", "box", "culling", "gpu", "render", "output", "studies", "cli"]
 
 
 def _modules():
