@@ -78,14 +78,15 @@ def direction_from_angles(altitude_deg, azimuth_deg) -> np.ndarray:
 
 
 #: What pvlib.solarposition.get_solarposition (method ``nrel_numpy``) and
-#: nrel_earthsun_distance pass to SPA when given only the site's elevation: pvlib's default
-#: delta T (TT - UT) of 67 s; 12 deg C, SPA's refraction at the horizon (0.5667 deg) and the
-#: pressure of the standard atmosphere at that elevation (pvlib.atmosphere.alt2pres), which
-#: change only the refracted ("apparent") elevation, not the true one used here.
+#: nrel_earthsun_distance pass to SPA: pvlib's default delta T (TT - UT) of 67 s, SPA's
+#: refraction at the horizon (0.5667 deg) and 4 threads. Pressure and temperature change only
+#: the refracted ("apparent") elevation, which is not used here (the true one is): SPA gets
+#: the sea-level standard (1013.25 mbar, 12 deg C), whatever the site's elevation.
 _SPA_DELTA_T_S = 67.0
-_SPA_TEMPERATURE_C = 12.0
 _SPA_REFRACTION_DEG = 0.5667
 _SPA_THREADS = 4
+_SPA_PRESSURE_MBAR = 1013.25
+_SPA_TEMPERATURE_C = 12.0
 
 
 @functools.cache
@@ -135,11 +136,9 @@ def _spa_positions(latitude, longitude, times, elevation):
     epoch = _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)
     microseconds = np.array([(u - epoch) // _dt.timedelta(microseconds=1) for u in utc], dtype=np.int64)
     unixtime = microseconds / np.int64(1_000_000)
-    delta_t = _SPA_DELTA_T_S
-    pressure_pa = 100 * ((44331.514 - elevation) / 11880.516) ** (1 / 0.1902632)
-    position = spa.solar_position(unixtime, latitude, longitude, elevation, pressure_pa / 100, _SPA_TEMPERATURE_C,
-                                  delta_t, _SPA_REFRACTION_DEG, _SPA_THREADS)
-    distance = spa.earthsun_distance(unixtime, delta_t, _SPA_THREADS)
+    position = spa.solar_position(unixtime, latitude, longitude, elevation, _SPA_PRESSURE_MBAR, _SPA_TEMPERATURE_C,
+                                  _SPA_DELTA_T_S, _SPA_REFRACTION_DEG, _SPA_THREADS)
+    distance = spa.earthsun_distance(unixtime, _SPA_DELTA_T_S, _SPA_THREADS)
     return np.atleast_1d(position[3]), np.atleast_1d(position[4]), np.atleast_1d(distance), np.atleast_1d(position[5])
 
 

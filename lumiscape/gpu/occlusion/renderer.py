@@ -315,11 +315,8 @@ class OcclusionRenderer:
         self.write_uniforms = {"write_coverage": self.coverage_write, "write_margin": COVERAGE_WRITE_MARGIN,
                                "window_sure": (COVERAGE_WRITE_SLACK * longest).astype("f4").tobytes()}
         self.cull_corners, self.cull_block_boxes = self.geometry.cull_buffers()
-        self.cull_units = self.geometry.scratch("units", 16 * BLOCK_CULL_GROUP, dynamic=True)
-        self.cull_survivors = self.geometry.scratch("survivors", 16 * BLOCK_CULL_GROUP)
         self.cull_dispatch = self.ctx.buffer(reserve=20, dynamic=True)
         self.cull_indirect = self.ctx.buffer(reserve=4 * COMMAND_WORDS * BLOCK_CULL_GROUP, dynamic=True)
-        self.cull_kept = self.geometry.scratch("kept", 12 * 64)
         self.cull_written = self.ctx.buffer(reserve=4)
         self._make_cull_vaos()
 
@@ -531,16 +528,18 @@ class OcclusionRenderer:
         drawn = written = 0
         for units, indirect, total in plan["calls"]:
             _ensure(self, ("cull_indirect", indirect), ("cull_dispatch", np.array([0, 1, 1, 0, 0], dtype="u4")))
-            self.cull_units = self.geometry.scratch("units", units.nbytes, dynamic=True)
-            self.cull_units.write(units.tobytes())
-            self.cull_survivors = self.geometry.scratch("survivors", units.nbytes)
-            self.cull_kept = self.geometry.scratch("kept", 12 * total)
-            if target.cull_kept is not self.cull_kept:  # (grown, by this renderer or another of the context)
+            # the context's work buffers (`DrawGeometry.scratch`), asked for each call: another
+            # renderer of the context may have grown them since this one's last call
+            unit_buffer = self.geometry.scratch("units", units.nbytes, dynamic=True)
+            unit_buffer.write(units.tobytes())
+            survivors = self.geometry.scratch("survivors", units.nbytes)
+            kept = self.geometry.scratch("kept", 12 * total)
+            if target.cull_kept is not kept:
                 self._make_cull_vao(target)
             self.cull_written.write(np.zeros(1, dtype="u4").tobytes())
             # the bindings the two culling shaders declare (constants.BINDINGS)
-            for name, buf in (("POOL", self.ibo), ("RECORDS", target.instance), ("UNITS", self.cull_units),
-                              ("INDIRECT", self.cull_indirect), ("KEPT", self.cull_kept), ("SURVIVORS", self.cull_survivors),
+            for name, buf in (("POOL", self.ibo), ("RECORDS", target.instance), ("UNITS", unit_buffer),
+                              ("INDIRECT", self.cull_indirect), ("KEPT", kept), ("SURVIVORS", survivors),
                               ("DISPATCH", self.cull_dispatch), ("BLOCKS", self.cull_block_boxes),
                               ("WRITTEN", self.cull_written), ("CORNERS", self.cull_corners)):
                 buf.bind_to_storage_buffer(BINDINGS[name])
