@@ -21,6 +21,10 @@ own normal would receive with nothing occluded (eq. 1 with every H_i = 1), per c
    the tolerance, the children are interpolated (a steady gradient passes at any size), else each
    child goes on, down to one pixel step. A cell next to a guarded border must agree at its
    corners, not only at its probes. Each level's new points are computed in one call.
+   In an image (``render.interpolation_basis = "total"``, the default) the tolerance is a
+   share of what a pixel shows, E_sky + E_sun: the sun, computed at every pixel before any
+   skylight point, is added to the largest corner's value as an allowance, the least of the
+   cell's pixels, so a cell with a single shaded pixel keeps the skylight's own tolerance.
 3. Edge cells, judged from their corners once the first call has computed them: a pixel takes
    the corners on its own surface, at least two that agree; on a guarded border only corners on
    both sides of it along each axis it is strictly inside (interpolation, never extrapolation);
@@ -30,7 +34,8 @@ own normal would receive with nothing occluded (eq. 1 with every H_i = 1), per c
 
 An interpolated ratio lies on a bilinear surface through computed points that agree with each
 other, or with the probes between them, within the tolerance: where the skylight is as smooth as
-those samples show, its error is at most the tolerance of the local value.
+those samples show, its error is at most the tolerance of the local value (of E_sky + E_sun
+with the sun's allowance: E_sky alone may then be off by more in sunlight).
 
 With ``render.point_lattice = n`` above 1 (the draft preset's 2), points are placed only on
 every n-th pixel row and column: the rule above runs on that coarser image of the same
@@ -63,6 +68,9 @@ import numpy as np
 #: the corners' relative spread of sky irradiance)
 RULES = {"strict": (10.0, 0.04), "loose": (20.0, 0.12)}
 INTERPOLATION_RULES = tuple(RULES)
+#: what an image's tolerance is a share of: the pixel's whole irradiance (E_sky + E_sun, the
+#: sun computed first at every pixel) or its skylight alone (`adaptive_skylight`'s allowance)
+INTERPOLATION_BASES = ("total", "sky")
 #: a pixel off the cell's first corner's tangent plane by more than this share of the cell's
 #: width in metres (plus 1e-6 of the point's distance from the origin, float32's grain) is a step
 PLANE_TOLERANCE = 0.05
@@ -308,7 +316,8 @@ def bilinear_weights(cells: Cells, dr, dc) -> np.ndarray:
     return np.stack([(1 - ty) * (1 - tx), (1 - ty) * tx, ty * (1 - tx), ty * tx], axis=-1)
 
 
-def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_values, floor, closed_apart=False):
+def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_values, floor, closed_apart=False,
+                      allowance=None):
     """Skylight at every visible pixel from adaptive calculation points (module docstring).
 
     geometry: the image's `PixelGeometry`; stride: the coarsest cell side (pixels); rule: a
@@ -321,6 +330,12 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     closed_apart: points that receive no sky at all (every decisive quantity 0: enclosed, maybe
     inside a solid) and points that receive some never agree, however dark (receiver grids, whose
     enclosed receivers must stay exactly 0 for the inside test).
+    allowance: None, or (n_pix, DECISIVE) W/m^2 per pixel (flat, background ignored) added to
+    the value that the tolerance is a share of: the sun's irradiance, known at every pixel
+    before the skylight's points are placed, so that the tolerance bounds the error of what the
+    pixel shows (E_sky + E_sun) instead of E_sky's alone. A cell is judged by its pixels' least
+    allowance (a shadow inside a sunlit cell keeps the cell to the skylight's own tolerance),
+    a pixel of an edge cell by its own.
     Returns (values (n, c) of the n visible points, counts).
     """
     cols = geometry.cols
@@ -348,17 +363,22 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         ratio[flat] = _ratio(sky(pts), open_values[pts])
         counts["sky_point_calls"] += 1
 
-    def spread_ok(corner_ratio, weight_mask, free_scale):
-        """Corners' spread of (ratio x open value) within tolerance, per cell (or pixel), judged
-        on the first DECISIVE quantities only."""
+    def spread_ok(corner_ratio, weight_mask, free_scale, extra):
+        """Corners' spread of (ratio x open value) within tolerance of the largest plus `extra`
+        ((m, DECISIVE) W/m^2, the allowance), per cell (or pixel), judged on the first DECISIVE
+        quantities only."""
         values = (corner_ratio * free_scale[:, None, :])[..., :DECISIVE]
         big = np.where(weight_mask[..., None], values, -np.inf).max(axis=1)
         small = np.where(weight_mask[..., None], values, np.inf).min(axis=1)
-        ok = np.all(big - small <= tolerance * np.maximum(big, floor[None, :DECISIVE]), axis=1)
+        ok = np.all(big - small <= tolerance * np.maximum(big + extra, floor[None, :DECISIVE]), axis=1)
         if closed_apart:
             ok &= ~_mixes_closed(corner_ratio, weight_mask)
         return ok
 
+    if allowance is None:
+        allow = np.zeros((n_pix, DECISIVE))
+    else:
+        allow = np.where((geometry.point >= 0)[:, None], allowance, np.inf)
     cells, edges = geometric_leaves(geometry, initial_cells(rows, cols, stride), angle)
     contact, guarded = geometry.edges(angle)
     counts["edge_cells"], counts["contact_points"] = int(len(edges)), int(contact.sum())
@@ -383,7 +403,8 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         inner_r = ((dr[None] > 0) & (dr[None] < (edges.r1 - edges.r0)[sel][:, None]))[todo]
         inner_c = ((dc[None] > 0) & (dc[None] < (edges.c1 - edges.c0)[sel][:, None]))[todo]
         spans = _on_both_sides(same, inner_r, inner_c) | ~guarded[pix]
-        usable = spans & (same.sum(axis=1) >= 2) & spread_ok(ratio[cidx], same, open_values[geometry.point[pix]])
+        usable = spans & (same.sum(axis=1) >= 2) & spread_ok(ratio[cidx], same, open_values[geometry.point[pix]],
+                                                             allow[pix])
         w = np.where(same, wt, 0.0)
         usable &= w.sum(axis=1) > 0
         w = w[usable] / w[usable].sum(axis=1, keepdims=True)
@@ -412,10 +433,12 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         corner = cells.corners(cols)
         compute((corner.ravel(), "refined"))  # (the first level's were computed first)
         scale = open_values[geometry.point[corner[:, 0]]]
-        flat_cells = spread_ok(ratio[corner], np.ones(corner.shape, bool), scale)
+        cell_allow = _least_in_cells(cells, cols, allow) if allowance is not None else np.zeros((len(cells), DECISIVE))
+        flat_cells = spread_ok(ratio[corner], np.ones(corner.shape, bool), scale, cell_allow)
         fill(cells.take(flat_cells))
-        rest = cells.take(~flat_cells)
-        rest = rest.take(rest.splittable())
+        splittable = cells.take(~flat_cells).splittable()
+        rest = cells.take(~flat_cells).take(splittable)
+        rest_allow = cell_allow[~flat_cells][splittable]
         children, parent = rest.split(with_parent=True)
         child_corner = children.corners(cols)
         compute((child_corner.ravel(), "refined"), *([at_edges] if at_edges else []))
@@ -428,8 +451,8 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         actual = ratio[child_corner]
         child_scale = open_values[geometry.point[parent_corner[:, 0]]][:, None, :]
         deviation = (np.abs(predicted - actual) * child_scale)[..., :DECISIVE]
-        on_surface = np.all(deviation <= tolerance * np.maximum((np.abs(actual) * child_scale)[..., :DECISIVE],
-                                                                floor[:DECISIVE]), axis=(1, 2))
+        reach = (np.abs(actual) * child_scale)[..., :DECISIVE] + rest_allow[parent][:, None, :]
+        on_surface = np.all(deviation <= tolerance * np.maximum(reach, floor[:DECISIVE]), axis=(1, 2))
         if closed_apart:
             on_surface &= ~_mixes_closed(np.concatenate([ratio[parent_corner], actual], axis=1),
                                          np.ones((len(actual), 8), bool))
@@ -447,7 +470,7 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     return ratio[visible] * open_values[geometry.point[visible]], counts
 
 
-def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, open_values, floor):
+def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, open_values, floor, allowance=None):
     """Skylight at every visible pixel from adaptive points on every `lattice`-th pixel row and
     column only (``render.point_lattice``; the draft preset's 2): `adaptive_skylight` runs on
     that coarser image of the same G-buffer (rows and columns 0, lattice, 2 lattice, ...; cells
@@ -468,10 +491,11 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     most pixels of every steep but steady gradient), and skylight that dips between lattice rows
     without a contact or edge there to show it is missed. benchmarks/accuracy.py measures what
     it costs the draft preset. The sun is still computed at every pixel. Arguments and result as
-    `adaptive_skylight`.
+    `adaptive_skylight`; a lattice pixel's allowance is the least of the pixels within a
+    lattice step of it, so that a coarse cell is judged by every pixel it stands for.
     """
     if lattice <= 1:
-        return adaptive_skylight(geometry, rows, stride, rule, sky, open_values, floor)
+        return adaptive_skylight(geometry, rows, stride, rule, sky, open_values, floor, allowance=allowance)
     cols = geometry.cols
     angle = RULES[rule][0]
     lattice_rows, lattice_cols = np.arange(0, rows, lattice), np.arange(0, cols, lattice)
@@ -523,8 +547,13 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
         between_values.append(values[len(points):])
         return values[:len(points)]
 
+    coarse_allowance = None
+    if allowance is not None:
+        seen_allowance = np.where((geometry.point >= 0)[:, None], allowance, np.inf)
+        coarse_allowance = _least_within(seen_allowance.reshape(rows, cols, -1), lattice - 1)
+        coarse_allowance = coarse_allowance.reshape(rows * cols, -1)[on_lattice]
     coarse_values, counts = adaptive_skylight(coarse, len(lattice_rows), max(stride // lattice, 1), rule,
-                                              sky_and_between, open_values, floor)
+                                              sky_and_between, open_values, floor, allowance=coarse_allowance)
     ratio[on_lattice[seen]] = _ratio(coarse_values, open_values[coarse.point[seen]])
     w = np.where(same, wt, 0.0)[usable]
     w /= w.sum(axis=1, keepdims=True)  # (extrapolated: every weighing corner is used, they sum to 1)
@@ -554,6 +583,27 @@ def _mixes_closed(corner_ratio, weight_mask) -> np.ndarray:
     points (no decisive quantity above 0) with points that receive some sky."""
     closed = ~np.any(corner_ratio[..., :DECISIVE] > 0, axis=-1)
     return np.any(closed & weight_mask, axis=1) & np.any(~closed & weight_mask, axis=1)
+
+
+def _least_within(image, radius) -> np.ndarray:
+    """The least of `image` (rows, cols, q) within `radius` pixels along each axis (a square
+    window, clipped at the image's sides)."""
+    out = image
+    for axis in (0, 1):
+        pad = [(0, 0)] * image.ndim
+        pad[axis] = (radius, radius)
+        padded = np.pad(out, pad, constant_values=np.inf)
+        windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * radius + 1, axis=axis)
+        out = windows.min(axis=-1)
+    return out
+
+
+def _least_in_cells(cells: Cells, cols, per_pixel) -> np.ndarray:
+    """(n, q): the least of `per_pixel` (n_pix, q) over each cell's pixels."""
+    out = np.zeros((len(cells), per_pixel.shape[1]))
+    for sel, flat, _, _ in _cell_pixels(cells, cols):
+        out[sel] = per_pixel[flat].min(axis=1)
+    return out
 
 
 def _touches(cells: Cells, cols, mask) -> np.ndarray:

@@ -7,7 +7,7 @@ from lumiscape.box.parallelepiped import BoxSettings
 from lumiscape.sky.atmosphere import SKY_TABLE_SIZE
 from lumiscape.errors import InputError, require_range
 from lumiscape.render.effects import parse_forced
-from lumiscape.render.interpolation import INTERPOLATION_RULES
+from lumiscape.render.interpolation import INTERPOLATION_BASES, INTERPOLATION_RULES
 
 METHODS = ("proposed", "conventional")
 
@@ -28,7 +28,10 @@ class RenderOptions:
     is one point per pixel; scene files, `options_from_config` and the command line default to
     DEFAULT_POINT_STRIDE. point_lattice: skylight points only on every n-th pixel row and
     column, the pixels between taking those on their own surface (1 = any pixel; the draft
-    preset's 2; `interpolation.lattice_skylight`).
+    preset's 2; `interpolation.lattice_skylight`). interpolation_basis: what the rule's
+    tolerance is a share of in an image: 'total', the pixel's E_sky + E_sun (the sun is
+    computed at every pixel first, so the tolerance bounds the error of what the pixel shows),
+    or 'sky', E_sky alone (every E_sky value held to the tolerance by itself).
     cplane_spacing: metres between c-plane cutting planes (0 = scene-scale default).
     near_first: near-first coverage culling in the skylight passes (ours, not the paper's; exact:
     `occlusion.DrawRanges`); near_distance: metres from a point beyond which candidates wait for
@@ -57,6 +60,7 @@ class RenderOptions:
     point_stride: int = 1
     point_lattice: int = 1
     interpolation: str = "strict"
+    interpolation_basis: str = "total"
     small_node_factor: float = 1.0
     near_first: bool = True
     near_distance: float = 0.0
@@ -117,6 +121,7 @@ def options_from_config(cfg: dict, method=None):
         point_stride=require_range("render.point_stride", cfg.get("point_stride", DEFAULT_POINT_STRIDE), 1, 32, integer=True),
         point_lattice=require_range("render.point_lattice", cfg.get("point_lattice", 1), 1, 4, integer=True),
         interpolation=_choice(cfg, "interpolation", "strict", INTERPOLATION_RULES),
+        interpolation_basis=_choice(cfg, "interpolation_basis", "total", INTERPOLATION_BASES),
         small_node_factor=require_range("render.small_node_factor", cfg.get("small_node_factor", 1.0), 1.0, 1e4),
         near_first=_flag(cfg, "near_first", True),
         near_distance=require_range("render.near_distance", cfg.get("near_distance", 0.0), 0.0, 1e7),

@@ -279,8 +279,13 @@ def _adaptive_lighting(vis, camera, scene, illum, options, plan, lighting, mirro
 
     # (the refinement's own bookkeeping falls in "other"; its passes book their rows)
     floor = FLOOR_SHARE * np.tile(box.horizontal_sky_irradiance(), open_values.shape[1] // 3)
+    allowance = None
+    if options.interpolation_basis == "total":
+        # the tolerance a share of what each pixel shows: its sun, computed above, plus its sky
+        allowance = np.zeros((len(geometry.point), 3))
+        allowance[vis.pixels] = sun.E_sun
     values, adaptive_counts = lattice_skylight(geometry, camera.height, options.point_lattice, options.point_stride,
-                                               options.interpolation, sky, open_values, floor)
+                                               options.interpolation, sky, open_values, floor, allowance)
     counts = dict(sun.counts)
     for part in calls:
         for key, value in part.items():

@@ -36,7 +36,7 @@ KNOWN_KEYS = {
     "camera": {"position", "look_at", "up", "fov_deg", "width", "height", "path"},
     "render": {"N1", "Nc", "N2", "N3", "box_half_width", "side_rule", "subcells", "sky_table", "supersample",
                "method", "limb_darkening", "exposure", "ground_albedo", "behind_surface", "small_node",
-               "cplanes", "cplane_spacing", "framebuffer_size", "effects", "point_stride", "point_lattice", "interpolation", "small_node_factor",
+               "cplanes", "cplane_spacing", "framebuffer_size", "effects", "point_stride", "point_lattice", "interpolation", "interpolation_basis", "small_node_factor",
                "near_first", "near_distance", "triangle_cull", "overlap", "sample_weights"},
     "generate": {"kind", "polygons", "seed", "extent"},
     "material": {"name", "diffuse", "specular", "shininess"},

@@ -32,6 +32,7 @@ CASES = {
     "latitude": (HEAD.replace("35.0", "135.0", 1), "latitude"),
     "N1_even": (HEAD + "[render]\nN1 = 10\n", "render.N1"),
     "interpolation": (HEAD + "[render]\ninterpolation = 'smooth'\n", "render.interpolation"),
+    "interpolation_basis": (HEAD + "[render]\ninterpolation_basis = 'sun'\n", "render.interpolation_basis"),
     "point_lattice": (HEAD + "[render]\npoint_lattice = 5\n", "render.point_lattice"),
     "small_node_factor": (HEAD + "[render]\nsmall_node_factor = 0.5\n", "render.small_node_factor"),
     "near_first": (HEAD + "[render]\nnear_first = 'yes'\n", "render.near_first"),

@@ -50,10 +50,11 @@ def _plane_image(rows, cols, objects=None, normals=None):
     return PixelGeometry(point, obj, position, normal, cols, np.ones(rows * cols), np.full(rows * cols, 100.0))
 
 
-def _run(geometry, rows, field, stride=8, rule="strict", lattice=None, calls=None):
+def _run(geometry, rows, field, stride=8, rule="strict", lattice=None, calls=None, allowance=None):
     """adaptive_skylight (with `lattice`, lattice_skylight) with the exact `field` (n,) as the
     'passes'; returns (values, the point indices that were computed, counts); `calls`, a list,
-    receives the points of each call of the passes."""
+    receives the points of each call of the passes; allowance (n,): the sun's irradiance per
+    pixel (all three channels)."""
     computed = [] if calls is None else calls
 
     def sky(points):
@@ -64,10 +65,13 @@ def _run(geometry, rows, field, stride=8, rule="strict", lattice=None, calls=Non
     # an open sky that differs per point (as eq. 1 does with the normal): what is interpolated
     # is the ratio to it
     open_values = np.repeat((90.0 + 20.0 * np.sin(np.arange(len(field))))[:, None], 3, axis=1)
+    allow = None if allowance is None else np.repeat(np.asarray(allowance, float)[:, None], 3, axis=1)
     if lattice is None:
-        values, counts = adaptive_skylight(geometry, rows, stride, rule, sky, open_values, np.full(3, 1.0))
+        values, counts = adaptive_skylight(geometry, rows, stride, rule, sky, open_values, np.full(3, 1.0),
+                                           allowance=allow)
     else:
-        values, counts = lattice_skylight(geometry, rows, lattice, stride, rule, sky, open_values, np.full(3, 1.0))
+        values, counts = lattice_skylight(geometry, rows, lattice, stride, rule, sky, open_values, np.full(3, 1.0),
+                                          allowance=allow)
     done = np.concatenate(computed) if computed else np.zeros(0, int)
     assert len(np.unique(done)) == len(done), "a point computed twice"
     return values[:, 0] * 100.0 / open_values[:, 0], done, counts
@@ -82,6 +86,53 @@ def test_a_linear_field_is_interpolated_exactly_from_few_points():
     assert np.allclose(values, field, rtol=1e-12)
     assert len(done) < 0.1 * rows * cols
     assert counts["sky_points"] == len(done) and counts["interpolated_points"] == rows * cols - len(done)
+
+
+def _bowl(rows, cols):
+    """Skylight that bends across the whole image (a shallow bowl between walls that no pixel
+    shows): far beyond the strict rule's 4% from cell to cell, smooth at every scale."""
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    return 30.0 + 25.0 * np.cos(np.pi * c / (cols - 1)) ** 2 + 10.0 * np.sin(np.pi * r / (rows - 1))
+
+
+@pytest.mark.parametrize("lattice", [None, 2])
+def test_the_suns_allowance_bounds_the_error_of_what_a_pixel_shows(lattice):
+    """With the sun's irradiance at each pixel as the allowance, the tolerance is a share of
+    E_sky + E_sun: in sunlight far fewer points, each pixel's total within the rule's share of
+    its own total, while E_sky alone may now miss by more than that; an allowance of 0 is the
+    skylight's own rule, to the bit."""
+    rows, cols = 49, 65
+    g = _plane_image(rows, cols)
+    field = _bowl(rows, cols)
+    plain, plain_done, _ = _run(g, rows, field, lattice=lattice)
+    zero, zero_done, _ = _run(g, rows, field, lattice=lattice, allowance=np.zeros(rows * cols))
+    assert np.array_equal(plain, zero) and np.array_equal(np.sort(plain_done), np.sort(zero_done))
+    sun = 8.0 * field.mean()  # the default view's sunlit pixels: E_sun about 8 x E_sky
+    lit, lit_done, _ = _run(g, rows, field, lattice=lattice, allowance=np.full(rows * cols, sun))
+    assert len(lit_done) < 0.6 * len(plain_done)
+    tolerance = RULES["strict"][1]
+    assert np.max(np.abs(lit - field) / (field + sun)) < tolerance
+    assert np.max(np.abs(lit - field) / field) > np.max(np.abs(plain - field) / field)
+
+
+@pytest.mark.parametrize("lattice", [None, 2])
+@pytest.mark.parametrize("first, last", [(29, 31), (33, 33)])
+def test_a_shadow_inside_a_sunlit_cell_keeps_the_skylights_own_tolerance(lattice, first, last):
+    """A pole's shadow crossing sunlit cells (the allowance 0 on columns first to last; one
+    column between two lattice columns too): every cell that holds a shadowed pixel, or a
+    lattice pixel next to one, is judged by its least allowance, so the shadow's pixels get
+    exactly what the skylight's own rule gives them, while the sunlit rest needs fewer points."""
+    rows, cols = 49, 65
+    g = _plane_image(rows, cols)
+    field = _bowl(rows, cols)
+    c = np.arange(rows * cols) % cols
+    shadow = (c >= first) & (c <= last)
+    allowance = np.where(shadow, 0.0, 8.0 * field.mean())
+    plain, plain_done, _ = _run(g, rows, field, lattice=lattice)
+    lit, lit_done, _ = _run(g, rows, field, lattice=lattice, allowance=allowance)
+    assert np.array_equal(lit[shadow], plain[shadow])
+    assert len(lit_done) < len(plain_done)
+    assert np.max(np.abs(lit - field)[~shadow] / (field + allowance)[~shadow]) < RULES["strict"][1]
 
 
 def test_a_kinked_dip_is_refined_densely_and_sparse_elsewhere():
@@ -375,8 +426,10 @@ def test_adaptive_render_against_every_pixel(gl, lattice, rms, worst, share):
     """A building on the ground: the sun is computed at every pixel (bit for bit the dense
     render's), and the skylight is within 1% RMS of every pixel computed (no pixel off by a
     fifth), with fewer skylight points; on a lattice of 2 (the draft preset's) also within 1%
-    RMS (no pixel off by a quarter), with fewer still (measured: 18% and 10% of the points,
-    0.22% and 0.57% RMS, worst 1.9% and 15%)."""
+    RMS (no pixel off by a quarter), with fewer still (measured with the skylight's own
+    tolerance: 18% and 10% of the points, 0.22% and 0.57% RMS, worst 1.9% and 15%). With the
+    tolerance a share of what each pixel shows (E_sky + E_sun, the default), fewer points again
+    (measured: 13% and 8%), the total within 1% RMS, E_sky still within 1% RMS (0.49%, 0.62%)."""
     cfg = {"site": {"latitude": 35.0, "longitude": 135.0, "time": "2026-06-21T10:00:00+09:00"},
            "atmosphere": {"P": 0.75},
            "object": [{"primitive": "plane", "size": [80, 80]}, {"primitive": "box", "size": [6, 6, 8], "translate": [0, 0, 4]},
@@ -384,14 +437,22 @@ def test_adaptive_render_against_every_pixel(gl, lattice, rms, worst, share):
     scene = build_scene(cfg, Path("/tmp/adaptive.toml"))
     cam = Camera.from_config({"position": [-30.0, -40.0, 20.0], "look_at": [0, 0, 2.0], "width": 64, "height": 48})
     dense = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False))
-    adaptive = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False, point_stride=8, point_lattice=lattice))
-    c = adaptive.stats["counts"]
-    assert 0 < c["sky_points"] < share * c["points"]
-    assert np.array_equal(adaptive.sun_fraction, dense.sun_fraction)
-    assert np.array_equal(adaptive.E_sun, dense.E_sun)
-    seen = dense.E_sky > 0
-    rel = np.abs(adaptive.E_sky - dense.E_sky)[seen] / dense.E_sky[seen]
-    assert np.sqrt(np.mean(rel ** 2)) < rms and rel.max() < worst
+    points = {}
+    for basis in ("sky", "total"):
+        adaptive = render(gl, scene, cam, BoxSettings(), RenderOptions(small_node=False, point_stride=8,
+                                                                       point_lattice=lattice, interpolation_basis=basis))
+        c = adaptive.stats["counts"]
+        points[basis] = c["sky_points"]
+        assert 0 < c["sky_points"] < share * c["points"]
+        assert np.array_equal(adaptive.sun_fraction, dense.sun_fraction)
+        assert np.array_equal(adaptive.E_sun, dense.E_sun)
+        seen = dense.E_sky > 0
+        rel = np.abs(adaptive.E_sky - dense.E_sky)[seen] / dense.E_sky[seen]
+        assert np.sqrt(np.mean(rel ** 2)) < rms and rel.max() < worst
+        total = dense.E_sky + dense.E_sun
+        rel_total = np.abs(adaptive.E_sky + adaptive.E_sun - total)[seen] / total[seen]
+        assert np.sqrt(np.mean(rel_total ** 2)) < rms and rel_total.max() < worst
+    assert points["total"] < points["sky"]
 
 
 def test_closed_points_are_never_interpolated_with_lit_ones():
