@@ -35,6 +35,7 @@ from lumiscape.render.visible import extract_visible_surfaces
 SETTINGS = [
     ("adaptive, point_stride=8", {"point_stride": 8}), ("adaptive, point_stride=16", {"point_stride": 16}),
     ("adaptive, point_stride=8 loose", {"point_stride": 8, "interpolation": "loose"}),
+    ("adaptive, point_stride=8, basis sky", {"point_stride": 8, "interpolation_basis": "sky"}),
     ("small_node_factor=16", {"small_node_factor": 16.0}), ("small_node_factor=32", {"small_node_factor": 32.0}),
     ("draft", QUALITY_PRESETS["draft"]),
     ("default", QUALITY_PRESETS["default"]),
@@ -129,10 +130,13 @@ def main():
                      str(rec["max_8bit_diff"]), f"{rec['p99_8bit_diff']:.0f}"])
         print(rows[-1], flush=True)
     # the presets' speed ratio, robust to a shared machine's noise: interleaved rounds, fastest each
-    preset_best = {k: np.inf for k in ("draft", "default", "accurate")}
+    # (and the default preset with the skylight's own tolerance: what the sun's allowance buys)
+    preset_configs = {**{k: QUALITY_PRESETS[k] for k in ("draft", "default", "accurate")},
+                      "default, basis sky": {**QUALITY_PRESETS["default"], "interpolation_basis": "sky"}}
+    preset_best = {k: np.inf for k in preset_configs}
     for _ in range(ROUNDS):
         for k in preset_best:
-            box, options = options_from_config(QUALITY_PRESETS[k])
+            box, options = options_from_config(preset_configs[k])
             t = time.perf_counter()
             render(gl, scene, cam, box, options)
             preset_best[k] = min(preset_best[k], time.perf_counter() - t)
@@ -153,7 +157,8 @@ def main():
             f"RMS sun fraction {conv[8]} against the references)."
           + f"\n\nPresets, fastest of {ROUNDS} interleaved renders each: "
           + ", ".join(f"{k} {v:.2f} s" for k, v in preset_best.items())
-          + f"; draft is {preset_best['default'] / preset_best['draft']:.1f}x faster than default (target 4x).")
+          + f"; draft is {preset_best['default'] / preset_best['draft']:.1f}x faster than default (target 4x; "
+            f"{preset_best['default, basis sky'] / preset_best['draft']:.1f}x than default with the skylight's own tolerance).")
     print(md)
     try:
         import matplotlib
