@@ -23,8 +23,9 @@ own normal would receive with nothing occluded (eq. 1 with every H_i = 1), per c
    corners, not only at its probes. Each level's new points are computed in one call.
    In an image (``render.interpolation_basis = "total"``, the default) the tolerance is a
    share of what a pixel shows, E_sky + E_sun: the sun, computed at every pixel before any
-   skylight point, is added to the largest corner's value as an allowance, the least of the
-   cell's pixels, so a cell with a single shaded pixel keeps the skylight's own tolerance.
+   skylight point, is added as an allowance (`sun_allowance`: the least of the cell's pixels,
+   in the open sky's units), so a cell with a single shaded pixel keeps the skylight's own
+   tolerance; specular pixels get none (the sky's specular term follows E_sky's cells).
 3. Edge cells, judged from their corners once the first call has computed them: a pixel takes
    the corners on its own surface, at least two that agree; on a guarded border only corners on
    both sides of it along each axis it is strictly inside (interpolation, never extrapolation);
@@ -77,7 +78,8 @@ PLANE_TOLERANCE = 0.05
 #: spreads below this share of the unoccluded horizontal sky irradiance are not refined
 FLOOR_SHARE = 0.02
 #: the quantities that decide refinement: E_sky's three channels (others, such as the sky's
-#: specular term, follow the same cells), so that a forced effect changes no decision
+#: specular term, follow the same cells), so that forcing the specular effect changes no
+#: decision (the sun's allowance, where given, brings in the sun's settings)
 DECISIVE = 3
 #: a corner more than this many footprints per pixel away on the surface is not adjacent to it
 CONTINUOUS_STEPS = 2.0
@@ -330,12 +332,13 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
     closed_apart: points that receive no sky at all (every decisive quantity 0: enclosed, maybe
     inside a solid) and points that receive some never agree, however dark (receiver grids, whose
     enclosed receivers must stay exactly 0 for the inside test).
-    allowance: None, or (n_pix, DECISIVE) W/m^2 per pixel (flat, background ignored) added to
-    the value that the tolerance is a share of: the sun's irradiance, known at every pixel
-    before the skylight's points are placed, so that the tolerance bounds the error of what the
+    allowance: None, or (n_pix, DECISIVE) per pixel (flat), `sun_allowance`: the sun's
+    irradiance over the pixel's open-sky value (the units of what is interpolated), added to the
+    value that the tolerance is a share of, so that the tolerance bounds the error of what the
     pixel shows (E_sky + E_sun) instead of E_sky's alone. A cell is judged by its pixels' least
     allowance (a shadow inside a sunlit cell keeps the cell to the skylight's own tolerance),
-    a pixel of an edge cell by its own.
+    in the units of the open sky at its first corner, as its corners are; a pixel of an edge
+    cell by its own.
     Returns (values (n, c) of the n visible points, counts).
     """
     cols = geometry.cols
@@ -375,10 +378,7 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
             ok &= ~_mixes_closed(corner_ratio, weight_mask)
         return ok
 
-    if allowance is None:
-        allow = np.zeros((n_pix, DECISIVE))
-    else:
-        allow = np.where((geometry.point >= 0)[:, None], allowance, np.inf)
+    allow = np.zeros((n_pix, DECISIVE)) if allowance is None else np.asarray(allowance, float)
     cells, edges = geometric_leaves(geometry, initial_cells(rows, cols, stride), angle)
     contact, guarded = geometry.edges(angle)
     counts["edge_cells"], counts["contact_points"] = int(len(edges)), int(contact.sum())
@@ -403,8 +403,9 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         inner_r = ((dr[None] > 0) & (dr[None] < (edges.r1 - edges.r0)[sel][:, None]))[todo]
         inner_c = ((dc[None] > 0) & (dc[None] < (edges.c1 - edges.c0)[sel][:, None]))[todo]
         spans = _on_both_sides(same, inner_r, inner_c) | ~guarded[pix]
-        usable = spans & (same.sum(axis=1) >= 2) & spread_ok(ratio[cidx], same, open_values[geometry.point[pix]],
-                                                             allow[pix])
+        own_open = open_values[geometry.point[pix]]
+        usable = spans & (same.sum(axis=1) >= 2) & spread_ok(ratio[cidx], same, own_open,
+                                                             _in_units_of(allow[pix], own_open))
         w = np.where(same, wt, 0.0)
         usable &= w.sum(axis=1) > 0
         w = w[usable] / w[usable].sum(axis=1, keepdims=True)
@@ -434,7 +435,7 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         compute((corner.ravel(), "refined"))  # (the first level's were computed first)
         scale = open_values[geometry.point[corner[:, 0]]]
         cell_allow = _least_in_cells(cells, cols, allow) if allowance is not None else np.zeros((len(cells), DECISIVE))
-        flat_cells = spread_ok(ratio[corner], np.ones(corner.shape, bool), scale, cell_allow)
+        flat_cells = spread_ok(ratio[corner], np.ones(corner.shape, bool), scale, _in_units_of(cell_allow, scale))
         fill(cells.take(flat_cells))
         splittable = cells.take(~flat_cells).splittable()
         rest = cells.take(~flat_cells).take(splittable)
@@ -451,7 +452,7 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         actual = ratio[child_corner]
         child_scale = open_values[geometry.point[parent_corner[:, 0]]][:, None, :]
         deviation = (np.abs(predicted - actual) * child_scale)[..., :DECISIVE]
-        reach = (np.abs(actual) * child_scale)[..., :DECISIVE] + rest_allow[parent][:, None, :]
+        reach = (np.abs(actual) * child_scale)[..., :DECISIVE] + _in_units_of(rest_allow[parent], child_scale[:, 0])[:, None, :]
         on_surface = np.all(deviation <= tolerance * np.maximum(reach, floor[:DECISIVE]), axis=(1, 2))
         if closed_apart:
             on_surface &= ~_mixes_closed(np.concatenate([ratio[parent_corner], actual], axis=1),
@@ -549,8 +550,7 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
 
     coarse_allowance = None
     if allowance is not None:
-        seen_allowance = np.where((geometry.point >= 0)[:, None], allowance, np.inf)
-        coarse_allowance = _least_within(seen_allowance.reshape(rows, cols, -1), lattice - 1)
+        coarse_allowance = _least_within(np.asarray(allowance, float).reshape(rows, cols, -1), lattice - 1)
         coarse_allowance = coarse_allowance.reshape(rows * cols, -1)[on_lattice]
     coarse_values, counts = adaptive_skylight(coarse, len(lattice_rows), max(stride // lattice, 1), rule,
                                               sky_and_between, open_values, floor, allowance=coarse_allowance)
@@ -583,6 +583,31 @@ def _mixes_closed(corner_ratio, weight_mask) -> np.ndarray:
     points (no decisive quantity above 0) with points that receive some sky."""
     closed = ~np.any(corner_ratio[..., :DECISIVE] > 0, axis=-1)
     return np.any(closed & weight_mask, axis=1) & np.any(~closed & weight_mask, axis=1)
+
+
+def sun_allowance(geometry: PixelGeometry, sun, open_values, exempt=None) -> np.ndarray:
+    """(n_pix, DECISIVE): the allowance of `adaptive_skylight` from the sun's irradiance `sun`
+    (n, DECISIVE) W/m^2 at the visible points (point order) and their open-sky values
+    (n, >= DECISIVE): E_sun over the open sky per channel; inf where no sky can reach (no
+    skylight error is possible there) and on the background; 0 at the points of `exempt`
+    ((n,) bool), which keep the skylight's own tolerance."""
+    allow = np.full((len(geometry.point), DECISIVE), np.inf)
+    seen = np.nonzero(geometry.point >= 0)[0]
+    pts = geometry.point[seen]
+    free = open_values[pts, :DECISIVE]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where(free > 0, sun[pts, :DECISIVE] / np.where(free > 0, free, 1.0), np.inf)
+    if exempt is not None:
+        share[exempt[pts]] = 0.0
+    allow[seen] = share
+    return allow
+
+
+def _in_units_of(allow, scale) -> np.ndarray:
+    """An allowance (m, DECISIVE), a share of the open sky, in W/m^2 of the open-sky values
+    `scale` (m, >= DECISIVE) (inf stays inf: no sky, no error)."""
+    scale = scale[..., :DECISIVE]
+    return np.where(np.isinf(allow), np.inf, np.where(np.isinf(allow), 0.0, allow) * scale)
 
 
 def _least_within(image, radius) -> np.ndarray:

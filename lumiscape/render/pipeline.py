@@ -155,7 +155,7 @@ def render(gl, scene, camera: Camera, box_settings: BoxSettings, options: Render
 
     if options.point_stride > 1 and len(vis.pixels) and plan.runs("skylight"):
         lit, candidates = _adaptive_lighting(vis, camera, scene, illum, options, plan, lighting, mirror,
-                                             np.where(specular, shin, np.nan), timings)
+                                             np.where(specular, shin, np.nan), timings, shiny=ks > 0)
     else:
         lit, candidates = lighting(np.arange(len(vis.points)))
     with timings("other"):
@@ -251,12 +251,13 @@ def render_path(gl, scene, cameras, box_settings, options, quiet=True):
         scene.vertices[:] = base
 
 
-def _adaptive_lighting(vis, camera, scene, illum, options, plan, lighting, mirror, shininess, timings):
+def _adaptive_lighting(vis, camera, scene, illum, options, plan, lighting, mirror, shininess, timings, shiny):
     """PointLighting of every visible point with adaptive skylight points
     (`interpolation.lattice_skylight`, which is `adaptive_skylight` on a lattice of 1) and the
-    sun at every point. Returns (PointLighting,
-    the candidate selector of the sun's call)."""
-    from lumiscape.render.interpolation import FLOOR_SHARE, PixelGeometry, lattice_skylight
+    sun at every point; shiny (n,) bool: points whose sky specular term reaches the image (a
+    specular reflectance above 0). Returns (PointLighting, the candidate selector of the sun's
+    call)."""
+    from lumiscape.render.interpolation import FLOOR_SHARE, PixelGeometry, lattice_skylight, sun_allowance
 
     everywhere = np.arange(len(vis.points))
     sun, candidates = lighting(everywhere, passes=("direct_light",))
@@ -281,9 +282,10 @@ def _adaptive_lighting(vis, camera, scene, illum, options, plan, lighting, mirro
     floor = FLOOR_SHARE * np.tile(box.horizontal_sky_irradiance(), open_values.shape[1] // 3)
     allowance = None
     if options.interpolation_basis == "total":
-        # the tolerance a share of what each pixel shows: its sun, computed above, plus its sky
-        allowance = np.zeros((len(geometry.point), 3))
-        allowance[vis.pixels] = sun.E_sun
+        # the tolerance a share of what each pixel shows: its sun, computed above, plus its sky;
+        # not where the sky's specular term, which follows E_sky's cells, shows (it is no share
+        # of E_sun); where it is forced on for a purely diffuse material it shows nothing
+        allowance = sun_allowance(geometry, sun.E_sun, open_values, exempt=spec_pixels & shiny)
     values, adaptive_counts = lattice_skylight(geometry, camera.height, options.point_lattice, options.point_stride,
                                                options.interpolation, sky, open_values, floor, allowance)
     counts = dict(sun.counts)

@@ -9,7 +9,7 @@ import pytest
 
 from lumiscape.box.parallelepiped import BoxSettings
 from lumiscape.render.interpolation import (RULES, Cells, PixelGeometry, adaptive_skylight, geometric_leaves, initial_cells,
-                                           lattice_skylight)
+                                           lattice_skylight, sun_allowance)
 from lumiscape.render.options import RenderOptions
 from lumiscape.render.pipeline import render
 from lumiscape.scene.camera import Camera
@@ -50,11 +50,17 @@ def _plane_image(rows, cols, objects=None, normals=None):
     return PixelGeometry(point, obj, position, normal, cols, np.ones(rows * cols), np.full(rows * cols, 100.0))
 
 
-def _run(geometry, rows, field, stride=8, rule="strict", lattice=None, calls=None, allowance=None):
+def _open_sky(n):
+    """An open sky that differs per point (as eq. 1 does with the normal), W/m^2, 3 channels."""
+    return np.repeat((90.0 + 20.0 * np.sin(np.arange(n)))[:, None], 3, axis=1)
+
+
+def _run(geometry, rows, field, stride=8, rule="strict", lattice=None, calls=None, sun=None):
     """adaptive_skylight (with `lattice`, lattice_skylight) with the exact `field` (n,) as the
-    'passes'; returns (values, the point indices that were computed, counts); `calls`, a list,
-    receives the points of each call of the passes; allowance (n,): the sun's irradiance per
-    pixel (all three channels)."""
+    'passes' (E_sky = field x the open sky / 100, W/m^2); returns (values in field units, the
+    point indices that were computed, counts); `calls`, a list, receives the points of each call
+    of the passes; sun (n,): the sun's irradiance per pixel, W/m^2 (all three channels), for
+    the allowance."""
     computed = [] if calls is None else calls
 
     def sky(points):
@@ -62,10 +68,10 @@ def _run(geometry, rows, field, stride=8, rule="strict", lattice=None, calls=Non
         computed.append(np.asarray(points))
         return np.repeat(field[points][:, None], 3, axis=1) * open_values[points] / 100.0
 
-    # an open sky that differs per point (as eq. 1 does with the normal): what is interpolated
-    # is the ratio to it
-    open_values = np.repeat((90.0 + 20.0 * np.sin(np.arange(len(field))))[:, None], 3, axis=1)
-    allow = None if allowance is None else np.repeat(np.asarray(allowance, float)[:, None], 3, axis=1)
+    # (what is interpolated is the ratio to the open sky)
+    open_values = _open_sky(len(field))
+    allow = None if sun is None else sun_allowance(geometry, np.repeat(np.asarray(sun, float)[:, None], 3, axis=1),
+                                                   open_values)
     if lattice is None:
         values, counts = adaptive_skylight(geometry, rows, stride, rule, sky, open_values, np.full(3, 1.0),
                                            allowance=allow)
@@ -104,15 +110,70 @@ def test_the_suns_allowance_bounds_the_error_of_what_a_pixel_shows(lattice):
     rows, cols = 49, 65
     g = _plane_image(rows, cols)
     field = _bowl(rows, cols)
+    scale = _open_sky(rows * cols)[:, 0] / 100.0  # field units -> W/m^2
     plain, plain_done, _ = _run(g, rows, field, lattice=lattice)
-    zero, zero_done, _ = _run(g, rows, field, lattice=lattice, allowance=np.zeros(rows * cols))
+    zero, zero_done, _ = _run(g, rows, field, lattice=lattice, sun=np.zeros(rows * cols))
     assert np.array_equal(plain, zero) and np.array_equal(np.sort(plain_done), np.sort(zero_done))
-    sun = 8.0 * field.mean()  # the default view's sunlit pixels: E_sun about 8 x E_sky
-    lit, lit_done, _ = _run(g, rows, field, lattice=lattice, allowance=np.full(rows * cols, sun))
+    sun = np.full(rows * cols, 8.0 * np.mean(field * scale))  # the default view's sunlit pixels: E_sun ~ 8 x E_sky
+    lit, lit_done, _ = _run(g, rows, field, lattice=lattice, sun=sun)
     assert len(lit_done) < 0.6 * len(plain_done)
     tolerance = RULES["strict"][1]
-    assert np.max(np.abs(lit - field) / (field + sun)) < tolerance
+    assert np.max(np.abs(lit - field) * scale / (field * scale + sun)) < tolerance
     assert np.max(np.abs(lit - field) / field) > np.max(np.abs(plain - field) / field)
+
+
+@pytest.mark.parametrize("lattice", [None, 2])
+def test_the_suns_allowance_is_spent_but_not_overspent(lattice):
+    """Coarse cells (32 pixels) over the bowl under a sun twice the sky: the allowance lets
+    the interpolation's error grow beyond a third of the tolerance, and no further than the
+    tolerance of each pixel's total (measured: 1.5%; with ten times the sun's allowance 5.5%,
+    so a rule that overweighs the sun fails here)."""
+    rows, cols = 65, 97
+    g = _plane_image(rows, cols)
+    field = _bowl(rows, cols)
+    scale = _open_sky(rows * cols)[:, 0] / 100.0
+    sun = np.full(rows * cols, 2.0 * np.mean(field * scale))
+    lit, _, _ = _run(g, rows, field, stride=32, lattice=lattice, sun=sun)
+    worst = np.max(np.abs(lit - field) * scale / (field * scale + sun))
+    tolerance = RULES["strict"][1]
+    assert tolerance / 3 < worst < tolerance
+
+
+def test_an_edge_cells_pixel_is_judged_by_its_own_sun():
+    """Two surfaces in one plane (a road meeting grass: edge cells, no contact) under skylight
+    that bends along the rows: a pixel inside an edge cell takes its corners only if they agree
+    within the tolerance of its own total, so a shaded column there gets what the skylight's
+    own rule gives it, while its sunlit neighbours need fewer points."""
+    rows, cols = 40, 40
+    objects = np.zeros((rows, cols), int)
+    objects[:, 21:] = 1
+    g = _plane_image(rows, cols, objects)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    field = 40.0 + 0.1 * r ** 2
+    scale = _open_sky(rows * cols)[:, 0] / 100.0
+    shadow = c == 21
+    sun = np.where(shadow, 0.0, 8.0 * np.mean(field * scale))
+    plain, plain_done, counts = _run(g, rows, field)
+    lit, lit_done, _ = _run(g, rows, field, sun=sun)
+    assert counts["edge_cells"] > 0 and counts["contact_points"] == 0
+    assert np.array_equal(lit[shadow], plain[shadow])
+    assert len(lit_done) < len(plain_done)
+
+
+def test_the_suns_allowance_is_a_share_of_each_pixels_open_sky():
+    """sun_allowance: E_sun over the open sky, channel by channel; 0 where exempt (the sky's
+    specular term follows E_sky's cells and is no share of the sun); inf on the background and
+    where no sky can reach (no skylight error is possible there)."""
+    rows, cols = 2, 3
+    g = _plane_image(rows, cols)
+    g.point[5] = -1  # background
+    open_values = np.array([[100.0, 50.0, 25.0], [80.0, 80.0, 80.0], [0.0, 0.0, 0.0], [10.0, 20.0, 40.0], [1.0, 2.0, 4.0]])
+    sun = np.array([[50.0, 50.0, 50.0], [40.0, 0.0, 8.0], [30.0, 30.0, 30.0], [5.0, 5.0, 5.0], [1.0, 1.0, 1.0]])
+    exempt = np.array([False, False, False, False, True])
+    allow = sun_allowance(g, sun, np.hstack([open_values, open_values]), exempt=exempt)
+    assert np.array_equal(allow[:2], sun[:2] / open_values[:2])
+    assert np.all(np.isinf(allow[2])) and np.array_equal(allow[3], [0.5, 0.25, 0.125])
+    assert np.array_equal(allow[4], [0.0, 0.0, 0.0]) and np.all(np.isinf(allow[5]))
 
 
 @pytest.mark.parametrize("lattice", [None, 2])
@@ -127,12 +188,14 @@ def test_a_shadow_inside_a_sunlit_cell_keeps_the_skylights_own_tolerance(lattice
     field = _bowl(rows, cols)
     c = np.arange(rows * cols) % cols
     shadow = (c >= first) & (c <= last)
-    allowance = np.where(shadow, 0.0, 8.0 * field.mean())
+    scale = _open_sky(rows * cols)[:, 0] / 100.0
+    sun = np.where(shadow, 0.0, 8.0 * np.mean(field * scale))
     plain, plain_done, _ = _run(g, rows, field, lattice=lattice)
-    lit, lit_done, _ = _run(g, rows, field, lattice=lattice, allowance=allowance)
+    lit, lit_done, _ = _run(g, rows, field, lattice=lattice, sun=sun)
     assert np.array_equal(lit[shadow], plain[shadow])
     assert len(lit_done) < len(plain_done)
-    assert np.max(np.abs(lit - field)[~shadow] / (field + allowance)[~shadow]) < RULES["strict"][1]
+    total = field * scale + sun
+    assert np.max((np.abs(lit - field) * scale / total)[~shadow]) < RULES["strict"][1]
 
 
 def test_a_kinked_dip_is_refined_densely_and_sparse_elsewhere():
