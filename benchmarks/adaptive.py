@@ -40,8 +40,10 @@ from lumiscape.scene.loader import load_scene, parse_override
 
 DARK_SHARE = 0.01
 #: the refinement's counts (`interpolation.adaptive_skylight`): where the skylight points went
-PHASES = ("sky_points_first", "contact_points", "edge_cells", "sky_points_at_edges", "sky_points_refined",
-          "sky_points_between_lattice", "sky_point_calls")
+PHASES = ("sky_points_first", "contact_points", "sky_points_at_edges", "sky_points_refined",
+          "sky_points_between_lattice")
+#: and the refinement's other counts (not points)
+OTHERS = ("edge_cells", "sky_point_calls")
 
 
 def sampled_reference(gl, scene, camera, box_settings, options, sample, seed=7):
@@ -150,6 +152,7 @@ def main():
         data[f"{width}x{height}"] = {"seconds": t_adaptive, "per_pixel_seconds": t_dense, "reference": how,
                                      "points": counts["points"], "sky_points": counts["sky_points"],
                                      "sky_points_by_phase": {k: counts[k] for k in PHASES if k in counts},
+                                     **{k: counts[k] for k in OTHERS if k in counts},
                                      "timings": adaptive.stats["timings"], **err}
         rows.append([f"{width} x {height}", f"{t_adaptive:.1f}", "" if t_dense is None else f"{t_dense:.1f}",
                      f"{counts['points']:,}", f"{counts['sky_points']:,} ({share:.0%})",
@@ -157,7 +160,8 @@ def main():
                      f"{err['levels_p99']:.0f} / {err['levels_max']}",
                      f"{err['detail']:.1%}" if "detail" in err else "", how])
         print(" | ".join(rows[-1]), flush=True)
-        print("  skylight points by phase: " + ", ".join(f"{k} {counts[k]:,}" for k in PHASES if k in counts), flush=True)
+        print("  skylight points by phase: " + ", ".join(f"{k} {counts[k]:,}" for k in PHASES if k in counts)
+              + "; " + ", ".join(f"{k} {counts[k]:,}" for k in OTHERS if k in counts), flush=True)
     (w0, h0), (w1, h1) = sizes[0], sizes[-1]
     t_small, t_large = data[f"{w0}x{h0}"]["seconds"], data[f"{w1}x{h1}"]["seconds"]
     exponent = float(np.log(t_large / t_small) / np.log(w1 * h1 / (w0 * h0))) if len(sizes) > 1 else float("nan")
