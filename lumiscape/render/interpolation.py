@@ -437,9 +437,9 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         cell_allow = _least_in_cells(cells, cols, allow) if allowance is not None else np.zeros((len(cells), DECISIVE))
         flat_cells = spread_ok(ratio[corner], np.ones(corner.shape, bool), scale, _in_units_of(cell_allow, scale))
         fill(cells.take(flat_cells))
-        splittable = cells.take(~flat_cells).splittable()
-        rest = cells.take(~flat_cells).take(splittable)
-        rest_allow = cell_allow[~flat_cells][splittable]
+        rest, rest_allow = cells.take(~flat_cells), cell_allow[~flat_cells]
+        splittable = rest.splittable()
+        rest, rest_allow = rest.take(splittable), rest_allow[splittable]
         children, parent = rest.split(with_parent=True)
         child_corner = children.corners(cols)
         compute((child_corner.ravel(), "refined"), *([at_edges] if at_edges else []))
@@ -606,8 +606,8 @@ def sun_allowance(geometry: PixelGeometry, sun, open_values, exempt=None) -> np.
 def _in_units_of(allow, scale) -> np.ndarray:
     """An allowance (m, DECISIVE), a share of the open sky, in W/m^2 of the open-sky values
     `scale` (m, >= DECISIVE) (inf stays inf: no sky, no error)."""
-    scale = scale[..., :DECISIVE]
-    return np.where(np.isinf(allow), np.inf, np.where(np.isinf(allow), 0.0, allow) * scale)
+    finite = np.isfinite(allow)
+    return np.where(finite, np.where(finite, allow, 0.0) * scale[..., :DECISIVE], np.inf)
 
 
 def _least_within(image, radius) -> np.ndarray:
