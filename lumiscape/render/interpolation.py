@@ -482,10 +482,15 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     pixel is computed instead where none does (a surface narrower than the lattice), or where
     it is guarded (`PixelGeometry.edges`: a contact, a depth jump) and lacks a lattice pixel of
     its surface on each side along an axis it lies between, or lies past the last one: values
-    are never carried toward such a border from one side. Which pixels between are computed
+    are never carried toward such a border from one side. Of those, a pixel off every lattice
+    row and column that lies between two of them on its own surface, along a row or a column,
+    takes their mean instead (`_from_neighbours`) where they agree within the rule's tolerance
+    (with the pixel's own allowance), and is computed in the coarse image's next call where they
+    do not: a surface one pixel wide between lattice columns is computed on the lattice rows,
+    and between them only where it changes. Which of the other pixels between are computed
     follows from the G-buffer alone, so they are computed in the coarse image's first call. The
     counts are the coarse image's (edge cells, contact points, each phase's points) plus
-    ``sky_points_between_lattice``.
+    ``sky_points_between_lattice`` (computed) and ``between_lattice_from_neighbours``.
 
     What this adds to the rule's own error is the skylight's change within one lattice step:
     a pixel between lattice pixels is not judged by the rule's tolerance (that would compute
@@ -534,18 +539,50 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     usable = np.where(extrapolated, ~guarded[pix] & np.all(same == weighs, axis=1),
                       (_on_both_sides(same, inner_r, inner_c) | ~guarded[pix]) & same.any(axis=1))
     usable &= ~alone_r & ~alone_c
-    between = pix[~usable]
+    # of the rest, a pixel off every lattice row and column takes its computed neighbours one
+    # step away instead where it can (`_from_neighbours`): a surface one pixel wide between
+    # lattice columns is computed on the lattice rows only, not at every pixel
+    off_lines = ~usable & (r % lattice != 0) & (c % lattice != 0)
+    on_lines = pix[~usable & ~off_lines]
+    near, near_weights, near_ok = _from_neighbours(geometry, rows, pix[off_lines], on_lines, angle)
+    nearby = pix[off_lines][near_ok]
+    between = np.sort(np.concatenate([on_lines, pix[off_lines][~near_ok]]))
     # which pixels between are computed follows from the G-buffer alone, so they ride along
     # with the coarse image's first call (one call fewer: each call's first batch waits for
     # its candidate lists)
     between_points = geometry.point[between]
     between_values = []
+    # the pixels that take their neighbours' mean are judged once the neighbours are computed
+    # (the first call): where those disagree by more than the rule's tolerance, the pixel is
+    # computed in the next call that the coarse image makes anyway
+    tolerance = RULES[rule][1]
+    own_allowance = None if allowance is None else np.asarray(allowance, float)[nearby]
+    disagree = []
+
+    def judge():
+        # (the neighbours that weigh are computed pixels between; the others are masked below)
+        neighbour = np.minimum(np.searchsorted(between, near[near_ok]), len(between) - 1)
+        neighbour_ratio = _ratio(between_values[0][neighbour], open_values[between_points[neighbour]])
+        scale = open_values[geometry.point[nearby]]
+        values = (neighbour_ratio * scale[:, None, :])[..., :DECISIVE]
+        used = (near_weights[near_ok] > 0)[..., None]
+        big = np.where(used, values, -np.inf).max(axis=1)
+        small = np.where(used, values, np.inf).min(axis=1)
+        extra = 0.0 if own_allowance is None else _in_units_of(own_allowance, scale)
+        ok = np.all(big - small <= tolerance * np.maximum(big + extra, floor[None, :DECISIVE]), axis=1)
+        disagree.append(nearby[~ok])
+        return geometry.point[nearby[~ok]]
 
     def sky_and_between(points):
-        if between_values or not len(between_points):
+        extra = None
+        if not between_values and len(between_points):
+            extra = between_points
+        elif between_values and len(nearby) and not disagree:
+            extra = judge()
+        if extra is None or not len(extra):
             return sky(points)
-        values = sky(np.concatenate([points, between_points]))
-        between_values.append(values[len(points):])
+        values = sky(np.concatenate([points, extra]))
+        (between_values if extra is between_points else disagree).append(values[len(points):])
         return values[:len(points)]
 
     coarse_allowance = None
@@ -563,11 +600,49 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
             between_values.append(sky(between_points))
             counts["sky_point_calls"] += 1
         ratio[between] = _ratio(between_values[0], open_values[between_points])
-    counts["sky_points"] += int(len(between))
-    counts["sky_points_between_lattice"] = int(len(between))
+    ratio[nearby] = np.einsum("nc,ncq->nq", near_weights[near_ok], ratio[near[near_ok]])
+    if len(nearby):
+        if not disagree:  # (the coarse image made no call after its first)
+            judge()
+            if len(disagree[0]):
+                disagree.append(sky(geometry.point[disagree[0]]))
+                counts["sky_point_calls"] += 1
+        if len(disagree[0]):
+            ratio[disagree[0]] = _ratio(disagree[1], open_values[geometry.point[disagree[0]]])
+    recomputed = int(len(disagree[0])) if disagree else 0
+    counts["sky_points"] += int(len(between)) + recomputed
+    counts["sky_points_between_lattice"] = int(len(between)) + recomputed
+    counts["between_lattice_from_neighbours"] = int(len(nearby)) - recomputed
     visible = geometry.visible_in_point_order()
     counts["interpolated_points"] = int(len(visible) - counts["sky_points"])
     return ratio[visible] * open_values, counts
+
+
+def _from_neighbours(geometry: PixelGeometry, rows, pixels, computed, angle):
+    """How pixels (m,) between lattice pixels that no lattice pixel serves take the `computed`
+    pixels among their four neighbours (up, down, left, right) instead: along each axis where
+    both neighbours are computed and lie on the pixel's own surface (`PixelGeometry.compatible`),
+    their mean (the mean of both axes where both qualify). Interpolation only, never a value
+    carried from one side: exact on a linear field, and at a border it runs along the border,
+    not toward it. Returns ((m, 4) neighbour indices, (m, 4) weights, (m,) bool: which pixels
+    can, before `lattice_skylight` judges the neighbours' values). The neighbours lie one pixel
+    step from the pixel, not a lattice step: this adds less than the lattice's own
+    interpolation does."""
+    cols = geometry.cols
+    is_computed = np.zeros(len(geometry.point), bool)
+    is_computed[computed] = True
+    r, c = np.divmod(pixels, cols)
+    steps = [(-1, 0), (1, 0), (0, -1), (0, 1)]
+    inside = np.stack([(r + dr >= 0) & (r + dr < rows) & (c + dc >= 0) & (c + dc < cols) for dr, dc in steps], axis=1)
+    near = np.stack([np.clip(r + dr, 0, rows - 1) * cols + np.clip(c + dc, 0, cols - 1) for dr, dc in steps], axis=1)
+    same = inside & is_computed[near]
+    if len(pixels):
+        same &= geometry.compatible(pixels, near, angle)
+    use = np.column_stack([same[:, 0] & same[:, 1]] * 2 + [same[:, 2] & same[:, 3]] * 2)
+    ok = use.any(axis=1)
+    weights = np.where(use, 1.0, 0.0)
+    weights[ok] /= weights[ok].sum(axis=1, keepdims=True)
+    return near, weights, ok
 
 
 def _on_both_sides(same, inner_r, inner_c) -> np.ndarray:

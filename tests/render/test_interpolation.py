@@ -328,26 +328,64 @@ def _stripe_and_ramp():
 def test_a_lattice_computes_what_it_cannot_see():
     """point_lattice 2: a stripe of another object one pixel wide between lattice columns (no
     lattice pixel on its surface) and a ramp's foot between lattice columns (contact pixels
-    with their surface on one side only): each of their pixels is computed, and exact; a dip
-    along a row between lattice rows, with no edge to show it, is missed (the documented blind
-    spot)."""
+    with their surface on one side only): their pixels on lattice rows are computed, those
+    between lie between two of them along the stripe and the contact and take their mean, all
+    exact on fields linear along them; a dip along a row between lattice rows, with no edge to
+    show it, is missed (the documented blind spot)."""
     rows, cols, g, objects = _stripe_and_ramp()
     r, c = np.divmod(np.arange(rows * cols), cols)
     field = np.where(objects.ravel() == 1, 60.0 - 0.1 * r, 30.0 + 0.05 * c)
-    field = np.where(objects.ravel() == 2, 10.0, field)
+    field = np.where(objects.ravel() == 2, 10.0 + 0.2 * r, field)
     field = np.where((objects.ravel() == 0) & (c >= 20) & (r == 25), 24.0, field)
     values, done, counts = _run(g, rows, field, lattice=2)
     computed = np.zeros(rows * cols, bool)
     computed[done] = True
     grid = computed.reshape(rows, cols)
-    assert grid[:, 31].all() and grid[:, 9].all()  # (column 8, a lattice column, runs along the contact)
+    # (column 8, a lattice column, runs along the contact; the last row has no row below it)
+    for column in (31, 9):
+        assert grid[0::2, column].all() and not grid[1:-1:2, column].any() and grid[-1, column]
+    assert counts["between_lattice_from_neighbours"] == 2 * (rows // 2 - 1)
     exact = (r != 25) | (c < 20)
     assert np.allclose(values[exact], field[exact], rtol=1e-12)
     # the blind spot: a dip between lattice rows 24 and 26, which agree
     ground = np.r_[21:31, 32:cols]  # (column 31 is the stripe)
     assert not grid[25, ground].any() and np.allclose(values.reshape(rows, cols)[25, ground], 30.0 + 0.05 * ground)
-    assert counts["sky_points_between_lattice"] >= 2 * rows
+    assert counts["sky_points_between_lattice"] >= 2 * (rows // 2 + 1)
     assert counts["sky_points"] == len(done) and counts["interpolated_points"] == rows * cols - len(done)
+
+
+@pytest.mark.parametrize("ground_slope", [0.1, 0.0])
+def test_a_pixel_between_is_computed_unless_it_lies_between_two_of_its_surface_that_agree(ground_slope):
+    """point_lattice 2, a stripe one pixel wide between lattice columns, broken by another
+    object on a lattice row: the stripe's pixels next to the break have a neighbour of another
+    surface above or below them, and the pixel whose neighbours along the stripe differ by more
+    than the rule's tolerance (10 against 40) is computed, in the coarse image's second call
+    (on a flat ground, which needs none, in a call of its own); the others take their
+    neighbours' mean (exact on the stripe's linear stretches)."""
+    rows, cols = 24, 24
+    objects = np.zeros((rows, cols), int)
+    objects[:, 11] = 2
+    objects[12, 11] = 3
+    g = _plane_image(rows, cols, objects)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    stripe = (objects.ravel() == 2)
+    field = np.where(stripe, np.where(r < 6, 10.0, 40.0 + 0.1 * r), 50.0 + ground_slope * c)
+    field = np.where(objects.ravel() == 3, 5.0, field)
+    calls = []
+    values, done, counts = _run(g, rows, field, lattice=2, calls=calls)
+    grid = np.zeros(rows * cols, bool)
+    grid[done] = True
+    grid = grid.reshape(rows, cols)
+    assert grid[11:14, 11].all()  # the break and the stripe's pixels on either side of it
+    assert grid[5, 11] and 5 * cols + 11 in calls[1] and 5 * cols + 11 not in calls[0]
+    assert counts["sky_point_calls"] == len(calls)
+    if ground_slope == 0:  # (the ground's cells need no second call: the judged pixel gets its own)
+        assert len(calls) == 2 and calls[1].tolist() == [5 * cols + 11]
+    between_rows = [k for k in range(1, rows - 1, 2) if k not in (5, 11, 13)]
+    assert not grid[between_rows, 11].any()
+    assert counts["between_lattice_from_neighbours"] == len(between_rows)
+    assert np.allclose(values, field, rtol=1e-12)
+    assert counts["sky_points"] == len(done) == sum(len(k) for k in calls)
 
 
 def test_points_known_from_the_g_buffer_alone_ride_along_with_the_first_calls():
