@@ -76,7 +76,7 @@ DEFAULT_POINT_STRIDE = 8
 #: `--quality NAME` applies one, and scene values and `--set` override it.
 QUALITY_PRESETS = {
     "draft": {"N1": 5, "Nc": 1, "N2": 3, "N3": 5, "supersample": 1, "small_node_factor": 32.0,
-              "point_stride": DEFAULT_POINT_STRIDE, "point_lattice": 2, "interpolation": "loose", "sky_table": 65},
+              "point_stride": DEFAULT_POINT_STRIDE, "point_lattice": 2, "interpolation": "loose", "sky_table": 33},
     "default": {"N1": 11, "Nc": 3, "N2": 9, "N3": 9, "supersample": 2,
                 "point_stride": DEFAULT_POINT_STRIDE, "interpolation": "strict"},
     "accurate": {"N1": 15, "Nc": 5, "N2": 11, "N3": 15, "supersample": 4, "point_stride": 1},

@@ -59,10 +59,10 @@ def test_unoccluded_box_sum_matches_quadrature(physical, alt):
 
 
 @pytest.mark.parametrize("alt", [5, 30, 90])
-@pytest.mark.parametrize("size,rms,worst", [(129, 3e-4, 3e-3), (65, 1.2e-3, 1.2e-2)])
+@pytest.mark.parametrize("size,rms,worst", [(129, 3e-4, 3e-3), (65, 1.2e-3, 1.2e-2), (33, 5e-3, 3.5e-2)])
 def test_radiance_table_against_the_model(physical, alt, size, rms, worst):
-    """The tabulated sky (the default size and the draft preset's) against the model itself at
-    random directions above the horizon, the sun's aureole included."""
+    """The tabulated sky (the default size, 65, and the draft preset's 33) against the model
+    itself at random directions above the horizon, the sun's aureole included."""
     sky = physical[alt]
     table = SkyRadianceTable(sky, sky.sun_direction, size, size)
     d = np.random.default_rng(alt).normal(size=(6000, 3))
@@ -80,9 +80,9 @@ def test_sky_table_setting_reaches_the_table():
 
     sun = SunPosition(35.0, 170.0)
     box, _ = options_from_config(QUALITY_PRESETS["draft"])
-    assert box.sky_table == 65
+    assert box.sky_table == 33
     illum = build_illumination(sun, {"model": "single-scattering", "P": 0.75}, box, 35.0, 139.0, 1)
-    assert illum.radiance_table.values.shape[:2] == (65, 65)
+    assert illum.radiance_table.values.shape[:2] == (33, 33)
     with pytest.raises(InputError, match="render.sky_table = 3"):
         options_from_config({"sky_table": 3})
 
