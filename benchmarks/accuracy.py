@@ -50,7 +50,8 @@ SETTINGS = [
 #: The converged image the 8-bit differences are taken against: finer than every swept setting
 #: (its own errors against the references are printed with the table).
 CONVERGED = {"N1": 19, "Nc": 7, "N2": 13, "N3": 21, "supersample": 6}
-ROUNDS = 3
+#: interleaved rounds of the presets' timing (at 96 x 72 one render's time moves by a fifth)
+ROUNDS = 5
 
 
 def main():
@@ -133,15 +134,19 @@ def main():
     # (and the default preset with the skylight's own tolerance: what the sun's allowance buys)
     preset_configs = {**{k: QUALITY_PRESETS[k] for k in ("draft", "default", "accurate")},
                       "default, basis sky": {**QUALITY_PRESETS["default"], "interpolation_basis": "sky"}}
-    preset_best = {k: np.inf for k in preset_configs}
+    preset_times = {k: [] for k in preset_configs}
     for _ in range(ROUNDS):
-        for k in preset_best:
+        for k in preset_times:
             box, options = options_from_config(preset_configs[k])
             t = time.perf_counter()
             render(gl, scene, cam, box, options)
-            preset_best[k] = min(preset_best[k], time.perf_counter() - t)
+            preset_times[k].append(time.perf_counter() - t)
+    preset_best = {k: min(v) for k, v in preset_times.items()}
+    # (each round's own ratio too: renders next to each other share the machine's load of the moment)
+    round_ratios = np.array(preset_times["default"]) / np.array(preset_times["draft"])
     data["preset_seconds_best_of_rounds"] = preset_best
-    names = [n for n in data if n not in ("converged", "preset_seconds_best_of_rounds")]
+    data["preset_seconds_each_round"] = preset_times
+    names = [n for n in data if n not in ("converged", "preset_seconds_best_of_rounds", "preset_seconds_each_round")]
     front = [a for a in names if not any(data[b]["seconds"] <= data[a]["seconds"] and data[b]["rms_rel_E_sky"] <= data[a]["rms_rel_E_sky"]
                                          and (data[b]["seconds"], data[b]["rms_rel_E_sky"]) != (data[a]["seconds"], data[a]["rms_rel_E_sky"])
                                          for b in names)]
@@ -158,7 +163,8 @@ def main():
           + f"\n\nPresets, fastest of {ROUNDS} interleaved renders each: "
           + ", ".join(f"{k} {v:.2f} s" for k, v in preset_best.items())
           + f"; draft is {preset_best['default'] / preset_best['draft']:.1f}x faster than default (target 4x; "
-            f"{preset_best['default, basis sky'] / preset_best['draft']:.1f}x than default with the skylight's own tolerance).")
+            f"{preset_best['default, basis sky'] / preset_best['draft']:.1f}x than default with the skylight's own tolerance); "
+            f"round by round {', '.join(f'{r:.1f}' for r in round_ratios)}x (median {np.median(round_ratios):.1f}x).")
     print(md)
     try:
         import matplotlib
