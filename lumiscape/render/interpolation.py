@@ -40,7 +40,8 @@ with the sun's allowance: E_sky alone may then be off by more in sunlight).
 
 With ``render.point_lattice = n`` above 1 (the draft preset's 2), points are placed only on
 every n-th pixel row and column: the rule above runs on that coarser image of the same
-G-buffer, and the pixels between take the lattice pixels of their own surface
+G-buffer, and the pixels between take the lattice pixels of their own surface, or where none
+serves them, on a lattice of 2, two computed neighbours of their surface that agree
 (`lattice_skylight`), adding the skylight's change within one lattice step to the error.
 
 The sun is never interpolated: every visible pixel gets its own sun term, from a layer-3 pass
@@ -482,19 +483,22 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     pixel is computed instead where none does (a surface narrower than the lattice), or where
     it is guarded (`PixelGeometry.edges`: a contact, a depth jump) and lacks a lattice pixel of
     its surface on each side along an axis it lies between, or lies past the last one: values
-    are never carried toward such a border from one side. Of those, a pixel off every lattice
-    row and column that lies between two of them on its own surface, along a row or a column,
-    takes their mean instead (`_from_neighbours`) where they agree within the rule's tolerance
-    (with the pixel's own allowance), and is computed in the coarse image's next call where they
-    do not: a surface one pixel wide between lattice columns is computed on the lattice rows,
+    are never carried toward such a border from one side. Of those, on a lattice of 2 (the
+    draft's; on a wider one no pixel off the lattice lines has a computed pixel on each side), a
+    pixel off every lattice row and column that lies between two of them on its own surface,
+    along a row or a column, takes their mean instead (`_from_neighbours`) where they agree
+    within the rule's tolerance (with the pixel's own allowance), and is computed where they do
+    not, in the coarse image's next call (or in a call of its own if the coarse image makes no
+    other): a surface one pixel wide between lattice columns is computed on the lattice rows,
     and between them only where it changes. Which of the other pixels between are computed
     follows from the G-buffer alone, so they are computed in the coarse image's first call. The
     counts are the coarse image's (edge cells, contact points, each phase's points) plus
-    ``sky_points_between_lattice`` (computed) and ``between_lattice_from_neighbours``.
+    ``sky_points_between_lattice`` (computed), ``between_lattice_from_neighbours`` and
+    ``between_lattice_recomputed`` (judged, then computed: part of the first).
 
     What this adds to the rule's own error is the skylight's change within one lattice step:
-    a pixel between lattice pixels is not judged by the rule's tolerance (that would compute
-    most pixels of every steep but steady gradient), and skylight that dips between lattice rows
+    a pixel between that takes lattice pixels is not judged by the rule's tolerance (that would
+    compute most pixels of every steep but steady gradient), and skylight that dips between lattice rows
     without a contact or edge there to show it is missed. benchmarks/accuracy.py measures what
     it costs the draft preset. The sun is still computed at every pixel. Arguments and result as
     `adaptive_skylight`; a lattice pixel's allowance is the least of the pixels within a
@@ -554,7 +558,7 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     between_values = []
     # the pixels that take their neighbours' mean are judged once the neighbours are computed
     # (the first call): where those disagree by more than the rule's tolerance, the pixel is
-    # computed in the next call that the coarse image makes anyway
+    # computed in the next call that the coarse image makes anyway (else in one of its own)
     tolerance = RULES[rule][1]
     own_allowance = None if allowance is None else np.asarray(allowance, float)[nearby]
     disagree = []
@@ -613,6 +617,7 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
     counts["sky_points"] += int(len(between)) + recomputed
     counts["sky_points_between_lattice"] = int(len(between)) + recomputed
     counts["between_lattice_from_neighbours"] = int(len(nearby)) - recomputed
+    counts["between_lattice_recomputed"] = recomputed
     visible = geometry.visible_in_point_order()
     counts["interpolated_points"] = int(len(visible) - counts["sky_points"])
     return ratio[visible] * open_values, counts

@@ -297,7 +297,8 @@ def test_a_lattice_computes_only_its_own_pixels_where_the_field_is_smooth(lattic
 @pytest.mark.parametrize("rows, cols, lattice", [(2, 5, 2), (4, 9, 4), (7, 3, 3), (1, 9, 2)])
 def test_a_lattice_of_one_row_or_column_extrapolates_nothing(rows, cols, lattice):
     """An image at most `lattice` pixels tall or wide has one lattice row or column: the pixels
-    past it have nothing to extrapolate from, so they are computed, not copied (exact)."""
+    past it have nothing to extrapolate from, so they are computed, or (on a lattice of 2) lie
+    between two computed ones along the row, never copied (exact)."""
     g = _plane_image(rows, cols)
     r, c = np.divmod(np.arange(rows * cols), cols)
     field = 20.0 + 0.3 * r + 0.2 * c
@@ -335,7 +336,7 @@ def test_a_lattice_computes_what_it_cannot_see():
     rows, cols, g, objects = _stripe_and_ramp()
     r, c = np.divmod(np.arange(rows * cols), cols)
     field = np.where(objects.ravel() == 1, 60.0 - 0.1 * r, 30.0 + 0.05 * c)
-    field = np.where(objects.ravel() == 2, 10.0 + 0.2 * r, field)
+    field = np.where(objects.ravel() == 2, 10.0 + 0.1 * r, field)
     field = np.where((objects.ravel() == 0) & (c >= 20) & (r == 25), 24.0, field)
     values, done, counts = _run(g, rows, field, lattice=2)
     computed = np.zeros(rows * cols, bool)
@@ -354,14 +355,14 @@ def test_a_lattice_computes_what_it_cannot_see():
     assert counts["sky_points"] == len(done) and counts["interpolated_points"] == rows * cols - len(done)
 
 
-@pytest.mark.parametrize("ground_slope", [0.1, 0.0])
+@pytest.mark.parametrize("ground_slope", [1.0, 0.0])
 def test_a_pixel_between_is_computed_unless_it_lies_between_two_of_its_surface_that_agree(ground_slope):
     """point_lattice 2, a stripe one pixel wide between lattice columns, broken by another
     object on a lattice row: the stripe's pixels next to the break have a neighbour of another
     surface above or below them, and the pixel whose neighbours along the stripe differ by more
     than the rule's tolerance (10 against 40) is computed, in the coarse image's second call
-    (on a flat ground, which needs none, in a call of its own); the others take their
-    neighbours' mean (exact on the stripe's linear stretches)."""
+    (a steep ground's refinement; on a flat ground, which needs none, in a call of its own); the
+    others take their neighbours' mean (exact on the stripe's linear stretches)."""
     rows, cols = 24, 24
     objects = np.zeros((rows, cols), int)
     objects[:, 11] = 2
@@ -379,8 +380,11 @@ def test_a_pixel_between_is_computed_unless_it_lies_between_two_of_its_surface_t
     assert grid[11:14, 11].all()  # the break and the stripe's pixels on either side of it
     assert grid[5, 11] and 5 * cols + 11 in calls[1] and 5 * cols + 11 not in calls[0]
     assert counts["sky_point_calls"] == len(calls)
+    assert len(calls) == 2 and counts["between_lattice_recomputed"] == 1
     if ground_slope == 0:  # (the ground's cells need no second call: the judged pixel gets its own)
-        assert len(calls) == 2 and calls[1].tolist() == [5 * cols + 11]
+        assert calls[1].tolist() == [5 * cols + 11]
+    else:  # (it rides along with the ground's refinement)
+        assert len(calls[1]) > 1
     between_rows = [k for k in range(1, rows - 1, 2) if k not in (5, 11, 13)]
     assert not grid[between_rows, 11].any()
     assert counts["between_lattice_from_neighbours"] == len(between_rows)
@@ -407,6 +411,7 @@ def test_points_known_from_the_g_buffer_alone_ride_along_with_the_first_calls():
         if lattice:
             off = done[(done // cols % lattice != 0) | (done % cols % lattice != 0)]
             assert len(off) == counts["sky_points_between_lattice"] > 0
+            assert counts["between_lattice_recomputed"] == 0  # (none judged and then computed here)
             assert np.isin(off, calls[0]).all()
         else:
             # the calls: the first, then one per level of refinement, none for the edge cells alone
