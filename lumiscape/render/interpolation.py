@@ -368,13 +368,8 @@ def adaptive_skylight(geometry: PixelGeometry, rows, stride, rule, sky, open_val
         counts["sky_point_calls"] += 1
 
     def spread_ok(corner_ratio, weight_mask, free_scale, extra):
-        """Corners' spread of (ratio x open value) within tolerance of the largest plus `extra`
-        ((m, DECISIVE) W/m^2, the allowance), per cell (or pixel), judged on the first DECISIVE
-        quantities only."""
-        values = (corner_ratio * free_scale[:, None, :])[..., :DECISIVE]
-        big = np.where(weight_mask[..., None], values, -np.inf).max(axis=1)
-        small = np.where(weight_mask[..., None], values, np.inf).min(axis=1)
-        ok = np.all(big - small <= tolerance * np.maximum(big + extra, floor[None, :DECISIVE]), axis=1)
+        """`_spread_within` the rule's tolerance, closed points kept apart where asked."""
+        ok = _spread_within(corner_ratio, weight_mask, free_scale, extra, tolerance, floor)
         if closed_apart:
             ok &= ~_mixes_closed(corner_ratio, weight_mask)
         return ok
@@ -568,12 +563,8 @@ def lattice_skylight(geometry: PixelGeometry, rows, lattice, stride, rule, sky, 
         neighbour = np.minimum(np.searchsorted(between, near[near_ok]), len(between) - 1)
         neighbour_ratio = _ratio(between_values[0][neighbour], open_values[between_points[neighbour]])
         scale = open_values[geometry.point[nearby]]
-        values = (neighbour_ratio * scale[:, None, :])[..., :DECISIVE]
-        used = (near_weights[near_ok] > 0)[..., None]
-        big = np.where(used, values, -np.inf).max(axis=1)
-        small = np.where(used, values, np.inf).min(axis=1)
         extra = 0.0 if own_allowance is None else _in_units_of(own_allowance, scale)
-        ok = np.all(big - small <= tolerance * np.maximum(big + extra, floor[None, :DECISIVE]), axis=1)
+        ok = _spread_within(neighbour_ratio, near_weights[near_ok] > 0, scale, extra, tolerance, floor)
         disagree.append(nearby[~ok])
         return geometry.point[nearby[~ok]]
 
@@ -648,6 +639,17 @@ def _from_neighbours(geometry: PixelGeometry, rows, pixels, computed, angle):
     weights = np.where(use, 1.0, 0.0)
     weights[ok] /= weights[ok].sum(axis=1, keepdims=True)
     return near, weights, ok
+
+
+def _spread_within(corner_ratio, weight_mask, free_scale, extra, tolerance, floor) -> np.ndarray:
+    """(m,) bool: the spread of the weighing corners' (ratio x open value) within `tolerance`
+    of the largest plus `extra` ((m, DECISIVE) W/m^2, the allowance), or of `floor`, per cell
+    (or pixel): corner_ratio (m, k, c), weight_mask (m, k), free_scale (m, c) the open-sky
+    values that the ratios are taken in; judged on the first DECISIVE quantities only."""
+    values = (corner_ratio * free_scale[:, None, :])[..., :DECISIVE]
+    big = np.where(weight_mask[..., None], values, -np.inf).max(axis=1)
+    small = np.where(weight_mask[..., None], values, np.inf).min(axis=1)
+    return np.all(big - small <= tolerance * np.maximum(big + extra, floor[None, :DECISIVE]), axis=1)
 
 
 def _on_both_sides(same, inner_r, inner_c) -> np.ndarray:
