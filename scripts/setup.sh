@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One command from a fresh Debian machine to a working lumiscape:
 #   bash scripts/setup.sh render   # install, then render scenes/default.toml to out/default.png
-#   bash scripts/setup.sh test     # install, then run the tests on EGL and on OSMesa
+#   bash scripts/setup.sh test     # install, then run the tests (those that need GL on EGL and on OSMesa)
 # It installs Mesa's EGL, OSMesa and llvmpipe (apt) and a virtual environment in .venv (pip).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -36,9 +36,13 @@ case "$action" in
         ;;
     test)
         status=0
+        # Tests that need no GL run once, with GL switched off: one that starts a context after
+        # all fails naming the backend 'off' (it must be marked `gl`, see tests/conftest.py).
+        echo "=== tests without GL" >&2
+        LUMISCAPE_GL=off .venv/bin/python -m pytest -q -p no:cacheprovider -m "not gl" || status=1
         for backend in egl osmesa; do
-            echo "=== tests on GL backend: $backend" >&2
-            LUMISCAPE_GL="$backend" .venv/bin/python -m pytest -q -p no:cacheprovider || status=1
+            echo "=== GL tests on backend: $backend" >&2
+            LUMISCAPE_GL="$backend" .venv/bin/python -m pytest -q -p no:cacheprovider -m gl || status=1
         done
         echo "=== the wheel in a fresh virtual environment" >&2
         bash scripts/check_wheel.sh || status=1

@@ -1,5 +1,9 @@
-"""Shared fixtures. GL tests run on the backend named by LUMISCAPE_GL (default egl); CI runs
-the whole suite once per backend."""
+"""Shared fixtures. GL tests run on the backend named by LUMISCAPE_GL (default egl).
+
+A test needs GL (marker `gl`) when it says so or takes one of `GL_FIXTURES`. `scripts/setup.sh
+test` runs the tests without the marker once, with GL switched off (LUMISCAPE_GL=off, so that
+one that starts a context after all fails and names the backend), and the `gl` tests once per
+backend."""
 import os
 import sys
 from pathlib import Path
@@ -9,6 +13,16 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+
+
+#: Fixtures that start, name or compare GL backends: a test that takes one is a `gl` test.
+GL_FIXTURES = frozenset({"gl", "gl_backend", "on_other_backend"})
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if GL_FIXTURES.intersection(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.gl)
 
 
 @pytest.fixture(scope="session")

@@ -83,6 +83,7 @@ def test_unwritable_output_paths(tmp_path, capsys):
     assert "cannot be replaced" in capsys.readouterr().err
 
 
+@pytest.mark.gl
 def test_empty_scene_renders_the_sky(tmp_path):
     scene = tmp_path / "s.toml"
     scene.write_text(HEAD)

@@ -4,6 +4,7 @@ option, no traceback, no output file, and an existing output left untouched."""
 import json
 import math
 
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -161,6 +162,7 @@ GARBAGE = st.sampled_from(["", " ", "nan", "inf", "-inf", "1e999", "-1", "0", "a
 OPTION_CASES = [(c, o) for c, (_, opts) in OPTIONS.items() for o in opts]
 
 
+@pytest.mark.gl  # renders where a value turns out valid
 @settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(st.sampled_from(OPTION_CASES), GARBAGE)
 def test_wrong_values_in_every_option(tmp_path, capsys, monkeypatch, case, value):
