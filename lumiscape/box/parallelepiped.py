@@ -121,9 +121,17 @@ class Volume:
                          self.e_j * (self.distance / self.half_j), self.axis])
 
     def cell_edges(self):
-        xs = np.linspace(-self.half_i, self.half_i, self.n_i + 1)
-        ys = np.linspace(-self.half_j, self.half_j, self.n_j + 1)
-        return xs, ys
+        """(xs (n_i + 1,), ys (n_j + 1,)) the element grid's edges in the window (box units);
+        made once per volume and read-only (every stage from the coefficients to the culling
+        asks for them)."""
+        edges = self.__dict__.get("_cell_edges")
+        if edges is None:
+            edges = (np.linspace(-self.half_i, self.half_i, self.n_i + 1),
+                     np.linspace(-self.half_j, self.half_j, self.n_j + 1))
+            for e in edges:
+                e.flags.writeable = False
+            self.__dict__["_cell_edges"] = edges
+        return edges
 
     def point(self, x, y):
         """World vectors (from the eye) of window coordinates x, y (broadcast)."""
@@ -343,12 +351,11 @@ def build_box(settings: BoxSettings, sun, radiance) -> ReceivingBox:
     probe = _face_volumes(frame, a, {k: (16, 16) for k in ("top", "bottom", "+u", "-u", "+v", "-v")})
     counts = {"top": (n1, n1)}
     for vol in probe[1:]:
-        xs, ys = vol.cell_edges()
         omega_face = float(rectangle_solid_angle(-vol.half_i, vol.half_i, -vol.half_j, vol.half_j, vol.distance))
         if st.side_rule == "uniform" or e_top <= 0:
             target = omega_face / mean_omega
         else:
-            energy = _element_coefficients(vol, xs, ys, radiance, 1)[0].sum()
+            energy = _element_coefficients(vol, *vol.cell_edges(), radiance, 1)[0].sum()
             target = np.clip(energy / e_top, omega_face / (2.0 * mean_omega), 4.0 * omega_face / mean_omega)
         counts[vol.name] = _grid_counts(target, vol.half_i, vol.half_j)
     faces = _face_volumes(frame, a, counts)

@@ -18,25 +18,27 @@ class CPlanes:
 
     def __init__(self, box, tree: SceneTree, spacing):
         self.spacing = float(spacing)
-        normals, volume_planes = [], []
-        for index in range(len(box.volumes)):  # every face, layer 2 and layer 3 (its own 4 planes)
-            corners = box.volume_corners(index)
-            centre = corners.mean(axis=0)
-            planes = []
-            for k in range(4):
-                n = np.cross(corners[k], corners[(k + 1) % 4])
-                n /= np.linalg.norm(n)
-                if n @ centre < 0:
-                    n = -n
-                # np.allclose(m, n, atol=1e-9) against every plane so far, at once
-                match = (np.nonzero(np.all(np.abs(np.asarray(normals) - n) <= 1e-9 + 1e-5 * np.abs(n), axis=1))[0]
-                         if normals else [])
-                if len(match):
-                    planes.append(int(match[0]))
-                else:
-                    normals.append(n)
-                    planes.append(len(normals) - 1)
-            volume_planes.append(planes)
+        # every face, layer 2 and layer 3 (its own 4 planes): the plane through the box centre
+        # and each edge of the volume's window, oriented toward the window's centre
+        corners = np.stack([box.volume_corners(index) for index in range(len(box.volumes))])  # (v, 4, 3)
+        edge_normals = np.cross(corners, np.roll(corners, -1, axis=1))
+        edge_normals /= np.linalg.norm(edge_normals, axis=2, keepdims=True)
+        facing = np.einsum("vkc,vc->vk", edge_normals, corners.mean(axis=1))
+        edge_normals = np.where((facing < 0)[..., None], -edge_normals, edge_normals).reshape(-1, 3)
+        # planes shared by neighbouring volumes are kept once: np.allclose(m, n, atol=1e-9)
+        # against the planes kept before, in order
+        same = np.all(np.abs(edge_normals[None, :, :] - edge_normals[:, None, :])
+                      <= 1e-9 + 1e-5 * np.abs(edge_normals[:, None, :]), axis=2)  # [n, m]: m matches n
+        normals, kept, plane_of = [], [], np.empty(len(edge_normals), np.int64)
+        for k in range(len(edge_normals)):
+            match = [i for i, j in enumerate(kept) if same[k, j]]
+            if match:
+                plane_of[k] = match[0]
+            else:
+                plane_of[k] = len(kept)
+                kept.append(k)
+                normals.append(edge_normals[k])
+        volume_planes = plane_of.reshape(len(box.volumes), 4)
         self.normals = np.array(normals)
         self.volume_planes = np.array(volume_planes, dtype=np.int64)
         # Layer 3's planes are cut 1e4 times finer: its volume is only the sun's width, and the

@@ -206,8 +206,10 @@ class _PointPasses:
         else:
             batches = renderer.render_batches(eyes, normals, mask, draw, overlap=options.overlap, stats=stats)
         # with overlap, each batch's illuminance is computed on a worker thread while the next
-        # batches are drawn (batches write disjoint rows); the row books only the final wait
-        worker = ThreadPoolExecutor(1, thread_name_prefix="lumiscape-illuminance") if options.overlap else None
+        # batches are drawn (batches write disjoint rows); the row books only the final wait (a
+        # call of one batch has nothing to overlap: in line)
+        worker = (ThreadPoolExecutor(1, thread_name_prefix="lumiscape-illuminance")
+                  if options.overlap and len(point_ids) > per_batch else None)
         pending, consuming = [], _Seconds()
         try:
             while True:

@@ -101,21 +101,47 @@ def perez_parameters(dni, dhi, altitude_deg, distance_au=1.0) -> np.ndarray:
     return params
 
 
+#: Hours per block of `relative_luminance`, whose steps work in place on a block's arrays so
+#: that they stay in the cache: 256 hours toward the annual box's 43,488 sub-cell directions
+#: take 0.29 s (0.46 s in one block, 1.8 s with a new array per step).
+LUMINANCE_HOURS_PER_BLOCK = 8
+
+
 def relative_luminance(directions, sun_directions, params) -> np.ndarray:
     """(h, n) l(zeta, gamma) of eq. 1 toward world unit directions (n, 3) for hours with
     (model) sun directions (h, 3) and parameters (h, 5); 0 below the horizon."""
     d = np.asarray(directions, float)
-    s = np.asarray(sun_directions, float)
-    p = np.asarray(params, float)
-    cos_zeta = np.maximum(d[:, 2], 0.01)[None, :]
-    cos_gamma = np.clip(s @ d.T, -1.0, 1.0)
-    gamma = np.arccos(cos_gamma)
-    a, b, c, dd, e = (p[:, k, None] for k in range(5))
-    with np.errstate(over="ignore"):
-        gradation = 1.0 + a * np.exp(b / cos_zeta)
-    lum = gradation * (1.0 + c * np.exp(dd * gamma) + e * cos_gamma ** 2)
-    lum = np.where(np.isfinite(lum), lum, 0.0)
-    return np.where(d[None, :, 2] >= 0.0, np.maximum(lum, 0.0), 0.0)
+    s = np.asarray(sun_directions, float).reshape(-1, 3)
+    p = np.asarray(params, float).reshape(-1, 5)
+    cos_zeta = np.maximum(d[:, 2], 0.01)
+    below = d[:, 2] < 0.0
+    lum = np.empty((len(s), len(d)))
+    for lo in range(0, len(s), LUMINANCE_HOURS_PER_BLOCK):
+        hours = slice(lo, lo + LUMINANCE_HOURS_PER_BLOCK)
+        a, b, c, dd, e = (p[hours, k, None] for k in range(5))
+        cos_gamma = np.clip(s[hours] @ d.T, -1.0, 1.0)
+        # the sun's term: 1 + c exp(d gamma) + e cos^2 gamma
+        term = np.arccos(cos_gamma)
+        term *= dd
+        np.exp(term, out=term)
+        term *= c
+        term += 1.0
+        cos_gamma *= cos_gamma
+        cos_gamma *= e
+        term += cos_gamma
+        # the gradation: 1 + a exp(b / cos zeta)
+        gradation = b / cos_zeta
+        with np.errstate(over="ignore"):
+            np.exp(gradation, out=gradation)
+        gradation *= a
+        gradation += 1.0
+        with np.errstate(invalid="ignore"):
+            term *= gradation
+        term[~np.isfinite(term)] = 0.0
+        np.maximum(term, 0.0, out=term)
+        term[:, below] = 0.0
+        lum[hours] = term
+    return lum
 
 
 def model_sun_direction(altitude_deg, azimuth_deg) -> np.ndarray:

@@ -45,10 +45,12 @@ class ElementMap:
             return flat, slot
 
         self.sky_offsets, self.sky_slot = offsets(box.volume_index, box.cell_i, box.cell_j)
-        # coverage samples of each sky element that lie above the horizon (see module docstring)
+        self.draws_sky = bool((self.sky_slot >= 0).any())
+        # coverage samples of each sky element that lie above the horizon (see module docstring);
+        # a renderer of the sun's passes alone reads none of them
         above = np.zeros(self.sky_offsets.shape, bool)
         self.sample_dirs = np.zeros(self.sky_offsets.shape + (3,), np.float32)
-        for v in set(box.volume_index.tolist()):
+        for v in set(box.volume_index.tolist()) if self.draws_sky else ():
             sel = np.nonzero(box.volume_index == v)[0]
             grid = pixel_centre_points(box.volumes[v], ss)
             d = grid[box.cell_j[sel][:, None] * ss + dy[None, :], box.cell_i[sel][:, None] * ss + dx[None, :]]
@@ -70,7 +72,7 @@ class ElementMap:
         # each coverage sample's own cosine moment (sky radiance times direction, integrated
         # over the sample's part of its element): eq. 1 weighs the samples by it (`sky_coverage`)
         self.sample_moment = None
-        if sample_weights and box.subcell_G is not None and ss > 1:
+        if sample_weights and box.subcell_G is not None and ss > 1 and self.draws_sky:
             m = int(round(np.sqrt(box.subcell_G.shape[1])))
             edges_s, edges_m = np.arange(ss + 1) / ss, np.arange(m + 1) / m
             # share of sub-cell a inside sample row d, along one axis of the element
@@ -86,7 +88,6 @@ class ElementMap:
 
         self.sky_in_block, self.sun_in_block = in_block(self.sky_offsets), in_block(self.sun_offsets)
         self.sun_slot = self.slot_of_volume.get(box.sun_volume, -1)
-        self.draws_sky = bool((self.sky_slot >= 0).any())
         # unit direction through each coverage pixel's centre, per slot: (h, w, 3), row j col i
         self.slot_pixel_dirs = [unit_vectors(pixel_centre_points(box.volumes[v], ss)) for v in lay.volumes]
 

@@ -22,8 +22,10 @@ def run_batches(n_batches, make_batch, make_lists=None, in_flight=2, overlap=Tru
     lists_waited_s (of them, the seconds a batch waited for) and steps_waited_s (seconds the
     calling thread waited for other steps), which are added to.
     """
+    # one batch has nothing to overlap with: threads would only cost their start (about a
+    # millisecond each, many times over in the small calls of a refinement or a sun path)
     workers = ([ThreadPoolExecutor(1, thread_name_prefix=f"lumiscape-{name}") for name in ("lists", "steps")]
-               if overlap else [])
+               if overlap and n_batches > 1 else [])
 
     def run(worker, fn, *args):
         if workers:
