@@ -76,6 +76,32 @@ def default_near_distance(scene_radius):
     return max(float(scene_radius) / 5.0, 1e-6)
 
 
+def _static_pool(scene, tree) -> dict:
+    """The static pool of vertex indices that every list is gathered from: the scene's
+    triangles in leaf order, then the 12 triangles of each node's proxy box (`index_pool`,
+    uint32; `proxy_base` where the proxies begin), and each node's triangle count."""
+    leaf_sorted = np.asarray(scene.triangles, np.int64)[tree.tri_order].ravel()
+    proxy = (len(scene.vertices) + 8 * np.arange(tree.n_nodes)[:, None, None] + BOX_FACES[None]).ravel()
+    return {"subtree_triangles": tree.subtree_triangles(), "proxy_base": len(leaf_sorted),
+            "index_pool": np.concatenate([leaf_sorted, proxy]).astype(np.uint32)}
+
+
+def _node_geometry(scene, tree, origin) -> dict:
+    """What follows from the tree's boxes alone (scene frame, metres): the proxy boxes' corner
+    vertices, each node's diagonal and centre, centres and half sizes as columns (3, N) (the
+    traversal gathers them one coordinate at a time, and numpy is fastest at one-dimensional
+    gathers), float32 boxes rounded outwards (the near-first test, `occlusion.DrawRanges`), and
+    the scene's vertices followed by the proxies'."""
+    proxy_vertices = box_corners(tree.bb_lo, tree.bb_hi).reshape(-1, 3)
+    centre = 0.5 * (tree.bb_lo + tree.bb_hi)
+    return {"proxy_vertices": proxy_vertices, "diagonal": np.linalg.norm(tree.bb_hi - tree.bb_lo, axis=1),
+            "node_centre": centre, "centre_columns": np.ascontiguousarray(centre.T),
+            "half_columns": np.ascontiguousarray(0.5 * (tree.bb_hi - tree.bb_lo).T),
+            "box_lo32": np.nextafter(tree.bb_lo.astype(np.float32), np.float32(-np.inf)),
+            "box_hi32": np.nextafter(tree.bb_hi.astype(np.float32), np.float32(np.inf)),
+            "all_vertices": np.concatenate([np.asarray(scene.vertices, float) - origin, proxy_vertices])}
+
+
 class CullingIndex:
     """What the candidate tests need that depends only on the scene and the sun (§4.2: "computed
     once per sun position"): the scene tree, the c-plane indices of its boxes, the proxy boxes
@@ -92,15 +118,14 @@ class CullingIndex:
         self.tree = tree if tree is not None else SceneTree(scene, self.origin)
         spacing = options.cplane_spacing or default_cplane_spacing(scene.radius)
         self.cplanes = CPlanes(box, self.tree, spacing) if options.cplanes else None
-        self.subtree_triangles = self.tree.subtree_triangles()
-        # Static pool of vertex indices that every list is gathered from: the scene's triangles
-        # in leaf order, then the 12 triangles of each node's proxy box.
-        leaf_sorted = np.asarray(scene.triangles, np.int64)[self.tree.tri_order].ravel()
-        proxy = (len(scene.vertices) + 8 * np.arange(self.tree.n_nodes)[:, None, None] + BOX_FACES[None]).ravel()
-        self.proxy_base = len(leaf_sorted)
-        self.index_pool = np.concatenate([leaf_sorted, proxy]).astype(np.uint32)
         self.triangles = np.asarray(scene.triangles, np.int64)
-        self._derive(scene, np.arange(self.tree.n_nodes))
+        # what depends on the tree alone is made once for a tree that many sun positions share
+        memo = self.tree.__dict__.setdefault("_culling_arrays", {}) if tree is not None else {}
+        if not memo:
+            memo.update(_static_pool(scene, self.tree))
+            memo.update(_node_geometry(scene, self.tree, self.origin))
+        self.__dict__.update(memo)
+        self._derive(scene, np.arange(self.tree.n_nodes), geometry=False)
         # dS_je: the solid angle of each volume's corner element (its smallest), eq. 2
         from lumiscape.box.spherical import rectangle_solid_angle
 
@@ -110,31 +135,24 @@ class CullingIndex:
         self.sun_clear_of_horizon = bool(np.arcsin(np.clip(box.frame[2][2], -1, 1)) > box.sun_radius_rad)
         self.seconds = time.perf_counter() - t0
 
-    def _derive(self, scene, nodes):
-        """Quantities of `nodes` that follow from their boxes: c-plane indices, proxies, sizes."""
+    def _derive(self, scene, nodes, geometry=True):
+        """Quantities of `nodes` that follow from their boxes: c-plane indices, and (with
+        `geometry`) the nodes' proxies and sizes (`_node_geometry`)."""
         tree = self.tree
         if self.cplanes is not None:
-            corner_proj = np.einsum("nck,pk->ncp", box_corners(tree.bb_lo[nodes], tree.bb_hi[nodes]),
-                                    self.cplanes.normals)
+            # each plane's index of the farthest point of each node's box along its normal
+            lo, hi = tree.bb_lo[nodes], tree.bb_hi[nodes]
+            normals = self.cplanes.normals
+            farthest = 0.5 * (lo + hi) @ normals.T + 0.5 * (hi - lo) @ np.abs(normals).T
             if not hasattr(self, "node_index_by_volume"):
                 self.cplanes.node_index = np.zeros((tree.n_nodes, len(self.cplanes.normals)), np.int64)
                 self.node_index_by_volume = np.zeros((len(self.cplanes.volume_planes), tree.n_nodes, 4), np.int64)
-            self.cplanes.node_index[nodes] = self.cplanes._index(corner_proj.max(axis=1))
+            self.cplanes.node_index[nodes] = self.cplanes._index(farthest)
             for v, planes in enumerate(self.cplanes.volume_planes):  # each volume's own four planes
                 self.node_index_by_volume[v, nodes] = self.cplanes.node_index[nodes][:, planes]
             self._pack_node_index()
-        corners = box_corners(tree.bb_lo, tree.bb_hi)
-        self.proxy_vertices = corners.reshape(-1, 3)
-        self.diagonal = np.linalg.norm(tree.bb_hi - tree.bb_lo, axis=1)
-        self.node_centre = 0.5 * (tree.bb_lo + tree.bb_hi)
-        # columns (3, N): the traversal gathers them one coordinate at a time (numpy is fastest
-        # at one-dimensional gathers)
-        self.centre_columns = np.ascontiguousarray(self.node_centre.T)
-        self.half_columns = np.ascontiguousarray(0.5 * (tree.bb_hi - tree.bb_lo).T)
-        # float32 boxes rounded outwards, for the near-first test (`occlusion.DrawRanges`)
-        self.box_lo32 = np.nextafter(tree.bb_lo.astype(np.float32), np.float32(-np.inf))
-        self.box_hi32 = np.nextafter(tree.bb_hi.astype(np.float32), np.float32(np.inf))
-        self.all_vertices = np.concatenate([np.asarray(scene.vertices, float) - self.origin, self.proxy_vertices])
+        if geometry:
+            self.__dict__.update(_node_geometry(scene, tree, self.origin))
 
     def _pack_node_index(self):
         """Each (volume, node)'s four c-plane indices as one uint64 of four 16-bit lanes, biased
@@ -165,6 +183,7 @@ class CullingIndex:
                                for o in (scene.objects[i] for i in objects)] or [np.zeros(0, np.int64)])
         tree.tri_vertices[tris] = scene.vertices[self.triangles[tris]] - self.origin
         nodes = tree.refit(tris)
+        tree.__dict__.pop("_culling_arrays", None)  # (a tree that moves is nobody else's)
         self._derive(scene, nodes)
         return time.perf_counter() - t0
 
