@@ -2,6 +2,7 @@
 # One command from a fresh Debian machine to a working lumiscape:
 #   bash scripts/setup.sh render   # install, then render scenes/default.toml to out/default.png
 #   bash scripts/setup.sh test     # install, then run the tests (those that need GL on EGL and on OSMesa)
+#                                   # (three suites at once; LUMISCAPE_TEST_SERIAL=1 for one after another)
 # It installs Mesa's EGL, OSMesa and llvmpipe (apt) and a virtual environment in .venv (pip).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,15 +36,39 @@ case "$action" in
         echo "setup: wrote out/default.png and out/default_stats.json" >&2
         ;;
     test)
+        # Three suites at once, each in its own process, temporary folder and log: the tests
+        # that need no GL, with GL switched off (one that starts a context after all fails,
+        # naming the backend 'off': it must be marked `gl`, see tests/conftest.py), and the
+        # `gl` tests on EGL and on OSMesa. A test is mostly one Python thread, so the three
+        # share the cores (LUMISCAPE_TEST_SERIAL=1: one after another, with live output).
         status=0
-        # Tests that need no GL run once, with GL switched off: one that starts a context after
-        # all fails naming the backend 'off' (it must be marked `gl`, see tests/conftest.py).
-        echo "=== tests without GL" >&2
-        LUMISCAPE_GL=off .venv/bin/python -m pytest -q -p no:cacheprovider -m "not gl" || status=1
-        for backend in egl osmesa; do
-            echo "=== GL tests on backend: $backend" >&2
-            LUMISCAPE_GL="$backend" .venv/bin/python -m pytest -q -p no:cacheprovider -m gl || status=1
-        done
+        logs="$(mktemp -d "${TMPDIR:-/tmp}/lumiscape-tests.XXXXXX")"
+        suites=("no-gl off not-gl" "egl egl gl" "osmesa osmesa gl")
+        run_suite() {  # name, LUMISCAPE_GL, marker expression (not-gl: "not gl")
+            LUMISCAPE_GL="$2" .venv/bin/python -m pytest -q -p no:cacheprovider -m "${3/not-gl/not gl}" \
+                --basetemp="$logs/$1.tmp"
+        }
+        if [ "${LUMISCAPE_TEST_SERIAL:-0}" = 1 ]; then
+            for suite in "${suites[@]}"; do
+                set -- $suite
+                echo "=== tests: $1" >&2
+                run_suite "$@" || status=1
+            done
+        else
+            echo "=== tests: no-gl, egl and osmesa at once (logs in $logs)" >&2
+            for suite in "${suites[@]}"; do
+                set -- $suite
+                ( if run_suite "$@" > "$logs/$1.log" 2>&1; then echo 0; else echo 1; fi > "$logs/$1.rc" ) &
+            done
+            wait
+            rm -rf "$logs"/*.tmp
+            for suite in "${suites[@]}"; do
+                set -- $suite
+                echo "=== tests: $1" >&2
+                cat "$logs/$1.log"
+                [ "$(cat "$logs/$1.rc" 2>/dev/null)" = 0 ] || status=1
+            done
+        fi
         echo "=== the wheel in a fresh virtual environment" >&2
         bash scripts/check_wheel.sh || status=1
         exit "$status"
