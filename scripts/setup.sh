@@ -37,38 +37,43 @@ case "$action" in
         ;;
     test)
         # Three suites at once, each in its own process, temporary folder and log: the tests
-        # that need no GL, with GL switched off (one that starts a context after all fails,
-        # naming the backend 'off': it must be marked `gl`, see tests/conftest.py), and the
-        # `gl` tests on EGL and on OSMesa. A test is mostly one Python thread, so the three
-        # share the cores (LUMISCAPE_TEST_SERIAL=1: one after another, with live output).
+        # that need no GL, with GL switched off (one that tries to start a context after all
+        # fails: it must be marked `gl`, see tests/conftest.py), and the `gl` tests on EGL and
+        # on OSMesa. A test is mostly one Python thread, so the three share the cores
+        # (LUMISCAPE_TEST_SERIAL=1: one after another, with live output).
         status=0
         logs="$(mktemp -d "${TMPDIR:-/tmp}/lumiscape-tests.XXXXXX")"
         suites=("no-gl off not-gl" "egl egl gl" "osmesa osmesa gl")
-        run_suite() {  # name, LUMISCAPE_GL, marker expression (not-gl: "not gl")
-            LUMISCAPE_GL="$2" .venv/bin/python -m pytest -q -p no:cacheprovider -m "${3/not-gl/not gl}" \
-                --basetemp="$logs/$1.tmp"
-        }
         if [ "${LUMISCAPE_TEST_SERIAL:-0}" = 1 ]; then
             for suite in "${suites[@]}"; do
                 set -- $suite
                 echo "=== tests: $1" >&2
-                run_suite "$@" || status=1
+                LUMISCAPE_GL="$2" .venv/bin/python -m pytest -q -p no:cacheprovider -m "${3/not-gl/not gl}" \
+                    --basetemp="$logs/$1.tmp" || status=1
             done
         else
             echo "=== tests: no-gl, egl and osmesa at once (logs in $logs)" >&2
+            pids=()
+            trap 'kill "${pids[@]}" 2>/dev/null; exit 130' INT TERM  # stop the suites too
             for suite in "${suites[@]}"; do
                 set -- $suite
-                ( if run_suite "$@" > "$logs/$1.log" 2>&1; then echo 0; else echo 1; fi > "$logs/$1.rc" ) &
+                LUMISCAPE_GL="$2" .venv/bin/python -m pytest -q -p no:cacheprovider -m "${3/not-gl/not gl}" \
+                    --basetemp="$logs/$1.tmp" > "$logs/$1.log" 2>&1 &
+                pids+=("$!")
             done
-            wait
-            rm -rf "$logs"/*.tmp
+            k=0
             for suite in "${suites[@]}"; do
                 set -- $suite
-                echo "=== tests: $1" >&2
+                code=0
+                wait "${pids[$k]}" || code=$?
+                k=$((k + 1))
+                echo "=== tests: $1 (exit status $code)" >&2
                 cat "$logs/$1.log"
-                [ "$(cat "$logs/$1.rc" 2>/dev/null)" = 0 ] || status=1
+                [ "$code" = 0 ] || status=1
             done
+            trap - INT TERM
         fi
+        rm -rf "$logs"/*.tmp
         echo "=== the wheel in a fresh virtual environment" >&2
         bash scripts/check_wheel.sh || status=1
         exit "$status"

@@ -1,9 +1,9 @@
 """Shared fixtures. GL tests run on the backend named by LUMISCAPE_GL (default egl).
 
 A test needs GL (marker `gl`) when it says so or takes one of `GL_FIXTURES`. `scripts/setup.sh
-test` runs the tests without the marker once, with GL switched off (LUMISCAPE_GL=off, so that
-one that starts a context after all fails and names the backend), and the `gl` tests once per
-backend."""
+test` runs the tests without the marker once, with GL switched off (LUMISCAPE_GL=off: one
+that tries to start a context after all fails, `_gl_only_where_marked`), and the `gl` tests
+once per backend."""
 import os
 import sys
 from pathlib import Path
@@ -23,6 +23,31 @@ def pytest_collection_modifyitems(items):
     for item in items:
         if GL_FIXTURES.intersection(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.gl)
+
+
+@pytest.fixture(autouse=True)
+def _gl_only_where_marked(request, monkeypatch):
+    """With GL switched off (LUMISCAPE_GL=off), a test not marked `gl` that tries to start a
+    context fails here, whatever it asserts: a test that expects an error must not pass on the
+    'off' backend's error instead."""
+    marked = request.node.get_closest_marker("gl") or request.node.get_closest_marker("faked_gl")
+    if os.environ.get("LUMISCAPE_GL") != "off" or marked:
+        yield
+        return
+    from lumiscape.gpu import context
+
+    tried, resolve = [], context.resolve_backend
+
+    def watched(name=None):
+        chosen = name or os.environ.get("LUMISCAPE_GL") or "egl"
+        if chosen in ("off",) + tuple(context.BACKENDS):
+            tried.append(chosen)
+        return resolve(name)
+
+    monkeypatch.setattr(context, "resolve_backend", watched)
+    yield
+    if tried:
+        pytest.fail(f"{request.node.nodeid} starts a GL context ({tried[0]}): mark it gl", pytrace=False)
 
 
 @pytest.fixture(scope="session")

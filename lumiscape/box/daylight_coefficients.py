@@ -68,24 +68,21 @@ class SkyElements:
         element; the others weigh nothing in `mean_radiance`."""
         return self.omega.reshape(-1) > 0.0
 
-    def mean_radiance(self, radiance_of_subcells, open_only=False) -> np.ndarray:
-        """(h, n) each element's solid-angle mean radiance from (h, n * s) radiances toward
-        the sub-cells' `direction`s, or with `open_only` from (h, k) radiances toward the k
-        `open_subcells` alone (half of the box lies below the horizon); 0 for elements with no
-        sky."""
-        rad = np.asarray(radiance_of_subcells, float)
-        total = self.omega.sum(axis=1, keepdims=True)
-        share = np.divide(self.omega, total, out=np.zeros(self.omega.shape), where=total > 0)
-        if not open_only:
-            return np.einsum("hns,ns->hn", rad.reshape(-1, *self.omega.shape), share)
-        rad = rad.reshape(-1, int(self.open_subcells.sum()))
+    def mean_radiance(self, radiance_of_open_subcells) -> np.ndarray:
+        """(h, n) each element's solid-angle mean radiance from (h, k) radiances toward the
+        `direction`s of the k `open_subcells` (half of the box lies below the horizon and weighs
+        nothing); 0 for elements with no sky."""
         open_ = self.open_subcells
+        k = int(open_.sum())
+        rad = np.asarray(radiance_of_open_subcells, float).reshape(-1, k)
+        out = np.zeros((len(rad), self.n_elements))
         counts = open_.reshape(self.omega.shape).sum(axis=1)
         with_sky = counts > 0
+        if not k:
+            return out
+        share = self.omega.reshape(-1)[open_] / np.repeat(self.omega.sum(axis=1), counts)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])[with_sky]
-        out = np.zeros((len(rad), self.n_elements))
-        if len(starts):
-            out[:, with_sky] = np.add.reduceat(rad * share.reshape(-1)[open_], starts, axis=1)
+        out[:, with_sky] = np.add.reduceat(rad * share, starts, axis=1)
         return out
 
 

@@ -123,7 +123,7 @@ class Volume:
     def cell_edges(self):
         """(xs (n_i + 1,), ys (n_j + 1,)) the element grid's edges in the window (box units);
         made once per volume and read-only (every stage from the coefficients to the culling
-        asks for them)."""
+        asks for them; a volume is not changed once made: `dataclasses.replace` makes another)."""
         edges = self.__dict__.get("_cell_edges")
         if edges is None:
             edges = (np.linspace(-self.half_i, self.half_i, self.n_i + 1),

@@ -111,7 +111,8 @@ class CullingIndex:
 
     def __init__(self, scene, box, options, tree=None):
         """tree: the scene's `SceneTree` when the caller already has one (it depends on the
-        geometry alone, so that many sun positions can share it; not with moving objects)."""
+        geometry alone, so that many sun positions can share it, and it keeps the arrays that
+        follow from it for them; not with moving objects, whose `refresh` drops those)."""
         t0 = time.perf_counter()
         self.box = box
         self.origin = scene.origin
@@ -119,11 +120,13 @@ class CullingIndex:
         spacing = options.cplane_spacing or default_cplane_spacing(scene.radius)
         self.cplanes = CPlanes(box, self.tree, spacing) if options.cplanes else None
         self.triangles = np.asarray(scene.triangles, np.int64)
-        # what depends on the tree alone is made once for a tree that many sun positions share
-        memo = self.tree.__dict__.setdefault("_culling_arrays", {}) if tree is not None else {}
-        if not memo:
-            memo.update(_static_pool(scene, self.tree))
-            memo.update(_node_geometry(scene, self.tree, self.origin))
+        # what depends on the tree (and the static geometry it was built from) alone is made
+        # once for a tree that many sun positions share, and kept on it whole
+        memo = self.tree.__dict__.get("_culling_arrays") if tree is not None else None
+        if memo is None:
+            memo = {**_static_pool(scene, self.tree), **_node_geometry(scene, self.tree, self.origin)}
+            if tree is not None:
+                self.tree.__dict__["_culling_arrays"] = memo
         self.__dict__.update(memo)
         self._derive(scene, np.arange(self.tree.n_nodes), geometry=False)
         # dS_je: the solid angle of each volume's corner element (its smallest), eq. 2

@@ -228,10 +228,10 @@ class _PointPasses:
             with timings(f"illuminance_{row}"):
                 for job in pending:
                     job.result()
-            if worker:
+            if options.overlap:  # (a call of one batch overlaps nothing: 0)
                 waited = time.perf_counter() - t0
                 counts["illuminance_overlapped_s"] = (counts.get("illuminance_overlapped_s", 0.0)
-                                                      + max(consuming.total - waited, 0.0))
+                                                      + (max(consuming.total - waited, 0.0) if worker else 0.0))
         finally:
             if worker:
                 worker.shutdown(wait=True, cancel_futures=True)

@@ -103,7 +103,7 @@ def perez_parameters(dni, dhi, altitude_deg, distance_au=1.0) -> np.ndarray:
 
 #: Hours per block of `relative_luminance`, whose steps work in place on a block's arrays so
 #: that they stay in the cache: 256 hours toward the annual box's 43,488 sub-cell directions
-#: take 0.29 s (0.46 s in one block, 1.8 s with a new array per step).
+#: take 0.42 s (0.50 s in one block, 0.84 s with a new array per step; same results to the bit).
 LUMINANCE_HOURS_PER_BLOCK = 8
 
 
@@ -115,11 +115,13 @@ def relative_luminance(directions, sun_directions, params) -> np.ndarray:
     p = np.asarray(params, float).reshape(-1, 5)
     cos_zeta = np.maximum(d[:, 2], 0.01)
     below = d[:, 2] < 0.0
-    lum = np.empty((len(s), len(d)))
+    # cos gamma for every hour at once (one BLAS call, as for the whole array: a block of one
+    # hour would take another routine and round otherwise), then worked on in place per block
+    lum = np.clip(s @ d.T, -1.0, 1.0)
     for lo in range(0, len(s), LUMINANCE_HOURS_PER_BLOCK):
         hours = slice(lo, lo + LUMINANCE_HOURS_PER_BLOCK)
         a, b, c, dd, e = (p[hours, k, None] for k in range(5))
-        cos_gamma = np.clip(s[hours] @ d.T, -1.0, 1.0)
+        cos_gamma = lum[hours]
         # the sun's term: 1 + c exp(d gamma) + e cos^2 gamma
         term = np.arccos(cos_gamma)
         term *= dd

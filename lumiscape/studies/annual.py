@@ -388,7 +388,7 @@ class AnnualStudy(TaskRunner):
             hours = sky_hours[s:s + HOURS_PER_CHUNK]
             params = perez.perez_parameters(w.dni[hours], w.dhi[hours], self.altitude[hours], self.distance[hours])
             lum = perez.relative_luminance(directions, model_sun[hours], params)
-            L = elements.mean_radiance(lum, open_only=True)  # (h, e) relative
+            L = elements.mean_radiance(lum)  # (h, e) relative
             open_sky = L @ horizontal
             scale = np.where(open_sky > 0, w.dhi[hours] / np.where(open_sky > 0, open_sky, 1.0), 0.0)
             E_sky[hours] = ((L * scale[:, None]).astype(np.float32) @ D.T)

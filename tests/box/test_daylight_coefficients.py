@@ -47,3 +47,24 @@ def test_vertical_sky_component_of_an_open_window_is_39_6_percent(elements, norm
     window = cosine_weights(elements, np.array([normal]), overcast)[0].sum()
     ground = cosine_weights(elements, np.array([[0, 0, 1.0]]), overcast)[0].sum()
     assert 100 * window / ground == pytest.approx(100 * OPEN_VSC, abs=0.02)
+
+
+def test_mean_radiance_is_the_solid_angle_mean_over_the_open_subcells(elements, rng):
+    """Each element's mean radiance from its open sub-cells' radiances is the solid-angle
+    weighted mean over all its sub-cells (those below the horizon weigh 0): computed here
+    element by element; an element with no sky gives 0, and a uniform sky gives itself."""
+    open_ = elements.open_subcells
+    assert 0 < open_.sum() < open_.size  # half of the fixed box lies below the horizon
+    rad = rng.uniform(0.5, 2.0, (3, int(open_.sum())))
+    got = elements.mean_radiance(rad)
+    full = np.zeros((3, open_.size))
+    full[:, open_] = rad
+    full = full.reshape(3, *elements.omega.shape)
+    for e in rng.choice(elements.n_elements, 200, replace=False):
+        w = elements.omega[e]
+        want = (full[:, e] * w).sum(axis=1) / w.sum() if w.sum() > 0 else np.zeros(3)
+        np.testing.assert_allclose(got[:, e], want, rtol=1e-12, atol=0)
+    no_sky = elements.omega.sum(axis=1) == 0
+    assert no_sky.any() and np.all(got[:, no_sky] == 0)
+    uniform = elements.mean_radiance(np.full((1, int(open_.sum())), 1.7))
+    np.testing.assert_allclose(uniform[0, ~no_sky], 1.7, rtol=1e-12)

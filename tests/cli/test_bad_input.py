@@ -91,6 +91,7 @@ def test_empty_scene_renders_the_sky(tmp_path):
     assert (tmp_path / "sky.png").stat().st_size > 0
 
 
+@pytest.mark.faked_gl
 def test_missing_gl_library_names_the_package(monkeypatch):
     from lumiscape.gpu import context
 

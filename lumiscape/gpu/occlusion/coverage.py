@@ -19,7 +19,9 @@ class ElementMap:
     (n_sky, k^2, 3) or None: each sample's cosine moment (W/m^2, channels summed), which
     weighs it in `sky_coverage`; sun_offsets,
     sun_slot likewise for the layer-3 elements; slot_pixel_dirs: per slot (h, w, 3) unit
-    directions through each coverage pixel's centre.
+    directions through each coverage pixel's centre. A map that draws no sky volume (the
+    sun's passes: `draws_sky` False) leaves the sky samples' directions and moments unset
+    (zeros, None): nothing reads them.
     """
 
     def __init__(self, box, layout, slot_of_volume, supersample, fb_width, blocks_per_row, horizon, sample_weights=True):
