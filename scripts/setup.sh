@@ -44,26 +44,28 @@ case "$action" in
         status=0
         logs="$(mktemp -d "${TMPDIR:-/tmp}/lumiscape-tests.XXXXXX")"
         suites=("no-gl off not-gl" "egl egl gl" "osmesa osmesa gl")
+        suite() {  # name, LUMISCAPE_GL, marker expression (not-gl: "not gl"); becomes pytest (exec)
+            LUMISCAPE_GL="$2" exec .venv/bin/python -m pytest -q -p no:cacheprovider -m "${3/not-gl/not gl}" \
+                --basetemp="$logs/$1.tmp"
+        }
         if [ "${LUMISCAPE_TEST_SERIAL:-0}" = 1 ]; then
-            for suite in "${suites[@]}"; do
-                set -- $suite
+            for s in "${suites[@]}"; do
+                set -- $s
                 echo "=== tests: $1" >&2
-                LUMISCAPE_GL="$2" .venv/bin/python -m pytest -q -p no:cacheprovider -m "${3/not-gl/not gl}" \
-                    --basetemp="$logs/$1.tmp" || status=1
+                ( suite "$@" ) || status=1
             done
         else
             echo "=== tests: no-gl, egl and osmesa at once (logs in $logs)" >&2
             pids=()
             trap 'kill "${pids[@]}" 2>/dev/null; exit 130' INT TERM  # stop the suites too
-            for suite in "${suites[@]}"; do
-                set -- $suite
-                LUMISCAPE_GL="$2" .venv/bin/python -m pytest -q -p no:cacheprovider -m "${3/not-gl/not gl}" \
-                    --basetemp="$logs/$1.tmp" > "$logs/$1.log" 2>&1 &
+            for s in "${suites[@]}"; do
+                set -- $s
+                suite "$@" > "$logs/$1.log" 2>&1 &  # (its pid is pytest's: the trap stops it)
                 pids+=("$!")
             done
             k=0
-            for suite in "${suites[@]}"; do
-                set -- $suite
+            for s in "${suites[@]}"; do
+                set -- $s
                 code=0
                 wait "${pids[$k]}" || code=$?
                 k=$((k + 1))

@@ -76,10 +76,10 @@ class SkyElements:
         k = int(open_.sum())
         rad = np.asarray(radiance_of_open_subcells, float).reshape(-1, k)
         out = np.zeros((len(rad), self.n_elements))
-        counts = open_.reshape(self.omega.shape).sum(axis=1)
-        with_sky = counts > 0
         if not k:
             return out
+        counts = open_.reshape(self.omega.shape).sum(axis=1)  # open sub-cells per element
+        with_sky = counts > 0
         share = self.omega.reshape(-1)[open_] / np.repeat(self.omega.sum(axis=1), counts)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])[with_sky]
         out[:, with_sky] = np.add.reduceat(rad * share, starts, axis=1)

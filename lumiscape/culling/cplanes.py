@@ -29,21 +29,18 @@ class CPlanes:
         # against the planes kept before, in order
         same = np.all(np.abs(edge_normals[None, :, :] - edge_normals[:, None, :])
                       <= 1e-9 + 1e-5 * np.abs(edge_normals[:, None, :]), axis=2)  # [n, m]: m matches n
-        normals, kept, plane_of = [], [], np.empty(len(edge_normals), np.int64)
+        kept, plane_of = [], np.empty(len(edge_normals), np.int64)  # edges kept; each edge's plane
         for k in range(len(edge_normals)):
-            match = [i for i, j in enumerate(kept) if same[k, j]]
-            if match:
-                plane_of[k] = match[0]
-            else:
-                plane_of[k] = len(kept)
+            plane = next((i for i, j in enumerate(kept) if same[k, j]), None)
+            if plane is None:
+                plane = len(kept)
                 kept.append(k)
-                normals.append(edge_normals[k])
-        volume_planes = plane_of.reshape(len(box.volumes), 4)
-        self.normals = np.array(normals)
-        self.volume_planes = np.array(volume_planes, dtype=np.int64)
+            plane_of[k] = plane
+        self.normals = edge_normals[kept]
+        self.volume_planes = plane_of.reshape(len(box.volumes), 4)
         # Layer 3's planes are cut 1e4 times finer: its volume is only the sun's width, and the
         # classification it serves wants the test nearly exact (finer cuts stay conservative).
-        self.plane_spacing = np.full(len(normals), self.spacing)
+        self.plane_spacing = np.full(len(self.normals), self.spacing)
         self.plane_spacing[np.unique(self.volume_planes[-1])] = self.spacing * 1e-4
         # node indices are filled by `CullingIndex` (and refreshed for moving objects)
 

@@ -228,10 +228,9 @@ class _PointPasses:
             with timings(f"illuminance_{row}"):
                 for job in pending:
                     job.result()
-            if options.overlap:  # (a call of one batch overlaps nothing: 0)
-                waited = time.perf_counter() - t0
-                counts["illuminance_overlapped_s"] = (counts.get("illuminance_overlapped_s", 0.0)
-                                                      + (max(consuming.total - waited, 0.0) if worker else 0.0))
+            if options.overlap:  # (a call of one batch, drawn in line, overlaps nothing)
+                overlapped = max(consuming.total - (time.perf_counter() - t0), 0.0) if worker else 0.0
+                counts["illuminance_overlapped_s"] = counts.get("illuminance_overlapped_s", 0.0) + overlapped
         finally:
             if worker:
                 worker.shutdown(wait=True, cancel_futures=True)
